@@ -1,0 +1,71 @@
+cmake_minimum_required(VERSION 3.25)
+project(engarde VERSION 0.1.0 LANGUAGES CXX)
+
+option(ENGARDE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(ENGARDE_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+option(ENGARDE_WERROR "Treat warnings as errors" OFF)
+option(ENGARDE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Every dependency comes from Debian 12 (see .ci/install-deps).
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+
+add_compile_options(-Wall -Wextra)
+if(ENGARDE_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(ENGARDE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# One library, one folder per stage of the data flow: model -> estimation -> control -> simulation,
+# with io (scenario files, outputs) and viz (figures) beside them. New .cpp files are picked up.
+file(GLOB ENGARDE_SOURCES CONFIGURE_DEPENDS
+  src/model/*.cpp src/io/*.cpp src/estimation/*.cpp src/control/*.cpp src/simulation/*.cpp src/viz/*.cpp)
+add_library(engarde ${ENGARDE_SOURCES})
+add_library(engarde::engarde ALIAS engarde)
+target_include_directories(engarde PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+target_link_libraries(engarde
+  PUBLIC Eigen3::Eigen Ceres::ceres Threads::Threads
+  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PkgConfig::IPOPT)
+target_compile_definitions(engarde PUBLIC ENGARDE_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+add_executable(engarde_cli apps/engarde/main.cpp)
+set_target_properties(engarde_cli PROPERTIES OUTPUT_NAME engarde)
+target_link_libraries(engarde_cli PRIVATE engarde::engarde CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+if(ENGARDE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  file(GLOB ENGARDE_TESTS CONFIGURE_DEPENDS tests/*_test.cpp)
+  add_executable(engarde_tests ${ENGARDE_TESTS})
+  target_include_directories(engarde_tests PRIVATE tests)
+  target_link_libraries(engarde_tests PRIVATE engarde::engarde GTest::gtest_main
+    nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus PkgConfig::IPOPT)
+  gtest_discover_tests(engarde_tests WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+endif()
+
+if(ENGARDE_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  file(GLOB ENGARDE_BENCHES CONFIGURE_DEPENDS bench/*_bench.cpp)
+  if(ENGARDE_BENCHES)
+    add_executable(engarde_bench ${ENGARDE_BENCHES})
+    target_link_libraries(engarde_bench PRIVATE engarde::engarde benchmark::benchmark_main)
+  endif()
+endif()

@@ -1,0 +1,56 @@
+// engarde: command-line front end. Each subcommand reads a scenario (with --set overrides),
+// does one job, and exits 0 on success, 2 on bad input, 1 on any other failure.
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+
+#include "engarde/io/scenario.hpp"
+#include "engarde/viz/scene_svg.hpp"
+
+namespace {
+
+engarde::Scenario load(const std::string& path, const std::vector<std::string>& sets) {
+  std::vector<engarde::Override> overrides;
+  for (const auto& s : sets) overrides.push_back(engarde::parse_override(s));
+  return engarde::load_scenario(path, overrides);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"engarde: simultaneous receding-horizon estimation and control of a fencing arm"};
+  app.require_subcommand(1);
+
+  std::string scenario_path, out_dir = "out";
+  std::vector<std::string> sets;
+  auto add_common = [&](CLI::App* sub) {
+    sub->add_option("scenario", scenario_path, "scenario file (TOML)")->required();
+    sub->add_option("--set", sets, "override a scenario key, KEY=VALUE (repeatable)");
+  };
+
+  CLI::App* check = app.add_subcommand("check", "validate a scenario and print its resolved values");
+  add_common(check);
+  CLI::App* draw = app.add_subcommand("draw", "draw both arms, targets and camera cone at Theta_0");
+  add_common(draw);
+  draw->add_option("--out", out_dir, "output folder");
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    const engarde::Scenario s = load(scenario_path, sets);
+    if (*check) {
+      std::cout << engarde::describe(s) << "ok: " << scenario_path << " is valid\n";
+    } else if (*draw) {
+      std::filesystem::create_directories(out_dir);
+      const std::string file = out_dir + "/scene.svg";
+      engarde::write_scene_svg(s, file);
+      std::cout << "wrote " << file << "\n";
+    }
+  } catch (const engarde::ScenarioError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,65 @@
+#pragma once
+/// @file estimator.hpp
+/// @brief What every estimator of the attacker's arm takes and gives (paper section IV). The
+/// RHE (rhe.hpp) and the EKF baseline (ekf.hpp) implement this interface; `make_estimator`
+/// picks one from the scenario's `estimator.kind`.
+#include <memory>
+#include <string>
+
+#include "engarde/io/scenario.hpp"
+
+namespace engarde {
+
+/// @brief One camera frame as the estimator receives it.
+struct Frame {
+  double time = 0.0;               ///< exposure time, s
+  Vec6 q_defender = Vec6::Zero();  ///< defender joint angles at exposure (encoders), rad
+  SwordPixels pixels;              ///< centred px; *_seen is false where a point was not seen
+};
+
+/// @brief The attacker's state at one time, as estimated (or, for the oracle, as true).
+struct AttackerEstimate {
+  double time = 0.0;          ///< s
+  Vec6 q = Vec6::Zero();      ///< Theta_a(t) = xi + T_obs u_a, rad
+  Vec6 qdot = Vec6::Zero();   ///< u_a, rad/s
+  Vec3 tip = Vec3::Zero();    ///< world sword tip implied by q, m
+  Vec3 base = Vec3::Zero();   ///< world sword base implied by q, m
+};
+
+enum class EstimatorStatus {
+  kSolved,     ///< a solve converged (or stopped at its iteration limit with a usable result)
+  kPredicted,  ///< too few observations: the last estimate was propagated with constant u_a
+  kFailed,     ///< the solver failed; the last estimate was propagated instead
+};
+const char* to_string(EstimatorStatus s);
+
+/// @brief Report of one estimator update (Ceres-style Summary).
+struct EstimatorSummary {
+  EstimatorStatus status = EstimatorStatus::kPredicted;
+  std::string message;
+  int iterations = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  double residual_rms_px = 0.0;  ///< RMS reprojection error over the points used, px
+  int frames_used = 0;           ///< frames in the window with at least one point seen
+  int frames_rejected = 0;       ///< frames refused at the boundary since the last update
+  double wall_time = 0.0;        ///< s
+  std::string BriefReport() const;
+};
+
+class Estimator {
+ public:
+  virtual ~Estimator() = default;
+  /// @brief Add a frame. Frames with non-finite pixels or defender angles, or older than the
+  /// newest frame already added, are rejected (false) and counted in the next summary.
+  virtual bool add_frame(const Frame& frame) = 0;
+  /// @brief Estimate the attacker at time t from the frames in [t - T_obs, t]. Never throws.
+  virtual const AttackerEstimate& update(double t, EstimatorSummary* summary) = 0;
+  /// @brief The last estimate, propagated with its constant u_a to time t.
+  virtual AttackerEstimate predict(double t) const = 0;
+};
+
+/// @brief The estimator the scenario asks for (`estimator.kind`), starting from its prior.
+std::unique_ptr<Estimator> make_estimator(const Scenario& s);
+
+}  // namespace engarde

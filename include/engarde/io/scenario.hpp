@@ -1,0 +1,128 @@
+#pragma once
+/// @file scenario.hpp
+/// @brief One scenario file holds a whole experiment (docs/scenario.md lists every key).
+/// Files use the paper's units with the unit in the key name (`t_con_ms`, `qdot_max_deg_s`);
+/// this struct holds SI values (m, s, rad). Defaults equal the paper's Table I.
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "engarde/model/scene.hpp"
+
+namespace engarde {
+
+/// @brief Bad scenario input. The message names the file, the line (where known), the key and
+/// what was expected, e.g. `example1.toml:12:1: controller.gamma3: expected a number >= 0, got -1`.
+class ScenarioError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// @brief Camera timing and faults (the optics are in Scene::camera).
+struct CameraSettings {
+  double frame_period = 5e-3;  ///< s between frames
+  double noise_px = 0.0;       ///< std. dev. of Gaussian pixel noise, px
+  double dropout = 0.0;        ///< probability that a whole frame is lost
+  double latency = 0.0;        ///< s from exposure to delivery
+  unsigned seed = 1;           ///< seed of noise and dropouts
+};
+
+enum class EstimatorKind { kRhe, kEkf };
+
+struct EstimatorSettings {
+  EstimatorKind kind = EstimatorKind::kRhe;
+  double t_obs = 50e-3;   ///< T_obs, s
+  double alpha1 = 1e-2;   ///< velocity weight (unit system: docs/estimator.md)
+  double alpha2 = 1e-2;   ///< forgetting rate (unit system: docs/estimator.md)
+  Vec6 prior_q = Vec6::Zero();     ///< first solve's starting Theta_a, rad (default: Theta_0)
+  Vec6 prior_qdot = Vec6::Zero();  ///< first solve's starting u_a, rad/s
+  int max_iterations = 50;
+  int min_frames = 3;     ///< fewer frames with both points seen in the window: predict only
+  double ekf_q_noise = 50.0;  ///< EKF process noise on u_a, rad/s^2 (white acceleration)
+};
+
+struct ControllerSettings {
+  double t_con = 100e-3;  ///< T_con, s
+  double t_disc = 5e-3;   ///< T_disc, s
+  double gamma1 = 1e-2, gamma2 = 1.0, gamma3 = 1e-4, gamma4 = 1e-4;  ///< docs/controller.md
+  Vec2 b_min = Vec2(-0.5, 0.01);  ///< box constraint lower bound (y_d, z_d), m
+  Vec2 b_max = Vec2(0.5, 0.6);    ///< box constraint upper bound (y_d, z_d), m
+  int max_iterations = 100;
+  double max_cpu_time = 0.1;      ///< s, per solve
+  double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
+  int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
+};
+
+enum class DefenderMode { kRhc, kStatic, kOracle };
+
+struct DefenderSettings {
+  DefenderMode mode = DefenderMode::kRhc;
+  double t_int = 15e-3;  ///< T_int, s between estimate-and-plan cycles
+};
+
+/// @brief One piece of the scripted attack: u_a = qdot from `from` until the next segment.
+struct AttackSegment {
+  double from = 0.0;  ///< s
+  Vec6 qdot = Vec6::Zero();  ///< rad/s
+};
+
+enum class ComputeDelay { kNone, kMeasured };
+
+struct SimSettings {
+  double end = 0.4;            ///< s
+  double dt = 1e-3;            ///< integration / contact-check step, s
+  double blade_radius = 5e-3;  ///< m, both blades
+  double hit_radius = 20e-3;   ///< m, attacker blade to a target point
+  ComputeDelay compute_delay = ComputeDelay::kNone;
+};
+
+struct Scenario {
+  std::string source;  ///< file it was read from (empty when built in code)
+  std::string name;    ///< `name` key, or the file's stem
+  Scene scene;
+  Vec6 defender_q0 = Vec6::Zero();  ///< rad
+  Vec6 attacker_q0 = Vec6::Zero();  ///< rad
+  CameraSettings camera;
+  EstimatorSettings estimator;
+  ControllerSettings controller;
+  DefenderSettings defender;
+  std::vector<AttackSegment> attack;
+  SimSettings sim;
+  /// @brief Where each key was read from ("file:line"), so later checks can name it.
+  std::map<std::string, std::string> key_locations;
+
+  /// @brief "file:line: key" for messages about a key (the key alone when it came from a default).
+  std::string where(const std::string& key) const;
+
+  /// @brief Attacker joint velocity the script commands at time t (s).
+  Vec6 attack_qdot(double t) const;
+  /// @brief True attacker joint angles at time t (s): exact integral of the piecewise-constant
+  /// script from attacker_q0.
+  Vec6 attacker_q(double t) const;
+};
+
+/// @brief One `--set KEY=VALUE` override; VALUE is TOML (`0`, `"ekf"`, `[1,2,3]`).
+struct Override {
+  std::string key;
+  std::string value;
+};
+/// @brief Parse "KEY=VALUE"; throws ScenarioError naming the argument when there is no '='.
+Override parse_override(const std::string& arg);
+
+/// @brief Read, override, and validate a scenario file. Throws ScenarioError on any bad input:
+/// malformed TOML, unknown key, wrong type or length, out-of-range or non-finite value,
+/// contradictory settings, missing robot file.
+Scenario load_scenario(const std::string& path, const std::vector<Override>& overrides = {});
+/// @brief Same, from TOML text; `name` stands for the file in messages and resolves relative paths.
+Scenario load_scenario_text(const std::string& text, const std::string& name,
+                            const std::vector<Override>& overrides = {});
+
+/// @brief Checks that need the whole scenario (Theta_0 inside limits, targets on the safe side
+/// of the blocking plane at the start, ...). Throws ScenarioError naming the key.
+void validate(const Scenario& s);
+
+/// @brief Human-readable listing of every resolved value, with the DH table and the scene.
+std::string describe(const Scenario& s);
+
+}  // namespace engarde

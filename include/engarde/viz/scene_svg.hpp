@@ -1,0 +1,27 @@
+#pragma once
+/// @file scene_svg.hpp
+/// @brief Line drawings of the scene (arms, swords, targets, camera view cone) written directly
+/// as SVG: they are a handful of projected segments, for which a plotting library buys nothing.
+#include <string>
+#include <vector>
+
+#include "engarde/io/scenario.hpp"
+
+namespace engarde {
+
+/// @brief One instant to draw: both arms' joint angles (rad), and a caption.
+struct SceneSnapshot {
+  Vec6 q_defender = Vec6::Zero();
+  Vec6 q_attacker = Vec6::Zero();
+  std::string caption;
+};
+
+/// @brief Snapshots in columns, an inclined view on top and a lateral view below (paper
+/// Figs. 3-4): attacker sword blue, defender sword red, targets purple, camera cone grey.
+std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps,
+                      const std::string& title);
+
+/// @brief The scene at Theta_0 from the two views, written to `path`.
+void write_scene_svg(const Scenario& s, const std::string& path);
+
+}  // namespace engarde

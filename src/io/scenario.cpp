@@ -1,0 +1,588 @@
+#include "engarde/io/scenario.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+namespace engarde {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Reading context of one TOML document: remembers which keys were read (so unknown keys can be
+// reported) and which came from --set (so messages point at the command line, not the file).
+struct Ctx {
+  std::string file;
+  std::set<std::string> used;
+  std::set<std::string> overridden;
+  Scenario* out = nullptr;
+
+  std::string location(const std::string& key, const toml::node* n) const {
+    if (overridden.count(key)) return "--set " + key;
+    if (n && n->source().begin.line > 0)
+      return file + ":" + std::to_string(n->source().begin.line);
+    return file;
+  }
+  [[noreturn]] void fail(const std::string& key, const toml::node* n, const std::string& what) const {
+    throw ScenarioError(location(key, n) + ": " + key + ": " + what);
+  }
+};
+
+std::string join(const std::string& prefix, const std::string& key) {
+  return prefix.empty() ? key : prefix + "." + key;
+}
+
+std::string show(const toml::node& n) {
+  std::ostringstream os;
+  if (n.is_table()) return "a table";
+  if (n.is_array()) return "an array";
+  n.visit([&](auto&& v) { os << v; });
+  return os.str();
+}
+
+const toml::node* take(Ctx& c, const toml::table& t, const std::string& prefix,
+                       const std::string& key) {
+  const std::string full = join(prefix, key);
+  const toml::node* n = t.get(key);
+  if (n) {
+    c.used.insert(full);
+    if (c.out) c.out->key_locations[full] = c.location(full, n);
+  }
+  return n;
+}
+
+struct Range {
+  double lo = -INFINITY, hi = INFINITY;
+  bool lo_open = false, hi_open = false;
+  std::string text() const {
+    std::ostringstream os;
+    if (std::isfinite(lo) && std::isfinite(hi))
+      os << "in " << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]");
+    else if (std::isfinite(lo))
+      os << (lo_open ? "> " : ">= ") << lo;
+    else if (std::isfinite(hi))
+      os << (hi_open ? "< " : "<= ") << hi;
+    else
+      os << "finite";
+    return os.str();
+  }
+  bool ok(double v) const {
+    if (!std::isfinite(v)) return false;
+    if (lo_open ? !(v > lo) : !(v >= lo)) return false;
+    if (hi_open ? !(v < hi) : !(v <= hi)) return false;
+    return true;
+  }
+};
+const Range kAny{};
+const Range kPositive{0.0, INFINITY, true, false};
+const Range kNonNegative{0.0, INFINITY, false, false};
+const Range kProbability{0.0, 1.0, false, true};
+
+double as_number(const Ctx& c, const std::string& key, const toml::node& n, const Range& r) {
+  double v;
+  if (auto i = n.as_integer())
+    v = static_cast<double>(i->get());
+  else if (auto f = n.as_floating_point())
+    v = f->get();
+  else
+    c.fail(key, &n, "expected a number, got " + show(n));
+  if (!r.ok(v)) c.fail(key, &n, "expected a number " + r.text() + ", got " + show(n));
+  return v;
+}
+
+// Read a number (in file units) and return it times `scale` (to SI).
+double number(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key,
+              double def_si, double scale, const Range& r = kAny) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return def_si;
+  return scale * as_number(c, join(prefix, key), *n, r);
+}
+
+int integer(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key,
+            int def, int lo, int hi) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return def;
+  const std::string full = join(prefix, key);
+  auto i = n->as_integer();
+  if (!i) c.fail(full, n, "expected an integer, got " + show(*n));
+  if (i->get() < lo || i->get() > hi)
+    c.fail(full, n,
+           "expected an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " +
+               show(*n));
+  return static_cast<int>(i->get());
+}
+
+Eigen::VectorXd numbers(Ctx& c, const std::string& full, const toml::node& n, int len,
+                        double scale, const Range& r) {
+  auto a = n.as_array();
+  if (!a) c.fail(full, &n, "expected an array of " + std::to_string(len) + " numbers, got " + show(n));
+  if (static_cast<int>(a->size()) != len)
+    c.fail(full, &n,
+           "expected an array of " + std::to_string(len) + " numbers, got " +
+               std::to_string(a->size()));
+  Eigen::VectorXd v(len);
+  for (int i = 0; i < len; ++i)
+    v[i] = scale * as_number(c, full + "[" + std::to_string(i) + "]", *a->get(i), r);
+  return v;
+}
+
+template <int N>
+Eigen::Matrix<double, N, 1> vec(Ctx& c, const toml::table& t, const std::string& prefix,
+                                const std::string& key, const Eigen::Matrix<double, N, 1>& def_si,
+                                double scale, const Range& r = kAny) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return def_si;
+  return numbers(c, join(prefix, key), *n, N, scale, r);
+}
+
+std::string choice(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key,
+                   const std::string& def, const std::vector<std::string>& allowed) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return def;
+  const std::string full = join(prefix, key);
+  std::string list;
+  for (auto& a : allowed) list += (list.empty() ? "" : ", ") + ("\"" + a + "\"");
+  auto s = n->as_string();
+  if (!s) c.fail(full, n, "expected one of " + list + ", got " + show(*n));
+  for (auto& a : allowed)
+    if (s->get() == a) return a;
+  c.fail(full, n, "expected one of " + list + ", got \"" + s->get() + "\"");
+}
+
+const toml::table* subtable(Ctx& c, const toml::table& t, const std::string& prefix,
+                            const std::string& key) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return nullptr;
+  auto tb = n->as_table();
+  if (!tb) c.fail(join(prefix, key), n, "expected a table, got " + show(*n));
+  return tb;
+}
+
+Pose pose(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key,
+          const Pose& def) {
+  const toml::table* tb = subtable(c, t, prefix, key);
+  if (!tb) return def;
+  const std::string p = join(prefix, key);
+  const Vec3 xyz = vec<3>(c, *tb, p, "xyz_m", def.translation(), 1.0);
+  const Vec3 rpy = vec<3>(c, *tb, p, "rpy_deg", Vec3::Zero(), kDegToRad);
+  Pose g = Pose::Identity();
+  g.translation() = xyz;
+  // Roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll).
+  g.linear() = (Eigen::AngleAxisd(rpy.z(), Vec3::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vec3::UnitY()) *
+                Eigen::AngleAxisd(rpy.x(), Vec3::UnitX()))
+                   .toRotationMatrix();
+  return g;
+}
+
+void report_unknown(const Ctx& c, const toml::table& t, const std::string& prefix) {
+  for (auto&& [k, v] : t) {
+    const std::string full = join(prefix, std::string(k.str()));
+    if (!c.used.count(full)) c.fail(full, &v, "unknown key (see docs/scenario.md for the keys)");
+    if (auto sub = v.as_table()) report_unknown(c, *sub, full);
+    if (auto arr = v.as_array()) {
+      for (size_t i = 0; i < arr->size(); ++i)
+        if (auto st = arr->get(i)->as_table())
+          report_unknown(c, *st, full + "." + std::to_string(i));
+    }
+  }
+}
+
+// --set: parse VALUE as TOML, or as a bare string when it is not valid TOML.
+void apply_override(toml::table& root, const Override& o, Ctx& c) {
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + o.value);
+  } catch (const toml::parse_error&) {
+    parsed = toml::table{{"v", o.value}};
+  }
+  std::vector<std::string> parts;
+  std::stringstream ss(o.key);
+  for (std::string p; std::getline(ss, p, '.');) parts.push_back(p);
+  if (parts.empty() || o.key.empty()) throw ScenarioError("--set: empty key");
+  toml::node* cur = &root;
+  std::string path;
+  for (size_t i = 0; i + 1 < parts.size(); ++i) {
+    path = join(path, parts[i]);
+    if (auto tb = cur->as_table()) {
+      if (!tb->get(parts[i])) tb->insert_or_assign(parts[i], toml::table{});
+      cur = tb->get(parts[i]);
+    } else if (auto arr = cur->as_array()) {
+      char* end = nullptr;
+      const long idx = std::strtol(parts[i].c_str(), &end, 10);
+      if (*end || idx < 0 || idx >= static_cast<long>(arr->size()))
+        throw ScenarioError("--set " + o.key + ": " + path + ": no such array element");
+      cur = arr->get(static_cast<size_t>(idx));
+    } else {
+      throw ScenarioError("--set " + o.key + ": " + path + " is not a table");
+    }
+  }
+  toml::node* v = parsed.get("v");
+  if (auto tb = cur->as_table()) {
+    v->visit([&](auto&& n) { tb->insert_or_assign(parts.back(), n); });
+  } else if (auto arr = cur->as_array()) {
+    char* end = nullptr;
+    const long idx = std::strtol(parts.back().c_str(), &end, 10);
+    if (*end || idx < 0 || idx >= static_cast<long>(arr->size()))
+      throw ScenarioError("--set " + o.key + ": no such array element");
+    v->visit([&](auto&& n) { arr->replace(arr->cbegin() + idx, n); });
+  } else {
+    throw ScenarioError("--set " + o.key + ": " + path + " is not a table");
+  }
+  c.overridden.insert(o.key);
+}
+
+toml::table parse_toml(const std::string& text, const std::string& name) {
+  try {
+    return toml::parse(text, name);
+  } catch (const toml::parse_error& e) {
+    throw ScenarioError(name + ":" + std::to_string(e.source().begin.line) + ":" +
+                        std::to_string(e.source().begin.column) +
+                        ": malformed TOML: " + std::string(e.description()));
+  }
+}
+
+std::string read_file(const std::string& path, const std::string& what) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw ScenarioError(what + ": no such file: " + path);
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+ArmModel read_robot(Ctx& c, const toml::table& t, const std::string& prefix) {
+  ArmModel m;
+  if (auto n = take(c, t, prefix, "name")) {
+    if (auto s = n->as_string()) m.name = s->get();
+    else c.fail(join(prefix, "name"), n, "expected a string, got " + show(*n));
+  }
+  const toml::node* dh = take(c, t, prefix, "dh");
+  const std::string dhk = join(prefix, "dh");
+  if (!dh) c.fail(dhk, nullptr, "missing: the robot needs its DH table (6 [[dh]] rows)");
+  auto arr = dh->as_array();
+  if (!arr || arr->size() != kJoints)
+    c.fail(dhk, dh, "expected 6 [[dh]] rows, got " + (arr ? std::to_string(arr->size()) : show(*dh)));
+  for (int i = 0; i < kJoints; ++i) {
+    auto row = arr->get(i)->as_table();
+    const std::string p = dhk + "." + std::to_string(i);
+    if (!row) c.fail(p, arr->get(i), "expected a table {alpha_deg, a_mm, d_mm, theta_offset_deg}");
+    m.dh[i].alpha = number(c, *row, p, "alpha_deg", 0.0, kDegToRad);
+    m.dh[i].a = number(c, *row, p, "a_mm", 0.0, 1e-3, kNonNegative);
+    m.dh[i].d = number(c, *row, p, "d_mm", 0.0, 1e-3);
+    m.dh[i].theta_offset = number(c, *row, p, "theta_offset_deg", 0.0, kDegToRad);
+  }
+  m.sword_length = number(c, t, prefix, "sword_length_mm", 0.88, 1e-3, kPositive);
+  m.q_max = vec<6>(c, t, prefix, "q_max_deg", Vec6(Vec6::Constant(kPi)), kDegToRad, kPositive);
+  m.qdot_max = vec<6>(c, t, prefix, "qdot_max_deg_s", Vec6(Vec6::Constant(kPi)), kDegToRad, kPositive);
+  m.q0 = vec<6>(c, t, prefix, "q0_deg", Vec6(Vec6::Zero()), kDegToRad);
+  return m;
+}
+
+}  // namespace
+
+std::string Scenario::where(const std::string& key) const {
+  auto it = key_locations.find(key);
+  return (it == key_locations.end() ? (source.empty() ? std::string("scenario") : source)
+                                    : it->second) + ": " + key;
+}
+
+Vec6 Scenario::attack_qdot(double t) const {
+  Vec6 u = Vec6::Zero();
+  for (const auto& seg : attack)
+    if (t >= seg.from) u = seg.qdot;
+  return u;
+}
+
+Vec6 Scenario::attacker_q(double t) const {
+  Vec6 q = attacker_q0;
+  for (size_t i = 0; i < attack.size(); ++i) {
+    const double a = attack[i].from;
+    const double b = i + 1 < attack.size() ? attack[i + 1].from : INFINITY;
+    if (t <= a) break;
+    q += attack[i].qdot * (std::min(t, b) - a);
+  }
+  return q;
+}
+
+Override parse_override(const std::string& arg) {
+  const auto eq = arg.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw ScenarioError("--set " + arg + ": expected KEY=VALUE, e.g. controller.gamma3=0");
+  return {arg.substr(0, eq), arg.substr(eq + 1)};
+}
+
+Scenario load_scenario(const std::string& path, const std::vector<Override>& overrides) {
+  return load_scenario_text(read_file(path, "scenario"), path, overrides);
+}
+
+Scenario load_scenario_text(const std::string& text, const std::string& name,
+                            const std::vector<Override>& overrides) {
+  Scenario s;
+  s.source = name;
+  s.name = fs::path(name).stem().string();
+  toml::table root = parse_toml(text, name);
+  Ctx c{name, {}, {}, &s};
+
+  // The robot: a path (relative to the scenario file) or an inline [robot] table.
+  std::vector<Override> robot_overrides;
+  for (const auto& o : overrides) {
+    if (o.key.rfind("robot.", 0) == 0 && root.get("robot") && root.get("robot")->is_string())
+      robot_overrides.push_back({o.key.substr(6), o.value});
+    else
+      apply_override(root, o, c);
+  }
+  if (auto n = take(c, root, "", "name")) {
+    if (auto str = n->as_string()) s.name = str->get();
+    else c.fail("name", n, "expected a string, got " + show(*n));
+  }
+  ArmModel robot;
+  const toml::node* rn = take(c, root, "", "robot");
+  if (!rn) c.fail("robot", nullptr, "missing: give a robot file (robot = \"robots/x.toml\") or a [robot] table");
+  if (auto str = rn->as_string()) {
+    fs::path rp = fs::path(str->get());
+    if (rp.is_relative()) rp = fs::path(name).parent_path() / rp;
+    const std::string rpath = rp.lexically_normal().string();
+    std::error_code ec;
+    if (!fs::is_regular_file(rpath, ec))
+      c.fail("robot", rn, "robot file does not exist: " + rpath);
+    toml::table rt = parse_toml(read_file(rpath, "robot"), rpath);
+    Ctx rc{rpath, {}, {}, &s};
+    for (const auto& o : robot_overrides) apply_override(rt, o, rc);
+    robot = read_robot(rc, rt, "");
+    report_unknown(rc, rt, "");
+  } else if (auto tb = rn->as_table()) {
+    robot = read_robot(c, *tb, "robot");
+  } else {
+    c.fail("robot", rn, "expected a file path or a table, got " + show(*rn));
+  }
+
+  // Scene.
+  static const Pose kIdentity = Pose::Identity();
+  const toml::table empty;
+  const toml::table* sc = subtable(c, root, "", "scene");
+  const toml::table& st = sc ? *sc : empty;
+  s.scene.defender = {robot, pose(c, st, "scene", "defender_base", kIdentity)};
+  s.scene.attacker = {robot, pose(c, st, "scene", "attacker_base", kIdentity)};
+  s.scene.camera_mount = pose(c, st, "scene", "camera_mount", kIdentity);
+  s.defender_q0 = vec<6>(c, st, "scene", "defender_q0_deg", robot.q0, kDegToRad);
+  s.attacker_q0 = vec<6>(c, st, "scene", "attacker_q0_deg", robot.q0, kDegToRad);
+  if (auto n = take(c, st, "scene", "targets_m")) {
+    auto arr = n->as_array();
+    if (!arr || arr->empty())
+      c.fail("scene.targets_m", n, "expected a non-empty array of [x, y, z] points in m");
+    for (size_t i = 0; i < arr->size(); ++i)
+      s.scene.targets.push_back(
+          numbers(c, "scene.targets_m[" + std::to_string(i) + "]", *arr->get(i), 3, 1.0, kAny));
+  } else {
+    c.fail("scene.targets_m", sc, "missing: the scene needs at least one target point");
+  }
+
+  // Camera optics and timing.
+  const toml::table* ct = subtable(c, root, "", "camera");
+  const toml::table& cm = ct ? *ct : empty;
+  PinholeCamera& cam = s.scene.camera;
+  cam.focal_length = number(c, cm, "camera", "focal_length_mm", cam.focal_length, 1e-3, kPositive);
+  cam.pixel_size = number(c, cm, "camera", "pixel_size_um", cam.pixel_size, 1e-6, kPositive);
+  cam.width_px = integer(c, cm, "camera", "width_px", cam.width_px, 1, 100000);
+  cam.height_px = integer(c, cm, "camera", "height_px", cam.height_px, 1, 100000);
+  cam.eps_min = number(c, cm, "camera", "eps_min_mm", cam.eps_min, 1e-3, kPositive);
+  s.camera.frame_period = number(c, cm, "camera", "frame_period_ms", s.camera.frame_period, 1e-3, kPositive);
+  s.camera.noise_px = number(c, cm, "camera", "noise_px", s.camera.noise_px, 1.0, kNonNegative);
+  s.camera.dropout = number(c, cm, "camera", "dropout", s.camera.dropout, 1.0, kProbability);
+  s.camera.latency = number(c, cm, "camera", "latency_ms", s.camera.latency, 1e-3, kNonNegative);
+  s.camera.seed = static_cast<unsigned>(integer(c, cm, "camera", "seed", 1, 0, 2147483647));
+
+  // Estimator.
+  const toml::table* et = subtable(c, root, "", "estimator");
+  const toml::table& es = et ? *et : empty;
+  EstimatorSettings& e = s.estimator;
+  e.kind = choice(c, es, "estimator", "kind", "rhe", {"rhe", "ekf"}) == "ekf" ? EstimatorKind::kEkf
+                                                                           : EstimatorKind::kRhe;
+  e.t_obs = number(c, es, "estimator", "t_obs_ms", e.t_obs, 1e-3, kPositive);
+  e.alpha1 = number(c, es, "estimator", "alpha1", e.alpha1, 1.0, kNonNegative);
+  e.alpha2 = number(c, es, "estimator", "alpha2", e.alpha2, 1.0, kNonNegative);
+  e.prior_q = vec<6>(c, es, "estimator", "prior_q_deg", s.attacker_q0, kDegToRad);
+  e.prior_qdot = vec<6>(c, es, "estimator", "prior_qdot_deg_s", Vec6(Vec6::Zero()), kDegToRad);
+  e.max_iterations = integer(c, es, "estimator", "max_iterations", e.max_iterations, 1, 10000);
+  e.min_frames = integer(c, es, "estimator", "min_frames", e.min_frames, 1, 10000);
+  e.ekf_q_noise = number(c, es, "estimator", "ekf_accel_noise_rad_s2", e.ekf_q_noise, 1.0, kPositive);
+
+  // Controller.
+  const toml::table* kt = subtable(c, root, "", "controller");
+  const toml::table& ks = kt ? *kt : empty;
+  ControllerSettings& k = s.controller;
+  k.t_con = number(c, ks, "controller", "t_con_ms", k.t_con, 1e-3, kPositive);
+  k.t_disc = number(c, ks, "controller", "t_disc_ms", k.t_disc, 1e-3, kPositive);
+  k.gamma1 = number(c, ks, "controller", "gamma1", k.gamma1, 1.0, kNonNegative);
+  k.gamma2 = number(c, ks, "controller", "gamma2", k.gamma2, 1.0, kNonNegative);
+  k.gamma3 = number(c, ks, "controller", "gamma3", k.gamma3, 1.0, kNonNegative);
+  k.gamma4 = number(c, ks, "controller", "gamma4", k.gamma4, 1.0, kNonNegative);
+  k.b_min = vec<2>(c, ks, "controller", "b_min_mm", k.b_min, 1e-3);
+  k.b_max = vec<2>(c, ks, "controller", "b_max_mm", k.b_max, 1e-3);
+  k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
+  k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
+  k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
+
+  // Defender loop.
+  const toml::table* dt = subtable(c, root, "", "defender");
+  const toml::table& ds = dt ? *dt : empty;
+  const std::string mode = choice(c, ds, "defender", "mode", "rhc", {"rhc", "static", "oracle"});
+  s.defender.mode = mode == "static" ? DefenderMode::kStatic
+                    : mode == "oracle" ? DefenderMode::kOracle
+                                       : DefenderMode::kRhc;
+  s.defender.t_int = number(c, ds, "defender", "t_int_ms", s.defender.t_int, 1e-3, kPositive);
+
+  // Attack script.
+  if (auto n = take(c, root, "", "attack")) {
+    auto arr = n->as_array();
+    if (!arr || arr->empty())
+      c.fail("attack", n, "expected [[attack]] segments with from_ms and qdot_deg_s");
+    for (size_t i = 0; i < arr->size(); ++i) {
+      const std::string p = "attack." + std::to_string(i);
+      auto seg = arr->get(i)->as_table();
+      if (!seg) c.fail(p, arr->get(i), "expected a table {from_ms, qdot_deg_s}");
+      AttackSegment a;
+      a.from = number(c, *seg, p, "from_ms", 0.0, 1e-3, kNonNegative);
+      const toml::node* qn = take(c, *seg, p, "qdot_deg_s");
+      if (!qn) c.fail(p + ".qdot_deg_s", seg, "missing: 6 attacker joint velocities in deg/s");
+      a.qdot = numbers(c, p + ".qdot_deg_s", *qn, 6, kDegToRad, kAny);
+      if (!s.attack.empty() && !(a.from > s.attack.back().from))
+        c.fail(p + ".from_ms", seg->get("from_ms"), "expected segments in increasing from_ms order");
+      s.attack.push_back(a);
+    }
+  }
+
+  // Simulation.
+  const toml::table* mt = subtable(c, root, "", "sim");
+  const toml::table& ms = mt ? *mt : empty;
+  s.sim.end = number(c, ms, "sim", "end_ms", s.sim.end, 1e-3, kPositive);
+  s.sim.dt = number(c, ms, "sim", "dt_ms", s.sim.dt, 1e-3, kPositive);
+  s.sim.blade_radius = number(c, ms, "sim", "blade_radius_mm", s.sim.blade_radius, 1e-3, kNonNegative);
+  s.sim.hit_radius = number(c, ms, "sim", "hit_radius_mm", s.sim.hit_radius, 1e-3, kPositive);
+  s.sim.compute_delay = choice(c, ms, "sim", "compute_delay", "none", {"none", "measured"}) == "measured"
+                            ? ComputeDelay::kMeasured
+                            : ComputeDelay::kNone;
+
+  report_unknown(c, root, "");
+  validate(s);
+  return s;
+}
+
+void validate(const Scenario& s) {
+  auto fail = [&](const std::string& key, const std::string& what) {
+    throw ScenarioError(s.where(key) + ": " + what);
+  };
+  const ArmModel& m = s.scene.defender.model;
+  for (int i = 0; i < kJoints; ++i) {
+    if (std::abs(s.defender_q0[i]) > m.q_max[i] + 1e-12)
+      fail("scene.defender_q0_deg", "Theta_0 joint " + std::to_string(i + 1) + " = " +
+                                        std::to_string(s.defender_q0[i] * kRadToDeg) +
+                                        " deg is outside the joint limit +-" +
+                                        std::to_string(m.q_max[i] * kRadToDeg) + " deg");
+    if (std::abs(s.attacker_q0[i]) > m.q_max[i] + 1e-12)
+      fail("scene.attacker_q0_deg", "attacker joint " + std::to_string(i + 1) + " = " +
+                                        std::to_string(s.attacker_q0[i] * kRadToDeg) +
+                                        " deg is outside the joint limit +-" +
+                                        std::to_string(m.q_max[i] * kRadToDeg) + " deg");
+  }
+  if (s.estimator.t_obs < 2.0 * s.camera.frame_period - 1e-12)
+    fail("estimator.t_obs_ms", "T_obs must span at least two camera frames (frame period " +
+                                   std::to_string(s.camera.frame_period * 1e3) + " ms)");
+  const double steps = s.controller.t_con / s.controller.t_disc;
+  if (steps < 1.0 - 1e-9 || std::abs(steps - std::round(steps)) > 1e-6)
+    fail("controller.t_con_ms", "T_con must be a whole multiple of T_disc (" +
+                                    std::to_string(s.controller.t_disc * 1e3) + " ms)");
+  for (int i = 0; i < 2; ++i)
+    if (!(s.controller.b_min[i] < s.controller.b_max[i]))
+      fail("controller.b_min_mm", "b_min must be below b_max in both components");
+  if (s.sim.dt > s.defender.t_int)
+    fail("sim.dt_ms", "the simulation step must not exceed T_int");
+  // At the start the blocking plane must separate the attacker's sword (h_bp >= 0) from every
+  // target (h_bp <= 0), or the controller has no feasible start (SPEC 3.4c).
+  const Pose Gd = sword_frame(s.scene.defender, s.defender_q0);
+  const Vec3 xd = Gd.linear().col(0);
+  auto h_bp = [&](const Vec3& p) { return xd.dot(p - Gd.translation()); };
+  for (size_t i = 0; i < s.scene.targets.size(); ++i)
+    if (h_bp(s.scene.targets[i]) > 0.0)
+      fail("scene.targets_m", "target " + std::to_string(i) +
+                                  " is on the attacker's side of the blocking plane at the start "
+                                  "(h_bp = " + std::to_string(h_bp(s.scene.targets[i])) + " m > 0)");
+  const SwordPoints a = sword_points(s.scene.attacker, s.attacker_q0);
+  if (h_bp(a.tip) < 0.0 || h_bp(a.base) < 0.0)
+    fail("scene.attacker_base", "the attacker's sword is on the targets' side of the blocking plane "
+                                "at the start (h_bp < 0)");
+}
+
+std::string describe(const Scenario& s) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(4);
+  const ArmModel& m = s.scene.defender.model;
+  os << "scenario " << s.name << " (" << (s.source.empty() ? "built in" : s.source) << ")\n";
+  os << "robot " << m.name << ": modified DH, g_i = Rx(alpha) Tx(a) Rz(theta + offset) Tz(d)\n";
+  os << "  joint  alpha_deg      a_mm      d_mm  offset_deg   q_max_deg  qdot_max_deg_s  q0_deg\n";
+  for (int i = 0; i < kJoints; ++i) {
+    char line[200];
+    std::snprintf(line, sizeof line, "  %5d %10.1f %9.1f %9.1f %11.1f %11.1f %15.1f %7.1f\n", i + 1,
+                  m.dh[i].alpha * kRadToDeg, m.dh[i].a * 1e3, m.dh[i].d * 1e3,
+                  m.dh[i].theta_offset * kRadToDeg, m.q_max[i] * kRadToDeg,
+                  m.qdot_max[i] * kRadToDeg, m.q0[i] * kRadToDeg);
+    os << line;
+  }
+  const auto seg = m.segment_lengths();
+  os << "  segment lengths [a1 a2 d4 a3 d6] = [" << seg[0] * 1e3 << " " << seg[1] * 1e3 << " "
+     << seg[2] * 1e3 << " " << seg[3] * 1e3 << " " << seg[4] * 1e3 << "] mm, sword "
+     << m.sword_length * 1e3 << " mm\n";
+  auto pose_str = [](const Pose& g) {
+    std::ostringstream p;
+    p.setf(std::ios::fixed);
+    p.precision(4);
+    const Vec3 ypr = g.linear().eulerAngles(2, 1, 0) * kRadToDeg;
+    p << "xyz_m [" << g.translation().transpose() << "]  rpy_deg [" << ypr[2] << " " << ypr[1]
+      << " " << ypr[0] << "]";
+    return p.str();
+  };
+  os << "scene\n  defender base  " << pose_str(s.scene.defender.base) << "\n";
+  os << "  attacker base  " << pose_str(s.scene.attacker.base) << "\n";
+  os << "  camera mount   " << pose_str(s.scene.camera_mount) << " (camera -> link 3)\n";
+  for (size_t i = 0; i < s.scene.targets.size(); ++i)
+    os << "  target " << i << "       [" << s.scene.targets[i].transpose() << "] m\n";
+  const SwordPoints d = sword_points(s.scene.defender, s.defender_q0);
+  const SwordPoints a = sword_points(s.scene.attacker, s.attacker_q0);
+  os << "  at Theta_0: defender sword base [" << d.base.transpose() << "] tip [" << d.tip.transpose()
+     << "] m\n";
+  os << "              attacker sword base [" << a.base.transpose() << "] tip [" << a.tip.transpose()
+     << "] m\n";
+  const SwordPixels px = observe_attacker(s.scene, s.defender_q0, s.attacker_q0);
+  os << "  camera sees attacker base " << (px.base_seen ? "yes" : "no") << " [" << px.base.transpose()
+     << "] px, tip " << (px.tip_seen ? "yes" : "no") << " [" << px.tip.transpose() << "] px\n";
+  const PinholeCamera& c = s.scene.camera;
+  os << "camera  f/sigma " << c.focal_px() << " px, " << c.width_px << "x" << c.height_px
+     << " px, eps_min " << c.eps_min * 1e3 << " mm, frame period " << s.camera.frame_period * 1e3
+     << " ms, noise " << s.camera.noise_px << " px, dropout " << s.camera.dropout << ", latency "
+     << s.camera.latency * 1e3 << " ms, seed " << s.camera.seed << "\n";
+  const EstimatorSettings& e = s.estimator;
+  os << "estimator  " << (e.kind == EstimatorKind::kRhe ? "rhe" : "ekf") << ", T_obs "
+     << e.t_obs * 1e3 << " ms, alpha1 " << e.alpha1 << ", alpha2 " << e.alpha2 << "\n";
+  const ControllerSettings& k = s.controller;
+  os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
+     << k.steps() << " steps), gamma [" << k.gamma1 << " " << k.gamma2 << " " << k.gamma3 << " "
+     << k.gamma4 << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
+     << k.b_max.transpose() * 1e3 << "] mm\n";
+  const char* modes[] = {"rhc", "static", "oracle"};
+  os << "defender   mode " << modes[static_cast<int>(s.defender.mode)] << ", T_int "
+     << s.defender.t_int * 1e3 << " ms\n";
+  os << "attack     " << s.attack.size() << " segment(s)\n";
+  for (const auto& a : s.attack)
+    os << "  from " << a.from * 1e3 << " ms  qdot_deg_s [" << (a.qdot * kRadToDeg).transpose()
+       << "]\n";
+  os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
+     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+  return os.str();
+}
+
+}  // namespace engarde

@@ -1,0 +1,132 @@
+#include "engarde/viz/scene_svg.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace engarde {
+namespace {
+
+// An orthographic view: screen x = p . right, screen y = -p . up.
+struct View {
+  Vec3 right, up;
+  std::string name;
+  static View from_direction(const Vec3& look, const std::string& name) {
+    const Vec3 d = look.normalized();
+    const Vec3 r = d.cross(Vec3::UnitZ()).normalized();
+    return {r, r.cross(d).normalized(), name};
+  }
+  Vec2 project(const Vec3& p) const { return {p.dot(right), -p.dot(up)}; }
+};
+
+struct Segment {
+  Vec3 a, b;
+  std::string color;
+  double width;
+};
+
+std::vector<Segment> scene_segments(const Scenario& s, const SceneSnapshot& snap) {
+  std::vector<Segment> segs;
+  ArmFrames df, af;
+  forward_kinematics(s.scene.defender, snap.q_defender, &df);
+  forward_kinematics(s.scene.attacker, snap.q_attacker, &af);
+  for (const ArmFrames* f : {&df, &af})
+    for (int i = 0; i < kJoints; ++i)
+      segs.push_back({f->origin(i), f->origin(i + 1), "#555555", 3.0});
+  const SwordPoints ds = sword_points(s.scene.defender, df);
+  const SwordPoints as = sword_points(s.scene.attacker, af);
+  segs.push_back({ds.base, ds.tip, "#d62728", 2.5});
+  segs.push_back({as.base, as.tip, "#1f4fd6", 2.5});
+  // The camera's view cone out to 1.5 m: the four corner rays and the far rectangle.
+  const Pose Gc = s.scene.camera_pose(df);
+  const PinholeCamera& c = s.scene.camera;
+  const double hx = 0.5 * c.width_px / c.focal_px(), hy = 0.5 * c.height_px / c.focal_px();
+  const double depth = 1.5;
+  Vec3 corners[4];
+  const double sx[4] = {-1, 1, 1, -1}, sy[4] = {-1, -1, 1, 1};
+  for (int i = 0; i < 4; ++i) corners[i] = Gc * Vec3(sx[i] * hx * depth, sy[i] * hy * depth, depth);
+  for (int i = 0; i < 4; ++i) {
+    segs.push_back({Gc.translation(), corners[i], "#999999", 0.8});
+    segs.push_back({corners[i], corners[(i + 1) % 4], "#999999", 0.8});
+  }
+  return segs;
+}
+
+}  // namespace
+
+std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps,
+                      const std::string& title) {
+  // Inclined view from behind and above the defender; lateral view across the fencing line.
+  const Vec3 line = s.scene.attacker.base.translation() - s.scene.defender.base.translation();
+  const Vec3 lateral = Vec3(-line.y(), line.x(), 0.0).normalized();
+  const View views[2] = {View::from_direction(Vec3(line.x(), line.y(), 0).normalized() +
+                                                  0.8 * lateral - Vec3(0, 0, 0.7),
+                                              "inclined view"),
+                         View::from_direction(lateral, "lateral view")};
+  const double panel = 320, margin = 40, top = 50;
+  const int cols = static_cast<int>(snaps.size());
+  std::ostringstream os;
+  const double W = cols * panel, H = top + 2 * panel + 30;
+  os << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
+     << "' viewBox='0 0 " << W << " " << H << "' font-family='sans-serif'>\n";
+  os << "<rect width='100%' height='100%' fill='white'/>\n";
+  os << "<text x='" << W / 2 << "' y='22' font-size='16' text-anchor='middle'>" << title
+     << "</text>\n";
+  os << "<text x='" << W / 2 << "' y='40' font-size='11' text-anchor='middle' fill='#444'>"
+     << "attacker sword blue, defender sword red, targets purple, arms grey, camera view cone light "
+        "grey</text>\n";
+  for (int v = 0; v < 2; ++v) {
+    // One scale per row so the columns compare.
+    Eigen::AlignedBox2d box;
+    std::vector<std::vector<Segment>> all;
+    for (const auto& snap : snaps) {
+      all.push_back(scene_segments(s, snap));
+      for (const auto& g : all.back()) {
+        box.extend(views[v].project(g.a));
+        box.extend(views[v].project(g.b));
+      }
+    }
+    for (const auto& t : s.scene.targets) box.extend(views[v].project(t));
+    const Vec2 size = box.sizes();
+    const double scale = (panel - 2 * margin) / std::max(size.x(), size.y());
+    for (int cidx = 0; cidx < cols; ++cidx) {
+      const double ox = cidx * panel + margin, oy = top + v * panel + margin;
+      auto X = [&](const Vec3& p) {
+        const Vec2 q = (views[v].project(p) - box.min()) * scale;
+        return Vec2(ox + q.x(), oy + q.y());
+      };
+      os << "<rect x='" << cidx * panel + 4 << "' y='" << top + v * panel + 4 << "' width='"
+         << panel - 8 << "' height='" << panel - 8 << "' fill='none' stroke='#ccc'/>\n";
+      for (const auto& g : all[cidx]) {
+        const Vec2 a = X(g.a), b = X(g.b);
+        os << "<line x1='" << a.x() << "' y1='" << a.y() << "' x2='" << b.x() << "' y2='" << b.y()
+           << "' stroke='" << g.color << "' stroke-width='" << g.width
+           << "' stroke-linecap='round'/>\n";
+      }
+      for (const auto& t : s.scene.targets) {
+        const Vec2 p = X(t);
+        os << "<circle cx='" << p.x() << "' cy='" << p.y() << "' r='4' fill='#9b30d9'/>\n";
+      }
+      if (cidx == 0)
+        os << "<text x='" << cidx * panel + 10 << "' y='" << top + v * panel + 20
+           << "' font-size='12' fill='#333'>" << views[v].name << "</text>\n";
+    }
+  }
+  for (int cidx = 0; cidx < cols; ++cidx)
+    os << "<text x='" << (cidx + 0.5) * panel << "' y='" << H - 10
+       << "' font-size='14' text-anchor='middle'>" << snaps[cidx].caption << "</text>\n";
+  os << "</svg>\n";
+  return os.str();
+}
+
+void write_scene_svg(const Scenario& s, const std::string& path) {
+  const std::string svg = scene_svg(s, {{s.defender_q0, s.attacker_q0, "t = 0 ms (Theta_0)"}},
+                                    "Scene " + s.name + " at Theta_0");
+  std::ofstream out(path + ".tmp");
+  out << svg;
+  out.close();
+  if (!out) throw std::runtime_error("cannot write " + path);
+  std::filesystem::rename(path + ".tmp", path);
+}
+
+}  // namespace engarde
