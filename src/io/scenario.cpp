@@ -1,5 +1,6 @@
 #include "engarde/io/scenario.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -22,7 +23,7 @@ struct Ctx {
   Scenario* out = nullptr;
 
   std::string location(const std::string& key, const toml::node* n) const {
-    if (overridden.count(key)) return "--set " + key;
+    if (overridden.count(key)) return "command line (--set)";
     if (n && n->source().begin.line > 0)
       return file + ":" + std::to_string(n->source().begin.line);
     return file;
@@ -176,6 +177,13 @@ Pose pose(Ctx& c, const toml::table& t, const std::string& prefix, const std::st
                 Eigen::AngleAxisd(rpy.x(), Vec3::UnitX()))
                    .toRotationMatrix();
   return g;
+}
+
+// Roll, pitch, yaw of R = Rz(yaw) Ry(pitch) Rx(roll), pitch in [-90, 90] deg.
+Vec3 rpy(const Pose& g) {
+  const Mat3& R = g.linear();
+  return {std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0)),
+          std::atan2(R(1, 0), R(0, 0))};
 }
 
 void report_unknown(const Ctx& c, const toml::table& t, const std::string& prefix) {
@@ -541,9 +549,8 @@ std::string describe(const Scenario& s) {
     std::ostringstream p;
     p.setf(std::ios::fixed);
     p.precision(4);
-    const Vec3 ypr = g.linear().eulerAngles(2, 1, 0) * kRadToDeg;
-    p << "xyz_m [" << g.translation().transpose() << "]  rpy_deg [" << ypr[2] << " " << ypr[1]
-      << " " << ypr[0] << "]";
+    p << "xyz_m [" << g.translation().transpose() << "]  rpy_deg ["
+      << (rpy(g) * kRadToDeg).transpose() << "]";
     return p.str();
   };
   os << "scene\n  defender base  " << pose_str(s.scene.defender.base) << "\n";
@@ -582,6 +589,87 @@ std::string describe(const Scenario& s) {
        << "]\n";
   os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
      << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+  return os.str();
+}
+
+}  // namespace engarde
+
+namespace engarde {
+namespace {
+
+std::string num(double v) {
+  if (v == 0.0) v = 0.0;  // no "-0.0" in files
+  char b[64];
+  std::snprintf(b, sizeof b, "%.15g", v);  // 15 digits survive text -> double -> text
+  std::string s(b);
+  // Keep TOML floats floats (1 -> 1.0) so types survive a round trip.
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+template <class V>
+std::string arr(const V& v, double scale) {
+  std::string s = "[";
+  for (int i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i] * scale);
+  return s + "]";
+}
+std::string pose_toml(const Pose& g) {
+  return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(rpy(g), kRadToDeg) + " }";
+}
+
+}  // namespace
+
+std::string to_toml(const Scenario& s) {
+  std::ostringstream os;
+  const ArmModel& m = s.scene.defender.model;
+  os << "# Resolved scenario written by engarde (every key explicit).\n";
+  os << "name = \"" << s.name << "\"\n\n[robot]\nname = \"" << m.name << "\"\n";
+  os << "sword_length_mm = " << num(m.sword_length * 1e3) << "\n";
+  os << "q_max_deg = " << arr(m.q_max, kRadToDeg) << "\n";
+  os << "qdot_max_deg_s = " << arr(m.qdot_max, kRadToDeg) << "\n";
+  os << "q0_deg = " << arr(m.q0, kRadToDeg) << "\n";
+  for (const DhRow& r : m.dh)
+    os << "[[robot.dh]]\nalpha_deg = " << num(r.alpha * kRadToDeg) << "\na_mm = " << num(r.a * 1e3)
+       << "\nd_mm = " << num(r.d * 1e3) << "\ntheta_offset_deg = " << num(r.theta_offset * kRadToDeg)
+       << "\n";
+  os << "\n[scene]\ndefender_base = " << pose_toml(s.scene.defender.base) << "\n";
+  os << "attacker_base = " << pose_toml(s.scene.attacker.base) << "\n";
+  os << "camera_mount = " << pose_toml(s.scene.camera_mount) << "\n";
+  os << "defender_q0_deg = " << arr(s.defender_q0, kRadToDeg) << "\n";
+  os << "attacker_q0_deg = " << arr(s.attacker_q0, kRadToDeg) << "\n";
+  os << "targets_m = [";
+  for (size_t i = 0; i < s.scene.targets.size(); ++i) os << (i ? ", " : "") << arr(s.scene.targets[i], 1.0);
+  os << "]\n";
+  const PinholeCamera& c = s.scene.camera;
+  os << "\n[camera]\nfocal_length_mm = " << num(c.focal_length * 1e3)
+     << "\npixel_size_um = " << num(c.pixel_size * 1e6) << "\nwidth_px = " << c.width_px
+     << "\nheight_px = " << c.height_px << "\neps_min_mm = " << num(c.eps_min * 1e3)
+     << "\nframe_period_ms = " << num(s.camera.frame_period * 1e3)
+     << "\nnoise_px = " << num(s.camera.noise_px) << "\ndropout = " << num(s.camera.dropout)
+     << "\nlatency_ms = " << num(s.camera.latency * 1e3) << "\nseed = " << s.camera.seed << "\n";
+  const EstimatorSettings& e = s.estimator;
+  os << "\n[estimator]\nkind = \"" << (e.kind == EstimatorKind::kEkf ? "ekf" : "rhe")
+     << "\"\nt_obs_ms = " << num(e.t_obs * 1e3) << "\nalpha1 = " << num(e.alpha1)
+     << "\nalpha2 = " << num(e.alpha2) << "\nprior_q_deg = " << arr(e.prior_q, kRadToDeg)
+     << "\nprior_qdot_deg_s = " << arr(e.prior_qdot, kRadToDeg)
+     << "\nmax_iterations = " << e.max_iterations << "\nmin_frames = " << e.min_frames
+     << "\nekf_accel_noise_rad_s2 = " << num(e.ekf_q_noise) << "\n";
+  const ControllerSettings& k = s.controller;
+  os << "\n[controller]\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
+     << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)
+     << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
+     << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
+     << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
+     << "\nslack_weight = " << num(k.slack_weight) << "\n";
+  const char* modes[] = {"rhc", "static", "oracle"};
+  os << "\n[defender]\nmode = \"" << modes[static_cast<int>(s.defender.mode)]
+     << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\n";
+  os << "\n[sim]\nend_ms = " << num(s.sim.end * 1e3) << "\ndt_ms = " << num(s.sim.dt * 1e3)
+     << "\nblade_radius_mm = " << num(s.sim.blade_radius * 1e3)
+     << "\nhit_radius_mm = " << num(s.sim.hit_radius * 1e3) << "\ncompute_delay = \""
+     << (s.sim.compute_delay == ComputeDelay::kMeasured ? "measured" : "none") << "\"\n";
+  for (const AttackSegment& a : s.attack)
+    os << "\n[[attack]]\nfrom_ms = " << num(a.from * 1e3) << "\nqdot_deg_s = " << arr(a.qdot, kRadToDeg)
+       << "\n";
   return os.str();
 }
 

@@ -122,6 +122,10 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
 /// of the blocking plane at the start, ...). Throws ScenarioError naming the key.
 void validate(const Scenario& s);
 
+/// @brief The fully resolved scenario as TOML (robot inline, every key explicit, file units).
+/// Loading the text gives the same scenario: studies write it beside each result.
+std::string to_toml(const Scenario& s);
+
 /// @brief Human-readable listing of every resolved value, with the DH table and the scene.
 std::string describe(const Scenario& s);
 

@@ -1,0 +1,168 @@
+#include "engarde/io/scenario.hpp"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "test_support.hpp"
+
+namespace engarde {
+namespace {
+
+std::string example_text() {
+  std::ifstream in("examples/example1.toml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Loads text named as if it sat in examples/ (so the robot path resolves) and returns the
+// error message, or "" when it loaded.
+std::string error_of(const std::string& text, const std::vector<Override>& o = {}) {
+  try {
+    load_scenario_text(text, "examples/bad.toml", o);
+  } catch (const ScenarioError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return s.replace(at, from.size(), to);
+}
+
+TEST(Scenario, DefaultsAreTableI) {
+  const Scenario& s = test::example1();
+  EXPECT_DOUBLE_EQ(s.controller.t_con, 0.100);
+  EXPECT_DOUBLE_EQ(s.estimator.t_obs, 0.050);
+  EXPECT_DOUBLE_EQ(s.defender.t_int, 0.015);
+  EXPECT_DOUBLE_EQ(s.controller.t_disc, 0.005);
+  EXPECT_EQ(s.controller.steps(), 20);
+  EXPECT_DOUBLE_EQ(s.estimator.alpha1, 1e-2);
+  EXPECT_DOUBLE_EQ(s.estimator.alpha2, 1e-2);
+  EXPECT_DOUBLE_EQ(s.controller.gamma1, 1e-2);
+  EXPECT_DOUBLE_EQ(s.controller.gamma2, 1.0);
+  EXPECT_DOUBLE_EQ(s.controller.gamma3, 1e-4);
+  EXPECT_DOUBLE_EQ(s.controller.gamma4, 1e-4);
+  EXPECT_NEAR(s.controller.b_min.y(), 0.010, 1e-15);
+  EXPECT_NEAR(s.controller.b_max.y(), 0.600, 1e-15);
+  EXPECT_NEAR(s.scene.defender.model.q0[1], 135 * kDegToRad, 1e-15);
+  EXPECT_NEAR(s.scene.defender.model.qdot_max[5], 720 * kDegToRad, 1e-12);
+  EXPECT_EQ(s.defender.mode, DefenderMode::kRhc);
+  EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
+  ASSERT_EQ(s.attack.size(), 1u);
+  EXPECT_NEAR(s.attack[0].qdot[2], -400 * kDegToRad, 1e-12);
+}
+
+TEST(Scenario, AttackIsPiecewiseConstantAndIntegratedExactly) {
+  const Scenario s = load_scenario("examples/example2.toml");
+  ASSERT_EQ(s.attack.size(), 2u);
+  EXPECT_NEAR(s.attack_qdot(0.084)[0], -68 * kDegToRad, 1e-12);
+  EXPECT_NEAR(s.attack_qdot(0.085)[0], 34 * kDegToRad, 1e-12);
+  const double t = 0.120;
+  const Vec6 expect = s.attacker_q0 + 0.085 * s.attack[0].qdot + (t - 0.085) * s.attack[1].qdot;
+  EXPECT_LT((s.attacker_q(t) - expect).norm(), 1e-14);
+}
+
+TEST(Scenario, OverridesApply) {
+  const Scenario s = load_scenario(
+      "examples/example1.toml",
+      {{"controller.gamma3", "0"}, {"estimator.kind", "ekf"}, {"defender.mode", "\"oracle\""},
+       {"camera.noise_px", "1.5"}, {"sim.end_ms", "250"}, {"attack.0.qdot_deg_s", "[1,2,3,4,5,6]"},
+       {"robot.sword_length_mm", "900"}});
+  EXPECT_EQ(s.controller.gamma3, 0.0);
+  EXPECT_EQ(s.estimator.kind, EstimatorKind::kEkf);
+  EXPECT_EQ(s.defender.mode, DefenderMode::kOracle);
+  EXPECT_EQ(s.camera.noise_px, 1.5);
+  EXPECT_NEAR(s.sim.end, 0.25, 1e-15);
+  EXPECT_NEAR(s.attack[0].qdot[5], 6 * kDegToRad, 1e-15);
+  EXPECT_NEAR(s.scene.defender.model.sword_length, 0.9, 1e-15);
+}
+
+TEST(Scenario, RoundTripThroughToToml) {
+  const Scenario a = load_scenario("examples/example2.toml", {{"camera.noise_px", "1"}});
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_LT((a.scene.attacker.base.matrix() - b.scene.attacker.base.matrix()).norm(), 1e-12);
+  EXPECT_LT((a.scene.camera_mount.matrix() - b.scene.camera_mount.matrix()).norm(), 1e-12);
+  EXPECT_LT((a.attacker_q(0.2) - b.attacker_q(0.2)).norm(), 1e-12);
+  for (int i = 0; i < kJoints; ++i) EXPECT_EQ(a.scene.defender.model.dh[i].a, b.scene.defender.model.dh[i].a);
+}
+
+// Each class of bad input: the message names the file, the line, the key, and what was expected.
+TEST(ScenarioErrors, MalformedToml) {
+  const std::string e = error_of("name = \"x\"\n[scene\n");
+  EXPECT_NE(e.find("examples/bad.toml:2"), std::string::npos) << e;
+  EXPECT_NE(e.find("malformed TOML"), std::string::npos) << e;
+}
+
+TEST(ScenarioErrors, UnknownKey) {
+  const std::string e = error_of(replace(example_text(), "noise_px = 0.0", "noise_pix = 0.0"));
+  EXPECT_NE(e.find("camera.noise_pix: unknown key"), std::string::npos) << e;
+  EXPECT_NE(e.find("bad.toml:"), std::string::npos) << e;
+  EXPECT_NE(error_of(example_text(), {{"controller.gamma5", "1"}}).find("command line (--set): controller.gamma5: unknown key"),
+            std::string::npos);
+}
+
+TEST(ScenarioErrors, WrongType) {
+  const std::string e = error_of(replace(example_text(), "noise_px = 0.0", "noise_px = \"low\""));
+  EXPECT_NE(e.find("camera.noise_px: expected a number, got 'low'"), std::string::npos) << e;
+  EXPECT_NE(e.find("bad.toml:"), std::string::npos) << e;
+  const std::string k = error_of(example_text(), {{"estimator.kind", "kalman"}});
+  EXPECT_NE(k.find("estimator.kind: expected one of \"rhe\", \"ekf\""), std::string::npos) << k;
+}
+
+TEST(ScenarioErrors, WrongArrayLength) {
+  const std::string e = error_of(example_text(), {{"attack.0.qdot_deg_s", "[1, 2, 3]"}});
+  EXPECT_NE(e.find("attack.0.qdot_deg_s: expected an array of 6 numbers, got 3"), std::string::npos) << e;
+}
+
+TEST(ScenarioErrors, OutOfRangeAndNonFinite) {
+  EXPECT_NE(error_of(example_text(), {{"camera.frame_period_ms", "0"}}).find("camera.frame_period_ms: expected a number > 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"controller.gamma3", "-1"}}).find("controller.gamma3: expected a number >= 0, got -1"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"robot.sword_length_mm", "-5"}}).find("sword_length_mm: expected a number > 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"camera.noise_px", "nan"}}).find("camera.noise_px: expected a number >= 0, got nan"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"robot.qdot_max_deg_s", "[350,350,400,450,450,0]"}})
+                .find("qdot_max_deg_s[5]: expected a number > 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"estimator.t_obs_ms", "4"}}).find("estimator.t_obs_ms: T_obs must span at least two camera frames"),
+            std::string::npos);
+}
+
+TEST(ScenarioErrors, ContradictorySettings) {
+  const std::string q = error_of(example_text(), {{"scene.defender_q0_deg", "[0, 160, 95, 0, 115, -15]"}});
+  EXPECT_NE(q.find("scene.defender_q0_deg: Theta_0 joint 2"), std::string::npos) << q;
+  EXPECT_NE(q.find("outside the joint limit"), std::string::npos) << q;
+  const std::string t = error_of(example_text(), {{"scene.targets_m", "[[0.5, 0.9, 0.3]]"}});
+  EXPECT_NE(t.find("scene.targets_m: target 0 is on the attacker's side of the blocking plane"),
+            std::string::npos) << t;
+  EXPECT_NE(error_of(example_text(), {{"controller.t_disc_ms", "7"}}).find("whole multiple of T_disc"),
+            std::string::npos);
+}
+
+TEST(ScenarioErrors, MissingRobotFileAndScenarioFile) {
+  const std::string e = error_of(replace(example_text(), "robots/lrmate200ic.toml", "robots/nope.toml"));
+  EXPECT_NE(e.find("robot: robot file does not exist: examples/robots/nope.toml"), std::string::npos) << e;
+  EXPECT_NE(e.find("bad.toml:4"), std::string::npos) << e;
+  try {
+    load_scenario("examples/does_not_exist.toml");
+    FAIL() << "expected ScenarioError";
+  } catch (const ScenarioError& x) {
+    EXPECT_NE(std::string(x.what()).find("no such file: examples/does_not_exist.toml"), std::string::npos);
+  }
+}
+
+TEST(ScenarioErrors, BadOverrideSyntax) {
+  EXPECT_THROW(parse_override("controller.gamma3"), ScenarioError);
+  EXPECT_EQ(parse_override("a.b=1=2").value, "1=2");
+}
+
+}  // namespace
+}  // namespace engarde

@@ -1,0 +1,51 @@
+#pragma once
+// Shared helpers for the tests: the example scenario, seeded random poses, and central
+// finite differences. The seed can be set with ENGARDE_TEST_SEED to reproduce a failure.
+#include <cstdlib>
+#include <functional>
+#include <random>
+
+#include "engarde/io/scenario.hpp"
+
+namespace engarde::test {
+
+inline unsigned test_seed() {
+  const char* s = std::getenv("ENGARDE_TEST_SEED");
+  return s ? static_cast<unsigned>(std::strtoul(s, nullptr, 10)) : 20261213u;
+}
+
+inline const Scenario& example1() {
+  static const Scenario s = load_scenario("examples/example1.toml");
+  return s;
+}
+
+/// Uniform random joint angles within the limits.
+inline Vec6 random_q(std::mt19937& rng, const ArmModel& m) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Vec6 q;
+  for (int i = 0; i < kJoints; ++i) q[i] = u(rng) * m.q_max[i];
+  return q;
+}
+
+/// Central finite-difference Jacobian of f: R^6 -> R^n.
+template <int N>
+Eigen::Matrix<double, N, 6> numeric_jacobian(
+    const std::function<Eigen::Matrix<double, N, 1>(const Vec6&)>& f, const Vec6& q,
+    double h = 1e-6) {
+  Eigen::Matrix<double, N, 6> J;
+  for (int i = 0; i < 6; ++i) {
+    Vec6 a = q, b = q;
+    a[i] += h;
+    b[i] -= h;
+    J.col(i) = (f(a) - f(b)) / (2 * h);
+  }
+  return J;
+}
+
+/// Relative error ||A - B|| / max(1, ||B||) (absolute for small B).
+template <class A, class B>
+double rel_error(const A& a, const B& b) {
+  return (a - b).norm() / std::max(1.0, b.norm());
+}
+
+}  // namespace engarde::test
