@@ -23,6 +23,7 @@ struct Segment {
   Vec3 a, b;
   std::string color;
   double width;
+  bool scales = true;  ///< counts for the panel's extent (the camera cone does not)
 };
 
 std::vector<Segment> scene_segments(const Scenario& s, const SceneSnapshot& snap) {
@@ -46,8 +47,8 @@ std::vector<Segment> scene_segments(const Scenario& s, const SceneSnapshot& snap
   const double sx[4] = {-1, 1, 1, -1}, sy[4] = {-1, -1, 1, 1};
   for (int i = 0; i < 4; ++i) corners[i] = Gc * Vec3(sx[i] * hx * depth, sy[i] * hy * depth, depth);
   for (int i = 0; i < 4; ++i) {
-    segs.push_back({Gc.translation(), corners[i], "#999999", 0.8});
-    segs.push_back({corners[i], corners[(i + 1) % 4], "#999999", 0.8});
+    segs.push_back({Gc.translation(), corners[i], "#aaaaaa", 0.8, false});
+    segs.push_back({corners[i], corners[(i + 1) % 4], "#aaaaaa", 0.8, false});
   }
   return segs;
 }
@@ -60,13 +61,13 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
   const Vec3 line = s.scene.attacker.base.translation() - s.scene.defender.base.translation();
   const Vec3 lateral = Vec3(-line.y(), line.x(), 0.0).normalized();
   const View views[2] = {View::from_direction(Vec3(line.x(), line.y(), 0).normalized() +
-                                                  0.8 * lateral - Vec3(0, 0, 0.7),
+                                                  0.6 * lateral - Vec3(0, 0, 1.2),
                                               "inclined view"),
                          View::from_direction(lateral, "lateral view")};
-  const double panel = 320, margin = 40, top = 50;
+  const double panel = 360, margin = 30, top = 50;
   const int cols = static_cast<int>(snaps.size());
   std::ostringstream os;
-  const double W = cols * panel, H = top + 2 * panel + 30;
+  const double W = std::max(cols, 2) * panel, H = top + 2 * panel + 30;
   os << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
      << "' viewBox='0 0 " << W << " " << H << "' font-family='sans-serif'>\n";
   os << "<rect width='100%' height='100%' fill='white'/>\n";
@@ -82,6 +83,7 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
     for (const auto& snap : snaps) {
       all.push_back(scene_segments(s, snap));
       for (const auto& g : all.back()) {
+        if (!g.scales) continue;
         box.extend(views[v].project(g.a));
         box.extend(views[v].project(g.b));
       }
@@ -95,8 +97,13 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
         const Vec2 q = (views[v].project(p) - box.min()) * scale;
         return Vec2(ox + q.x(), oy + q.y());
       };
+      const std::string clip = "p" + std::to_string(v) + "_" + std::to_string(cidx);
+      os << "<clipPath id='" << clip << "'><rect x='" << cidx * panel + 4 << "' y='"
+         << top + v * panel + 4 << "' width='" << panel - 8 << "' height='" << panel - 8
+         << "'/></clipPath>\n";
       os << "<rect x='" << cidx * panel + 4 << "' y='" << top + v * panel + 4 << "' width='"
          << panel - 8 << "' height='" << panel - 8 << "' fill='none' stroke='#ccc'/>\n";
+      os << "<g clip-path='url(#" << clip << ")'>\n";
       for (const auto& g : all[cidx]) {
         const Vec2 a = X(g.a), b = X(g.b);
         os << "<line x1='" << a.x() << "' y1='" << a.y() << "' x2='" << b.x() << "' y2='" << b.y()
@@ -107,6 +114,7 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
         const Vec2 p = X(t);
         os << "<circle cx='" << p.x() << "' cy='" << p.y() << "' r='4' fill='#9b30d9'/>\n";
       }
+      os << "</g>\n";
       if (cidx == 0)
         os << "<text x='" << cidx * panel + 10 << "' y='" << top + v * panel + 20
            << "' font-size='12' fill='#333'>" << views[v].name << "</text>\n";
