@@ -3,7 +3,8 @@
 /// @brief The receding-horizon controller of paper eq. (rhc), solved with IPOPT.
 /// Options come from ControllerSettings; each solve fills an RhcSummary; a failed solve is a
 /// status in the summary (slack recovery, then the shifted previous plan, then stopping), never
-/// an exception.
+/// an exception. The transcription, the unit system of the gammas and the recovery ladder are
+/// described in docs/controller.md; the NLP itself is in rhc_problem.hpp.
 #include <memory>
 #include <string>
 #include <vector>
@@ -17,8 +18,30 @@ struct Plan {
   double t0 = 0.0;
   double dt = 5e-3;
   std::vector<Vec6> u;
-  /// @brief The command at time t; zero outside the plan.
+  /// @brief The command at time t (s), rad/s; zero outside [t0, t0 + u.size() dt).
   Vec6 command_at(double t) const;
+};
+
+/// @brief The unit system in which the costs and constraint rows are written and the gammas are
+/// read: how many units make one metre, one second, one radian (pixels are pixels).
+/// The default, mm / s / deg / px, is the paper's Table I; docs/controller.md explains why every
+/// term of eq. (rhc) matters in it and tests/rhc_test.cpp (EachTermChangesThePlan) shows it.
+struct RhcUnits {
+  double per_m = 1e3;          ///< length unit: mm
+  double per_s = 1.0;          ///< time unit of the running integrals: s
+  double per_rad = kRadToDeg;  ///< angle unit of u_d in the effort term: deg
+};
+
+/// @brief Solver options that are not scenario settings (defaults are what the Defender uses).
+struct RhcOptions {
+  RhcUnits units;
+  double tol = 1e-6;              ///< IPOPT tol (scaled KKT error)
+  double constr_viol_tol = 1e-6;  ///< IPOPT constr_viol_tol, in the rows' units (mm, deg/s)
+  double acceptable_tol = 1e-3;   ///< IPOPT acceptable_tol
+  int acceptable_iter = 5;        ///< IPOPT acceptable_iter
+  /// @brief When a solve fails, try the slack problem, then the shifted plan, then stopping.
+  /// Off (reference tests): the IPOPT result is reported as it is.
+  bool fallback = true;
 };
 
 /// @brief What the controller is given each cycle.
@@ -31,6 +54,7 @@ struct RhcInput {
 
 enum class RhcStatus {
   kOptimal,   ///< IPOPT solved the problem as posed
+  kSuboptimal,  ///< IPOPT hit its iteration/time limit at a point satisfying every constraint
   kSlack,     ///< infeasible or failed; the L1-penalised slack problem was solved instead
   kShifted,   ///< both failed; the previous plan shifted by T_int was used
   kStopped,   ///< nothing usable; zero velocity
@@ -48,9 +72,19 @@ struct RhcSummary {
   std::string BriefReport() const;
 };
 
+class RhcProblem;
+
+/// @brief IPOPT's last iterate and multipliers (for KKT checks); sizes of the RhcProblem.
+struct RhcSolution {
+  std::vector<double> x, z_l, z_u, lambda, g;
+  double objective = 0.0;
+};
+
 class Rhc {
  public:
-  Rhc(const Scene& scene, const ControllerSettings& settings, double t_int);
+  /// @param t_int solve interval T_int, s: the warm start is the previous plan shifted by it.
+  Rhc(const Scene& scene, const ControllerSettings& settings, double t_int,
+      const RhcOptions& options = {});
   ~Rhc();
   Rhc(const Rhc&) = delete;
   Rhc& operator=(const Rhc&) = delete;
@@ -58,7 +92,17 @@ class Rhc {
   /// Never throws; every command in the plan is within the joint-speed bounds and keeps the
   /// joint angles within their bounds.
   const Plan& solve(const RhcInput& in, RhcSummary* summary);
+  /// @brief Same, starting IPOPT from standing still (u = 0) instead of the previous plan.
+  const Plan& solve_cold(const RhcInput& in, RhcSummary* summary);
+  /// @brief Solve the L1-slack problem directly (what a failed solve falls back to).
+  const Plan& solve_slack(const RhcInput& in, RhcSummary* summary);
   const Plan& plan() const;
+  /// @brief Forget the previous plan (the next solve starts cold and has nothing to shift).
+  void reset();
+  /// @brief The NLP of the last solve, loaded with its state (for tests and reports).
+  RhcProblem& problem();
+  /// @brief IPOPT's final iterate and multipliers of the last IPOPT run.
+  const RhcSolution& last_solution() const;
 
  private:
   struct Impl;

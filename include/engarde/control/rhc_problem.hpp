@@ -1,0 +1,132 @@
+#pragma once
+/// @file rhc_problem.hpp
+/// @brief The discretised optimal control problem of paper eq. (rhc) as a nonlinear program:
+/// values, exact first derivatives, bounds and the sparsity pattern, with no solver attached.
+/// `Rhc` (rhc.hpp) hands it to IPOPT; tests call it directly to check every derivative against
+/// finite differences and the KKT conditions at the optimum.
+///
+/// Transcription (docs/controller.md):
+///  - nodes k = 0..N, N = T_con / T_disc; node 0 is the measured state and is not a variable;
+///  - variables x = [Theta_d[1] .. Theta_d[N] (rad, 6 each), s (epigraph of phi1), slacks];
+///    the piecewise-constant input is u[k] = (Theta_d[k+1] - Theta_d[k]) / T_disc, so
+///    Theta_d[k+1] = Theta_d[k] + T_disc u[k] holds exactly and every nonlinear constraint at
+///    node k depends on Theta_d[k] alone (a block-diagonal Jacobian);
+///  - the attacker is predicted with constant u_a: Theta_a[k] = Theta_a(t) + k T_disc u_a;
+///  - joint bounds are variable bounds; speed bounds are linear rows; the blocking-plane
+///    (eq. hbp_cons) and box (eq. hbox_cons) rows are imposed at nodes 1..N; phi1 enters through
+///    two epigraph rows at node N.
+/// Every cost and constraint row is expressed in the unit system `RhcUnits` (mm, s, deg, px by
+/// default), in which the paper's gamma values of Table I are read.
+#include <vector>
+
+#include "engarde/control/rhc.hpp"
+#include "engarde/io/scenario.hpp"
+
+namespace engarde {
+
+/// @brief The unweighted cost terms of eq. (rhc) at one point, in RhcUnits.
+struct RhcCostTerms {
+  double phi1 = 0.0;    ///< |z_d^T (tip_a - base_a)| at t_f, eq. (phi1), mm
+  double phi2 = 0.0;    ///< sum_j h_bp(p_j) at t_f, eq. (phi2) without |.|, mm
+  double phi3 = 0.0;    ///< int phi3 dtau, eq. (phi3), px^2 s
+  double effort = 0.0;  ///< int ||u_d||^2 dtau, (deg/s)^2 s
+  double slack = 0.0;   ///< sum of slacks (0 unless the slack problem), mm
+  double epigraph = 0.0;  ///< the epigraph variable s >= phi1, mm
+};
+
+/// @brief Meaning of each constraint row, for reports and tests.
+enum class RhcRow {
+  kSpeed,       ///< (Theta_d[k+1] - Theta_d[k]) / T_disc in [-u_max, u_max], deg/s
+  kPlaneSword,  ///< h_bp(attacker tip or base) >= 0, mm (eq. hbp_cons)
+  kPlaneTarget, ///< h_bp(target) <= 0, mm (eq. hbp_cons)
+  kBox,         ///< b_min <= h_box <= b_max, mm (eq. hbox_cons)
+  kEpigraph,    ///< s -+ z_d^T (tip_a - base_a) >= 0, mm (phi1 epigraph)
+};
+
+/// @brief The NLP. Built once for a scene and settings (all storage allocated in the
+/// constructor); `set_state` loads one cycle's measurement and prediction; the evaluation
+/// functions then allocate nothing. Evaluations at the same x share one kinematics pass.
+class RhcProblem {
+ public:
+  RhcProblem(const Scene& scene, const ControllerSettings& settings, RhcUnits units = {});
+
+  /// @brief Fix node 0 (Theta_d(t)) and predict the attacker over the horizon from the estimate.
+  void set_state(const RhcInput& in);
+  /// @brief Slack mode: the blocking-plane and box rows get L1-penalised slacks (weight
+  /// settings.slack_weight per mm). Off: the slacks are fixed at zero by their bounds.
+  void set_slack(bool on) { slack_ = on; }
+  bool slack() const { return slack_; }
+
+  int steps() const { return N_; }
+  int num_variables() const { return n_; }
+  int num_constraints() const { return m_; }
+  int nnz_jacobian() const { return nnz_; }
+  int num_targets() const { return static_cast<int>(scene_.targets.size()); }
+
+  /// @brief Index of Theta_d[k]_j in x, k = 1..N, j = 0..5.
+  int q_index(int k, int j) const { return 6 * (k - 1) + j; }
+  int s_index() const { return 6 * N_; }
+  int first_slack() const { return 6 * N_ + 1; }
+  RhcRow row_kind(int row) const { return row_kind_[row]; }
+
+  /// @brief Variable and row bounds (IPOPT's convention, +-1e19 for none).
+  void bounds(double* x_l, double* x_u, double* g_l, double* g_u) const;
+  /// @brief Row and column of every Jacobian nonzero (0-based), nnz_jacobian() each.
+  void jacobian_structure(int* rows, int* cols) const;
+
+  /// @brief Total cost of eq. (rhc) with the gammas, plus the slack penalty in slack mode.
+  /// Returns false where the model is undefined (attacker's base behind the camera).
+  bool cost(const double* x, double* f);
+  bool cost_gradient(const double* x, double* grad);
+  bool constraints(const double* x, double* g);
+  bool jacobian_values(const double* x, double* values);
+  RhcCostTerms terms(const double* x);
+
+  /// @brief Largest violation of the hard problem at x (slacks ignored), each row in its unit
+  /// (mm, deg/s), joint bounds in deg.
+  double max_violation(const double* x);
+
+  /// @brief Starting point from a command sequence: integrate from node 0, clamp each command
+  /// to the speed and joint bounds, set s = |phi1| and the slacks to what makes the rows hold.
+  void x_from_commands(const std::vector<Vec6>& u, double* x);
+  /// @brief Commands u[k] = (Theta_d[k+1] - Theta_d[k]) / T_disc, rad/s.
+  void commands_from_x(const double* x, std::vector<Vec6>* u) const;
+
+  /// @brief Pixel position of the attacker's sword base at node k (0..N) for the plan x.
+  Vec2 base_pixels(const double* x, int k);
+  /// @brief The predicted attacker sword base / tip at node k, world, m.
+  const Vec3& attacker_base(int k) const { return att_base_[k]; }
+  const Vec3& attacker_tip(int k) const { return att_tip_[k]; }
+  const Vec6& q0() const { return q0_; }
+  const Scene& scene() const { return scene_; }
+  const ControllerSettings& settings() const { return settings_; }
+  const RhcUnits& units() const { return units_; }
+
+ private:
+  struct Node {
+    ArmFrames frames;
+    Vec2 pix = Vec2::Zero();  // attacker base, centred px
+    Eigen::Matrix<double, 2, 6> dpix = Eigen::Matrix<double, 2, 6>::Zero();
+    double depth = 1.0;
+  };
+  bool update(const double* x);
+  Vec6 q_at(const double* x, int k) const;
+  // a_c^T (p - o_d) and its gradient wrt Theta_d (eqs. hbp_cons, hbox_cons), in mm.
+  double axis_row(const ArmFrames& f, int c, const Vec3& p, Vec6* grad) const;
+
+  Scene scene_;
+  ControllerSettings settings_;
+  RhcUnits units_;
+  int N_ = 0, n_ = 0, m_ = 0, nnz_ = 0, rows_per_node_ = 0, slacks_per_node_ = 0;
+  double dt_ = 0.0;
+  bool slack_ = false;
+  Vec6 q0_ = Vec6::Zero();
+  std::vector<Vec3> att_base_, att_tip_;  // nodes 0..N
+  std::vector<Node> nodes_;               // nodes 0..N
+  std::vector<RhcRow> row_kind_;
+  std::vector<double> x_cache_;
+  std::vector<double> sg_, sgl_, sgu_, sxl_, sxu_, sx_;  // scratch for max_violation, x_from_commands
+  bool cache_valid_ = false, cache_ok_ = false;
+};
+
+}  // namespace engarde

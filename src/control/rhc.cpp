@@ -1,0 +1,335 @@
+#include "engarde/control/rhc.hpp"
+
+#include <coin/IpIpoptApplication.hpp>
+#include <coin/IpSolveStatistics.hpp>
+#include <coin/IpTNLP.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "engarde/control/rhc_problem.hpp"
+
+namespace engarde {
+
+Vec6 Plan::command_at(double t) const {
+  if (u.empty() || !(dt > 0.0)) return Vec6::Zero();
+  const double k = std::floor((t - t0) / dt);
+  if (!(k >= 0.0) || k >= static_cast<double>(u.size())) return Vec6::Zero();
+  return u[static_cast<size_t>(k)];
+}
+
+const char* to_string(RhcStatus s) {
+  switch (s) {
+    case RhcStatus::kOptimal: return "optimal";
+    case RhcStatus::kSuboptimal: return "suboptimal";
+    case RhcStatus::kSlack: return "slack";
+    case RhcStatus::kShifted: return "shifted";
+    case RhcStatus::kStopped: return "stopped";
+  }
+  return "unknown";
+}
+
+std::string RhcSummary::BriefReport() const {
+  char buf[320];
+  std::snprintf(buf, sizeof(buf),
+                "RHC %s (%s): %d iterations, cost %.6g [phi1 %.4g mm, phi2 %.4g mm, "
+                "int phi3 %.4g px^2 s, effort %.4g (deg/s)^2 s], max violation %.3g, %.3f ms",
+                to_string(status), solver_message.c_str(), iterations, cost, phi1, phi2, phi3,
+                effort, max_violation, wall_time * 1e3);
+  return buf;
+}
+
+namespace {
+
+// IPOPT's view of RhcProblem. One object for the controller's lifetime; the problem's size never
+// changes (the slacks are always variables, fixed at zero outside slack mode).
+class RhcTnlp : public Ipopt::TNLP {
+ public:
+  RhcTnlp(RhcProblem* p, std::vector<double>* x0, RhcSolution* sol) : p_(p), x0_(x0), sol_(sol) {}
+
+  bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
+                    Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
+    n = p_->num_variables();
+    m = p_->num_constraints();
+    nnz_jac_g = p_->nnz_jacobian();
+    nnz_h_lag = 0;  // limited-memory Hessian (docs/controller.md)
+    index_style = C_STYLE;
+    return true;
+  }
+  bool get_bounds_info(Ipopt::Index, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index,
+                       Ipopt::Number* g_l, Ipopt::Number* g_u) override {
+    p_->bounds(x_l, x_u, g_l, g_u);
+    return true;
+  }
+  bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool init_z,
+                          Ipopt::Number*, Ipopt::Number*, Ipopt::Index, bool init_lambda,
+                          Ipopt::Number*) override {
+    if (init_z || init_lambda) return false;  // primal warm start only
+    if (init_x) std::copy(x0_->begin(), x0_->begin() + n, x);
+    return true;
+  }
+  bool eval_f(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number& f) override {
+    return p_->cost(x, &f);
+  }
+  bool eval_grad_f(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number* g) override {
+    return p_->cost_gradient(x, g);
+  }
+  bool eval_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Number* g) override {
+    return p_->constraints(x, g);
+  }
+  bool eval_jac_g(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Index, Ipopt::Index,
+                  Ipopt::Index* iRow, Ipopt::Index* jCol, Ipopt::Number* values) override {
+    if (values == nullptr) {
+      p_->jacobian_structure(iRow, jCol);
+      return true;
+    }
+    return p_->jacobian_values(x, values);
+  }
+  void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x,
+                         const Ipopt::Number* z_L, const Ipopt::Number* z_U, Ipopt::Index m,
+                         const Ipopt::Number* g, const Ipopt::Number* lambda,
+                         Ipopt::Number obj_value, const Ipopt::IpoptData*,
+                         Ipopt::IpoptCalculatedQuantities*) override {
+    sol_->x.assign(x, x + n);
+    sol_->z_l.assign(z_L, z_L + n);
+    sol_->z_u.assign(z_U, z_U + n);
+    sol_->lambda.assign(lambda, lambda + m);
+    sol_->g.assign(g, g + m);
+    sol_->objective = obj_value;
+    finalized_ = true;
+  }
+  bool finalized_ = false;
+
+ private:
+  RhcProblem* p_;
+  std::vector<double>* x0_;
+  RhcSolution* sol_;
+};
+
+// A plan's violation below this (mm, deg/s, deg) counts as feasible when IPOPT stopped at a limit.
+constexpr double kAcceptViolation = 1e-3;
+
+const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
+  switch (s) {
+    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed: return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option: return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
+    default: return "IPOPT_Error";
+  }
+}
+
+}  // namespace
+
+struct Rhc::Impl {
+  Impl(const Scene& scene, const ControllerSettings& s, double t_int_, const RhcOptions& o)
+      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units) {
+    const int n = problem.num_variables(), N = problem.steps();
+    x0.assign(n, 0.0);
+    xf.assign(n, 0.0);
+    warm.assign(N, Vec6::Zero());
+    shifted.assign(N, Vec6::Zero());
+    cmd.assign(N, Vec6::Zero());
+    plan.dt = s.t_disc;
+    plan.u.assign(N, Vec6::Zero());
+    sol.x.reserve(n);
+    sol.z_l.reserve(n);
+    sol.z_u.reserve(n);
+    sol.lambda.reserve(problem.num_constraints());
+    sol.g.reserve(problem.num_constraints());
+    tnlp = new RhcTnlp(&problem, &x0, &sol);
+    app = IpoptApplicationFactory();
+    Ipopt::SmartPtr<Ipopt::OptionsList> ol = app->Options();
+    ol->SetIntegerValue("print_level", 0);
+    ol->SetStringValue("sb", "yes");  // no banner
+    // Quasi-Newton Hessian: second derivatives of the kinematics are not worth writing for a
+    // 121-variable problem solved from a warm start (docs/controller.md).
+    ol->SetStringValue("hessian_approximation", "limited-memory");
+    ol->SetIntegerValue("max_iter", s.max_iterations);
+    ol->SetNumericValue("max_cpu_time", s.max_cpu_time);
+    ol->SetNumericValue("tol", o.tol);
+    ol->SetNumericValue("constr_viol_tol", o.constr_viol_tol);
+    ol->SetNumericValue("acceptable_tol", o.acceptable_tol);
+    ol->SetIntegerValue("acceptable_iter", o.acceptable_iter);
+    ol->SetStringValue("mu_strategy", "adaptive");
+    init_status = app->Initialize();
+  }
+
+  // One IPOPT run from the commands `u`; the result lands in `sol`.
+  Ipopt::ApplicationReturnStatus run(const std::vector<Vec6>& u, bool slack, int* iterations) {
+    problem.set_slack(slack);
+    problem.x_from_commands(u, x0.data());
+    static_cast<RhcTnlp*>(Ipopt::GetRawPtr(tnlp))->finalized_ = false;
+    const Ipopt::ApplicationReturnStatus st = app->OptimizeTNLP(tnlp);
+    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
+    if (Ipopt::IsValid(stats)) *iterations += stats->IterationCount();
+    problem.set_slack(false);
+    if (!static_cast<RhcTnlp*>(Ipopt::GetRawPtr(tnlp))->finalized_) sol.x.clear();
+    return st;
+  }
+
+  // The previous plan shifted to start at `t`; zero past its end.
+  void shift_previous(double t, std::vector<Vec6>* out) const {
+    for (size_t k = 0; k < out->size(); ++k)
+      (*out)[k] = have_plan ? plan.command_at(t + (k + 0.5) * plan.dt) : Vec6::Zero();
+  }
+
+  // Every command within the speed bounds, and reduced where it would drive a joint past its
+  // limit within the step. Non-finite entries become zero.
+  void sanitize(const Vec6& q_start, std::vector<Vec6>* u) const {
+    const ArmModel& m = problem.scene().defender.model;
+    const double dt = settings.t_disc;
+    Vec6 q = q_start;
+    for (Vec6& uk : *u) {
+      for (int j = 0; j < 6; ++j) {
+        double v = std::isfinite(uk[j]) ? std::clamp(uk[j], -m.qdot_max[j], m.qdot_max[j]) : 0.0;
+        if (q[j] + dt * v > m.q_max[j]) v = std::max(0.0, m.q_max[j] - q[j]) / dt;
+        if (q[j] + dt * v < -m.q_max[j]) v = std::min(0.0, -m.q_max[j] - q[j]) / dt;
+        v = std::clamp(v, -m.qdot_max[j], m.qdot_max[j]);
+        uk[j] = v;
+        q[j] += dt * v;
+      }
+    }
+  }
+
+  static bool converged(Ipopt::ApplicationReturnStatus s) {
+    return s == Ipopt::Solve_Succeeded || s == Ipopt::Solved_To_Acceptable_Level;
+  }
+  static bool at_limit(Ipopt::ApplicationReturnStatus s) {
+    return s == Ipopt::Maximum_Iterations_Exceeded || s == Ipopt::Maximum_CpuTime_Exceeded;
+  }
+
+  enum class Mode { kWarm, kCold, kSlack };
+
+  const Plan& solve(const RhcInput& in, RhcSummary* summary, Mode mode) {
+    const auto t_start = std::chrono::steady_clock::now();
+    RhcSummary s;
+    RhcStatus status = RhcStatus::kStopped;
+    try {
+      problem.set_state(in);
+      shift_previous(in.time, &shifted);
+      if (mode == Mode::kWarm) {
+        warm = shifted;
+      } else {
+        std::fill(warm.begin(), warm.end(), Vec6::Zero());
+      }
+      std::string message;
+      bool done = false;
+      if (init_status != Ipopt::Solve_Succeeded) {
+        message = "IPOPT_Initialize_Failed";
+      } else if (mode != Mode::kSlack) {
+        // The problem as posed, eq. (rhc).
+        const auto st = run(warm, false, &s.iterations);
+        message = ipopt_message(st);
+        if (!sol.x.empty()) {
+          const double viol = problem.max_violation(sol.x.data());
+          if ((converged(st) || at_limit(st)) && viol <= kAcceptViolation) {
+            problem.commands_from_x(sol.x.data(), &cmd);
+            status = converged(st) ? RhcStatus::kOptimal : RhcStatus::kSuboptimal;
+            done = true;
+          }
+        }
+      }
+      if (!done && (opt.fallback || mode == Mode::kSlack) && init_status == Ipopt::Solve_Succeeded) {
+        // Recovery: the blocking-plane and box rows softened with L1 slacks (SPEC 3.7).
+        const auto st = run(warm, true, &s.iterations);
+        message += message.empty() ? "" : "; ";
+        message += std::string("slack: ") + ipopt_message(st);
+        if (!sol.x.empty() && (converged(st) || at_limit(st))) {
+          // The slack problem keeps the speed rows hard; accept it if they hold.
+          problem.commands_from_x(sol.x.data(), &cmd);
+          const ArmModel& m = problem.scene().defender.model;
+          bool ok = true;
+          for (const Vec6& uk : cmd)
+            ok = ok && uk.allFinite() &&
+                 ((uk.cwiseAbs() - m.qdot_max).array() <= kAcceptViolation * kDegToRad).all();
+          if (ok) {
+            status = RhcStatus::kSlack;
+            done = true;
+          }
+        }
+      }
+      if (!done && opt.fallback && have_plan) {
+        cmd = shifted;
+        status = RhcStatus::kShifted;
+        done = true;
+      }
+      if (!done) {
+        std::fill(cmd.begin(), cmd.end(), Vec6::Zero());
+        status = RhcStatus::kStopped;
+      }
+      sanitize(in.q_defender, &cmd);
+      // Report the plan actually returned, as the hard problem sees it.
+      problem.x_from_commands(cmd, xf.data());
+      const RhcCostTerms t = problem.terms(xf.data());
+      s.phi1 = t.phi1;
+      s.phi2 = t.phi2;
+      s.phi3 = t.phi3;
+      s.effort = t.effort;
+      s.cost = settings.gamma1 * t.phi1 + settings.gamma2 * t.phi2 + settings.gamma3 * t.phi3 +
+               settings.gamma4 * t.effort;
+      s.max_violation = problem.max_violation(xf.data());
+      s.solver_message = message;
+    } catch (...) {
+      // Nothing escapes solve(): stop where we are.
+      std::fill(cmd.begin(), cmd.end(), Vec6::Zero());
+      status = RhcStatus::kStopped;
+      s.solver_message += " exception";
+    }
+    plan.t0 = in.time;
+    plan.dt = settings.t_disc;
+    plan.u = cmd;
+    have_plan = status != RhcStatus::kStopped;
+    s.status = status;
+    s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    if (summary) *summary = s;
+    return plan;
+  }
+
+  ControllerSettings settings;
+  double t_int;
+  RhcOptions opt;
+  RhcProblem problem;
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  Ipopt::SmartPtr<Ipopt::TNLP> tnlp;
+  Ipopt::ApplicationReturnStatus init_status = Ipopt::Internal_Error;
+  std::vector<double> x0, xf;
+  std::vector<Vec6> warm, shifted, cmd;
+  RhcSolution sol;
+  Plan plan;
+  bool have_plan = false;
+};
+
+Rhc::Rhc(const Scene& scene, const ControllerSettings& settings, double t_int,
+         const RhcOptions& options)
+    : impl_(std::make_unique<Impl>(scene, settings, t_int, options)) {}
+Rhc::~Rhc() = default;
+
+const Plan& Rhc::solve(const RhcInput& in, RhcSummary* summary) {
+  return impl_->solve(in, summary, Impl::Mode::kWarm);
+}
+const Plan& Rhc::solve_cold(const RhcInput& in, RhcSummary* summary) {
+  return impl_->solve(in, summary, Impl::Mode::kCold);
+}
+const Plan& Rhc::solve_slack(const RhcInput& in, RhcSummary* summary) {
+  return impl_->solve(in, summary, Impl::Mode::kSlack);
+}
+const Plan& Rhc::plan() const { return impl_->plan; }
+void Rhc::reset() { impl_->have_plan = false; }
+RhcProblem& Rhc::problem() { return impl_->problem; }
+const RhcSolution& Rhc::last_solution() const { return impl_->sol; }
+
+}  // namespace engarde

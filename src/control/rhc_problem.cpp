@@ -1,0 +1,371 @@
+#include "engarde/control/rhc_problem.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+namespace engarde {
+namespace {
+constexpr double kInf = 1e19;  // IPOPT's "no bound"
+// Below this depth (m) the attacker's base is (nearly) in the camera's focal plane and phi3 is
+// undefined; the evaluation reports failure so IPOPT backtracks.
+constexpr double kMinDepth = 1e-3;
+}  // namespace
+
+RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, RhcUnits units)
+    : scene_(scene), settings_(settings), units_(units) {
+  N_ = std::max(1, settings_.steps());
+  dt_ = settings_.t_disc;
+  const int nt = num_targets();
+  rows_per_node_ = 2 + nt + 4;
+  slacks_per_node_ = 2 + nt + 8;  // box rows are two-sided: one slack per side
+  n_ = 6 * N_ + 1 + N_ * slacks_per_node_;
+  m_ = 6 * N_ + N_ * rows_per_node_ + 2;
+  nnz_ = 6 + 2 * 6 * (N_ - 1)                     // speed rows
+         + N_ * (rows_per_node_ * 6 + 2 + nt + 8)  // node rows: 6 joints + their slacks
+         + 2 * 7;                                  // epigraph rows: Theta_d[N] and s
+  row_kind_.assign(m_, RhcRow::kSpeed);
+  for (int k = 1; k <= N_; ++k) {
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    row_kind_[r0] = row_kind_[r0 + 1] = RhcRow::kPlaneSword;
+    for (int i = 0; i < nt; ++i) row_kind_[r0 + 2 + i] = RhcRow::kPlaneTarget;
+    for (int i = 0; i < 4; ++i) row_kind_[r0 + 2 + nt + i] = RhcRow::kBox;
+  }
+  row_kind_[m_ - 2] = row_kind_[m_ - 1] = RhcRow::kEpigraph;
+  att_base_.assign(N_ + 1, Vec3::Zero());
+  att_tip_.assign(N_ + 1, Vec3::Zero());
+  nodes_.resize(N_ + 1);
+  x_cache_.assign(n_, 0.0);
+  sg_.assign(m_, 0.0);
+  sgl_.assign(m_, 0.0);
+  sgu_.assign(m_, 0.0);
+  sxl_.assign(n_, 0.0);
+  sxu_.assign(n_, 0.0);
+  sx_.assign(n_, 0.0);
+}
+
+void RhcProblem::set_state(const RhcInput& in) {
+  q0_ = in.q_defender;
+  // Attacker prediction with constant u_a over [t, t + T_con] (section V).
+  ArmFrames af;
+  for (int k = 0; k <= N_; ++k) {
+    const Vec6 qa = in.q_attacker + (k * dt_) * in.qdot_attacker;
+    forward_kinematics(scene_.attacker, qa, &af);
+    const SwordPoints sp = sword_points(scene_.attacker, af);
+    att_base_[k] = sp.base;
+    att_tip_[k] = sp.tip;
+  }
+  forward_kinematics(scene_.defender, q0_, &nodes_[0].frames);
+  cache_valid_ = false;
+}
+
+Vec6 RhcProblem::q_at(const double* x, int k) const {
+  if (k == 0) return q0_;
+  return Eigen::Map<const Vec6>(x + q_index(k, 0));
+}
+
+bool RhcProblem::update(const double* x) {
+  if (cache_valid_ && std::memcmp(x, x_cache_.data(), sizeof(double) * 6 * N_) == 0)
+    return cache_ok_;
+  std::memcpy(x_cache_.data(), x, sizeof(double) * n_);
+  cache_valid_ = true;
+  cache_ok_ = true;
+  for (int k = 0; k <= N_; ++k) {
+    Node& nd = nodes_[k];
+    if (k > 0) forward_kinematics(scene_.defender, q_at(x, k), &nd.frames);
+    // phi3, eq. (phi3): the attacker's base in the camera, K Pi_0 G_cam^{-1} G_a p_b / depth.
+    const CameraPoint cp = to_camera(scene_, nd.frames, att_base_[k]);
+    nd.depth = cp.p_cam.z();
+    if (!(nd.depth > kMinDepth)) {
+      cache_ok_ = false;
+      nd.pix.setZero();
+      nd.dpix.setZero();
+      continue;
+    }
+    nd.pix = scene_.camera.project(cp.p_cam);
+    nd.dpix = scene_.camera.project_jacobian(cp.p_cam) * cp.d_qd;
+  }
+  return cache_ok_;
+}
+
+double RhcProblem::axis_row(const ArmFrames& f, int c, const Vec3& p, Vec6* grad) const {
+  // f = a_c^T (p - o_d) with a_c a column of the sword frame's rotation, o_d its origin.
+  // Turning joint i about z_i (through o_i) moves both: d a_c = z_i x a_c, d o_d = z_i x (o_d - o_i),
+  // which sum to  d f / d theta_i = z_i . (a_c x (p - o_i)).
+  const Pose& G = f.frames[kJoints];
+  const Vec3 a = G.linear().col(c);
+  const double L = units_.per_m;
+  if (grad) {
+    for (int i = 1; i <= kJoints; ++i) (*grad)[i - 1] = L * f.axis(i).dot(a.cross(p - f.origin(i)));
+  }
+  return L * a.dot(p - G.translation());
+}
+
+void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) const {
+  const ArmModel& m = scene_.defender.model;
+  for (int k = 1; k <= N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      x_l[q_index(k, j)] = -m.q_max[j];
+      x_u[q_index(k, j)] = m.q_max[j];
+    }
+  x_l[s_index()] = 0.0;
+  x_u[s_index()] = kInf;
+  for (int i = first_slack(); i < n_; ++i) {
+    x_l[i] = 0.0;
+    x_u[i] = slack_ ? kInf : 0.0;  // fixed at zero outside slack mode
+  }
+  const double speed = units_.per_rad / units_.per_s;
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      g_l[6 * k + j] = -m.qdot_max[j] * speed;
+      g_u[6 * k + j] = m.qdot_max[j] * speed;
+    }
+  const int nt = num_targets();
+  const double L = units_.per_m;
+  for (int k = 1; k <= N_; ++k) {
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    // eq. (hbp_cons): the attacker's tip and base on the positive side, every target on the
+    // non-positive side.
+    g_l[r0] = g_l[r0 + 1] = 0.0;
+    g_u[r0] = g_u[r0 + 1] = kInf;
+    for (int i = 0; i < nt; ++i) {
+      g_l[r0 + 2 + i] = -kInf;
+      g_u[r0 + 2 + i] = 0.0;
+    }
+    // eq. (hbox_cons) as decided in docs/controller.md: [G_d^{-1} G_a p_j]_{y,z} in the box.
+    for (int j = 0; j < 2; ++j)
+      for (int c = 0; c < 2; ++c) {
+        g_l[r0 + 2 + nt + 2 * j + c] = settings_.b_min[c] * L;
+        g_u[r0 + 2 + nt + 2 * j + c] = settings_.b_max[c] * L;
+      }
+  }
+  g_l[m_ - 2] = g_l[m_ - 1] = 0.0;
+  g_u[m_ - 2] = g_u[m_ - 1] = kInf;
+}
+
+void RhcProblem::jacobian_structure(int* rows, int* cols) const {
+  int e = 0;
+  auto put = [&](int r, int c) {
+    rows[e] = r;
+    cols[e] = c;
+    ++e;
+  };
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      if (k > 0) put(6 * k + j, q_index(k, j));
+      put(6 * k + j, q_index(k + 1, j));
+    }
+  const int nt = num_targets();
+  for (int k = 1; k <= N_; ++k) {
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    const int s0 = first_slack() + (k - 1) * slacks_per_node_;
+    for (int r = 0; r < rows_per_node_; ++r) {
+      for (int j = 0; j < 6; ++j) put(r0 + r, q_index(k, j));
+      if (r < 2 + nt) {
+        put(r0 + r, s0 + r);
+      } else {
+        const int b = r - 2 - nt;
+        put(r0 + r, s0 + 2 + nt + 2 * b);      // sigma_lo
+        put(r0 + r, s0 + 2 + nt + 2 * b + 1);  // sigma_hi
+      }
+    }
+  }
+  for (int r = m_ - 2; r < m_; ++r) {
+    for (int j = 0; j < 6; ++j) put(r, q_index(N_, j));
+    put(r, s_index());
+  }
+}
+
+bool RhcProblem::cost(const double* x, double* f) {
+  if (!update(x)) return false;
+  const RhcCostTerms t = terms(x);
+  *f = settings_.gamma1 * t.epigraph + settings_.gamma2 * t.phi2 + settings_.gamma3 * t.phi3 +
+       settings_.gamma4 * t.effort + settings_.slack_weight * t.slack;
+  return true;
+}
+
+RhcCostTerms RhcProblem::terms(const double* x) {
+  RhcCostTerms t;
+  if (!update(x)) {
+    t.phi3 = std::numeric_limits<double>::infinity();
+  }
+  const ArmFrames& fN = nodes_[N_].frames;
+  // phi1, eq. (phi1): |z_d^T (tip_a - base_a)| at t_f.
+  const Vec3 zd = fN.frames[kJoints].linear().col(2);
+  t.phi1 = units_.per_m * std::abs(zd.dot(att_tip_[N_] - att_base_[N_]));
+  t.epigraph = x[s_index()];
+  // phi2, eq. (phi2), absolute values dropped: h_bp >= 0 at both ends (eq. hbp_cons).
+  t.phi2 = axis_row(fN, 0, att_tip_[N_], nullptr) + axis_row(fN, 0, att_base_[N_], nullptr);
+  const double dtu = dt_ * units_.per_s;
+  if (std::isfinite(t.phi3)) {
+    // Running cost, right Riemann sum over nodes 1..N (node 0 is fixed by the measurement).
+    for (int k = 1; k <= N_; ++k) t.phi3 += dtu * nodes_[k].pix.squaredNorm();
+  }
+  // Effort: int ||u_d||^2 is exact for piecewise-constant u_d.
+  const double c = units_.per_rad / (dt_ * units_.per_s);
+  for (int k = 0; k < N_; ++k) t.effort += dtu * (c * (q_at(x, k + 1) - q_at(x, k))).squaredNorm();
+  for (int i = first_slack(); i < n_; ++i) t.slack += x[i];
+  return t;
+}
+
+bool RhcProblem::cost_gradient(const double* x, double* grad) {
+  if (!update(x)) return false;
+  std::fill(grad, grad + n_, 0.0);
+  const ControllerSettings& s = settings_;
+  const double dtu = dt_ * units_.per_s;
+  const double c = units_.per_rad / (dt_ * units_.per_s);
+  // gamma4 int ||u||^2: d/dq[k] of dtu c^2 (||q[k]-q[k-1]||^2 + ||q[k+1]-q[k]||^2).
+  for (int k = 1; k <= N_; ++k) {
+    Vec6 g = 2.0 * dtu * c * c * (q_at(x, k) - q_at(x, k - 1));
+    if (k < N_) g -= 2.0 * dtu * c * c * (q_at(x, k + 1) - q_at(x, k));
+    g *= s.gamma4;
+    // gamma3 phi3 at node k: dtu * 2 pix^T dpix.
+    g += s.gamma3 * dtu * 2.0 * (nodes_[k].pix.transpose() * nodes_[k].dpix).transpose();
+    Eigen::Map<Vec6>(grad + q_index(k, 0)) += g;
+  }
+  // gamma2 phi2 at t_f.
+  Vec6 gt, gb;
+  axis_row(nodes_[N_].frames, 0, att_tip_[N_], &gt);
+  axis_row(nodes_[N_].frames, 0, att_base_[N_], &gb);
+  Eigen::Map<Vec6>(grad + q_index(N_, 0)) += s.gamma2 * (gt + gb);
+  // gamma1 phi1 through its epigraph variable.
+  grad[s_index()] = s.gamma1;
+  for (int i = first_slack(); i < n_; ++i) grad[i] = s.slack_weight;
+  return true;
+}
+
+bool RhcProblem::constraints(const double* x, double* g) {
+  const bool ok = update(x);
+  const double c = units_.per_rad / (dt_ * units_.per_s);
+  for (int k = 0; k < N_; ++k)
+    Eigen::Map<Vec6>(g + 6 * k) = c * (q_at(x, k + 1) - q_at(x, k));
+  const int nt = num_targets();
+  for (int k = 1; k <= N_; ++k) {
+    const ArmFrames& f = nodes_[k].frames;
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    const double* sl = x + first_slack() + (k - 1) * slacks_per_node_;
+    // eq. (hbp_cons), with slacks (zero outside slack mode).
+    g[r0] = axis_row(f, 0, att_tip_[k], nullptr) + sl[0];
+    g[r0 + 1] = axis_row(f, 0, att_base_[k], nullptr) + sl[1];
+    for (int i = 0; i < nt; ++i) g[r0 + 2 + i] = axis_row(f, 0, scene_.targets[i], nullptr) - sl[2 + i];
+    // eq. (hbox_cons): y_d and z_d coordinates of the attacker's tip and base.
+    const Vec3* ends[2] = {&att_tip_[k], &att_base_[k]};
+    for (int j = 0; j < 2; ++j)
+      for (int a = 0; a < 2; ++a) {
+        const int b = 2 * j + a;
+        g[r0 + 2 + nt + b] = axis_row(f, 1 + a, *ends[j], nullptr) + sl[2 + nt + 2 * b] -
+                             sl[2 + nt + 2 * b + 1];
+      }
+  }
+  // phi1 epigraph: s >= v and s >= -v, v = z_d^T (tip_a - base_a) at t_f, mm.
+  const Vec3 zd = nodes_[N_].frames.frames[kJoints].linear().col(2);
+  const double v = units_.per_m * zd.dot(att_tip_[N_] - att_base_[N_]);
+  g[m_ - 2] = x[s_index()] - v;
+  g[m_ - 1] = x[s_index()] + v;
+  return ok;
+}
+
+bool RhcProblem::jacobian_values(const double* x, double* values) {
+  const bool ok = update(x);
+  int e = 0;
+  const double c = units_.per_rad / (dt_ * units_.per_s);
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      if (k > 0) values[e++] = -c;
+      values[e++] = c;
+    }
+  const int nt = num_targets();
+  Vec6 gr;
+  for (int k = 1; k <= N_; ++k) {
+    const ArmFrames& f = nodes_[k].frames;
+    auto row = [&](int axis, const Vec3& p, double s_lo, double s_hi, bool two) {
+      axis_row(f, axis, p, &gr);
+      for (int j = 0; j < 6; ++j) values[e++] = gr[j];
+      values[e++] = s_lo;
+      if (two) values[e++] = s_hi;
+    };
+    row(0, att_tip_[k], 1.0, 0.0, false);
+    row(0, att_base_[k], 1.0, 0.0, false);
+    for (int i = 0; i < nt; ++i) row(0, scene_.targets[i], -1.0, 0.0, false);
+    const Vec3* ends[2] = {&att_tip_[k], &att_base_[k]};
+    for (int j = 0; j < 2; ++j)
+      for (int a = 0; a < 2; ++a) row(1 + a, *ends[j], 1.0, -1.0, true);
+  }
+  // d v / d theta_i = (z_i x z_d) . d = z_i . (z_d x d).
+  const ArmFrames& fN = nodes_[N_].frames;
+  const Vec3 zd = fN.frames[kJoints].linear().col(2);
+  const Vec3 zxd = zd.cross(att_tip_[N_] - att_base_[N_]);
+  Vec6 dv;
+  for (int i = 1; i <= kJoints; ++i) dv[i - 1] = units_.per_m * fN.axis(i).dot(zxd);
+  for (int sgn : {-1, 1}) {
+    for (int j = 0; j < 6; ++j) values[e++] = sgn * dv[j];
+    values[e++] = 1.0;
+  }
+  return ok;
+}
+
+double RhcProblem::max_violation(const double* x) {
+  std::vector<double>&g = sg_, &gl = sgl_, &gu = sgu_, &xl = sxl_, &xu = sxu_;
+  const bool was = slack_;
+  slack_ = false;
+  bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  slack_ = was;
+  // Evaluate the rows without the slacks: the hard problem's violation.
+  std::vector<double>& x0 = sx_;
+  std::copy(x, x + n_, x0.begin());
+  std::fill(x0.begin() + first_slack(), x0.end(), 0.0);
+  constraints(x0.data(), g.data());
+  double v = 0.0;
+  for (int i = 0; i < m_; ++i) v = std::max({v, gl[i] - g[i], g[i] - gu[i]});
+  for (int i = 0; i < 6 * N_; ++i)
+    v = std::max({v, (xl[i] - x[i]) * kRadToDeg, (x[i] - xu[i]) * kRadToDeg});
+  return v;
+}
+
+void RhcProblem::x_from_commands(const std::vector<Vec6>& u, double* x) {
+  const ArmModel& m = scene_.defender.model;
+  Vec6 q = q0_;
+  for (int k = 0; k < N_; ++k) {
+    Vec6 uk = k < static_cast<int>(u.size()) ? u[k] : Vec6::Zero();
+    for (int j = 0; j < 6; ++j) {
+      double v = std::isfinite(uk[j]) ? std::clamp(uk[j], -m.qdot_max[j], m.qdot_max[j]) : 0.0;
+      const double next = std::clamp(q[j] + dt_ * v, -m.q_max[j], m.q_max[j]);
+      q[j] = next;
+    }
+    Eigen::Map<Vec6>(x + q_index(k + 1, 0)) = q;
+  }
+  std::fill(x + s_index(), x + n_, 0.0);
+  // Evaluate rows with zero slacks and choose s and the slacks so that every row holds.
+  std::vector<double>&g = sg_, &gl = sgl_, &gu = sgu_, &xl = sxl_, &xu = sxu_;
+  constraints(x, g.data());
+  bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  const double v = g[m_ - 1] - x[s_index()];  // g = s + v with s = 0
+  x[s_index()] = std::abs(v) + 1.0;            // strictly inside the epigraph
+  if (!slack_) return;
+  const int nt = num_targets();
+  for (int k = 1; k <= N_; ++k) {
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    double* sl = x + first_slack() + (k - 1) * slacks_per_node_;
+    // A violated row gets the slack that puts it 1 mm inside; a satisfied row none.
+    for (int r = 0; r < 2; ++r) sl[r] = g[r0 + r] < 0.0 ? 1.0 - g[r0 + r] : 0.0;
+    for (int i = 0; i < nt; ++i) sl[2 + i] = g[r0 + 2 + i] > 0.0 ? g[r0 + 2 + i] + 1.0 : 0.0;
+    for (int b = 0; b < 4; ++b) {
+      const double h = g[r0 + 2 + nt + b], lo = gl[r0 + 2 + nt + b], hi = gu[r0 + 2 + nt + b];
+      sl[2 + nt + 2 * b] = h < lo ? lo - h + 1.0 : 0.0;
+      sl[2 + nt + 2 * b + 1] = h > hi ? h - hi + 1.0 : 0.0;
+    }
+  }
+}
+
+void RhcProblem::commands_from_x(const double* x, std::vector<Vec6>* u) const {
+  u->resize(N_);
+  for (int k = 0; k < N_; ++k) (*u)[k] = (q_at(x, k + 1) - q_at(x, k)) / dt_;
+}
+
+Vec2 RhcProblem::base_pixels(const double* x, int k) {
+  update(x);
+  return nodes_[k].pix;
+}
+
+}  // namespace engarde
