@@ -1,0 +1,68 @@
+#pragma once
+/// @file ekf.hpp
+/// @brief Extended Kalman filter baseline for the attacker's arm (SPEC 5, "what most people
+/// would build"): state x = (Theta_a rad, u_a rad/s), constant-velocity model with white
+/// acceleration noise, and the same pixel measurements and camera model as the RHE.
+///
+///   predict over dt:  Theta += dt u,  P = F P F^T + Q,
+///     Q per joint = q^2 [dt^4/4  dt^3/2; dt^3/2  dt^2]  (acceleration q constant over dt);
+///   update per point seen:  z = pixel (2), h(x) = K Pi_0 q_j / [q_j]_z (as in eq. (rhe)),
+///     H = [d pixel / d Theta, 0],  Joseph-form covariance update.
+///
+/// Joint 6 does not move tip or base, so its column of H is zero: theta_6 and u_6 stay at the
+/// prior while their variance grows, exactly as the data dictate.
+#include <memory>
+#include <string>
+
+#include "engarde/estimation/estimator.hpp"
+
+namespace engarde {
+
+/// @brief Settings of the EKF baseline (Ceres-style Options).
+struct EkfOptions {
+  double accel_noise = 50.0;     ///< q, std. dev. of the white joint acceleration, rad/s^2
+  double pixel_noise = 1.0;      ///< measurement std. dev. assumed by the filter, px
+  double prior_q_std = 0.2;      ///< initial std. dev. of Theta_a, rad
+  double prior_qdot_std = 5.0;   ///< initial std. dev. of u_a, rad/s
+  double t_obs = 50e-3;          ///< no frame seen in [t - T_obs, t]: status kPredicted, s
+  int capacity = 64;             ///< frames waiting to be fused (oldest dropped)
+  Vec6 prior_q = Vec6::Zero();     ///< initial Theta_a, rad
+  Vec6 prior_qdot = Vec6::Zero();  ///< initial u_a, rad/s
+
+  /// @brief False, with the reason in *error, when a setting is out of range.
+  bool IsValid(std::string* error) const;
+  /// @brief The options a scenario asks for. The filter's pixel noise is the scenario's
+  /// camera.noise_px, floored at 0.5 px so a noiseless scenario does not make R singular.
+  static EkfOptions FromScenario(const Scenario& s);
+};
+
+/// @brief The EKF behind the Estimator interface. Allocation free after construction.
+class EkfEstimator final : public Estimator {
+ public:
+  using Vector12 = Eigen::Matrix<double, 12, 1>;
+  using Matrix12 = Eigen::Matrix<double, 12, 12>;
+
+  /// @brief Throws std::invalid_argument when options.IsValid() fails (bad user input).
+  EkfEstimator(const Scene& scene, const EkfOptions& options);
+  ~EkfEstimator() override;
+  EkfEstimator(const EkfEstimator&) = delete;
+  EkfEstimator& operator=(const EkfEstimator&) = delete;
+
+  bool add_frame(const Frame& frame) override;
+  /// @brief Fuse every frame added with time <= t, in order, then predict to t.
+  const AttackerEstimate& update(double t, EstimatorSummary* summary) override;
+  AttackerEstimate predict(double t) const override;
+
+  const EkfOptions& options() const;
+  /// @brief Filter state (Theta_a rad, u_a rad/s) at the last fused frame, and its covariance.
+  const Vector12& state() const;
+  const Matrix12& covariance() const;
+  /// @brief Time of the filter state, s.
+  double state_time() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace engarde

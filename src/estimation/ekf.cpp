@@ -1,0 +1,226 @@
+#include "engarde/estimation/ekf.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "observation.hpp"
+
+namespace engarde {
+
+using estimation_detail::clamp_box;
+using estimation_detail::FrameModel;
+using estimation_detail::StoredFrame;
+
+bool EkfOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(accel_noise > 0.0) || !std::isfinite(accel_noise)) return fail("accel_noise must be > 0");
+  if (!(pixel_noise > 0.0) || !std::isfinite(pixel_noise)) return fail("pixel_noise must be > 0");
+  if (!(prior_q_std > 0.0) || !(prior_qdot_std > 0.0)) return fail("prior std. devs must be > 0");
+  if (!(t_obs > 0.0) || !std::isfinite(t_obs)) return fail("t_obs must be > 0");
+  if (capacity < 1) return fail("capacity must be >= 1");
+  if (!prior_q.allFinite() || !prior_qdot.allFinite()) return fail("prior must be finite");
+  return true;
+}
+
+EkfOptions EkfOptions::FromScenario(const Scenario& s) {
+  EkfOptions o;
+  o.accel_noise = s.estimator.ekf_q_noise;
+  o.pixel_noise = std::max(s.camera.noise_px, 0.5);
+  o.t_obs = s.estimator.t_obs;
+  o.prior_q = s.estimator.prior_q;
+  o.prior_qdot = s.estimator.prior_qdot;
+  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(s.estimator.t_obs / s.camera.frame_period)) + 8);
+  return o;
+}
+
+struct EkfEstimator::Impl {
+  using Mat2x12 = Eigen::Matrix<double, 2, 12>;
+  using Mat12x2 = Eigen::Matrix<double, 12, 2>;
+
+  Scene scene;
+  EkfOptions opt;
+  Vec6 q_max, u_max;
+
+  // Frames added but not yet fused, oldest at `head`.
+  std::vector<StoredFrame> ring;
+  int head = 0, count = 0;
+  double newest = -std::numeric_limits<double>::infinity();
+  int rejected = 0;
+
+  Vector12 x = Vector12::Zero();
+  Matrix12 P = Matrix12::Zero();
+  double tx = 0.0;  // time of x, s
+  AttackerEstimate est;
+
+  Impl(const Scene& sc, const EkfOptions& o) : scene(sc), opt(o) {
+    q_max = scene.attacker.model.q_max;
+    u_max = scene.attacker.model.qdot_max;
+    ring.resize(opt.capacity);
+    x << clamp_box(opt.prior_q, q_max), clamp_box(opt.prior_qdot, u_max);
+    P.setZero();
+    P.diagonal() << Vec6::Constant(opt.prior_q_std * opt.prior_q_std),
+        Vec6::Constant(opt.prior_qdot_std * opt.prior_qdot_std);
+    est = predict(0.0);
+  }
+
+  AttackerEstimate predict(double t) const {
+    AttackerEstimate e;
+    e.time = t;
+    e.q = clamp_box(x.head<6>() + (t - tx) * x.tail<6>(), q_max);
+    e.qdot = x.tail<6>();
+    const SwordPoints sp = sword_points(scene.attacker, e.q);
+    e.tip = sp.tip;
+    e.base = sp.base;
+    return e;
+  }
+
+  // Constant-velocity prediction with piecewise-constant white acceleration of std. dev. q.
+  void propagate(double dt) {
+    if (!(dt > 0.0)) return;
+    x.head<6>() += dt * x.tail<6>();
+    x.head<6>() = clamp_box(x.head<6>(), q_max);
+    Matrix12 F = Matrix12::Identity();
+    F.topRightCorner<6, 6>().diagonal().setConstant(dt);
+    P = F * P * F.transpose();
+    const double q2 = opt.accel_noise * opt.accel_noise;
+    for (int i = 0; i < kJoints; ++i) {
+      P(i, i) += q2 * dt * dt * dt * dt / 4.0;
+      P(i, 6 + i) += q2 * dt * dt * dt / 2.0;
+      P(6 + i, i) += q2 * dt * dt * dt / 2.0;
+      P(6 + i, 6 + i) += q2 * dt * dt;
+    }
+  }
+
+  // One 2-D pixel measurement of tip or base; returns the squared innovation (px^2) or -1 when
+  // the point's predicted depth is too small to linearise the projection.
+  double fuse_point(const StoredFrame& f, bool tip) {
+    FrameModel m;
+    estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
+    const Vec3& pc = tip ? m.tip_cam : m.base_cam;
+    if (pc.z() < scene.camera.eps_min) return -1.0;
+    const Vec2 innov = (tip ? f.pixels.tip : f.pixels.base) - (tip ? m.tip_px : m.base_px);
+    Mat2x12 H = Mat2x12::Zero();
+    H.leftCols<6>() = tip ? m.tip_J : m.base_J;
+    const double r2 = opt.pixel_noise * opt.pixel_noise;
+    const Mat12x2 PHt = P * H.transpose();
+    const Eigen::Matrix2d S = H * PHt + r2 * Eigen::Matrix2d::Identity();
+    const Mat12x2 K = PHt * S.inverse();
+    x += K * innov;
+    x.head<6>() = clamp_box(x.head<6>(), q_max);
+    x.tail<6>() = clamp_box(x.tail<6>(), u_max);
+    // Joseph form keeps P symmetric positive semi-definite in finite precision.
+    const Matrix12 IKH = Matrix12::Identity() - K * H;
+    P = IKH * P * IKH.transpose() + r2 * K * K.transpose();
+    return innov.squaredNorm();
+  }
+
+  // Squared post-update residual of a fused point, px^2.
+  double residual2(const StoredFrame& f, bool tip) const {
+    FrameModel m;
+    estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
+    return tip ? (f.pixels.tip - m.tip_px).squaredNorm() : (f.pixels.base - m.base_px).squaredNorm();
+  }
+};
+
+EkfEstimator::EkfEstimator(const Scene& scene, const EkfOptions& options) {
+  std::string err;
+  if (!options.IsValid(&err)) throw std::invalid_argument("EkfOptions: " + err);
+  impl_ = std::make_unique<Impl>(scene, options);
+}
+
+EkfEstimator::~EkfEstimator() = default;
+
+const EkfOptions& EkfEstimator::options() const { return impl_->opt; }
+const EkfEstimator::Vector12& EkfEstimator::state() const { return impl_->x; }
+const EkfEstimator::Matrix12& EkfEstimator::covariance() const { return impl_->P; }
+double EkfEstimator::state_time() const { return impl_->tx; }
+
+bool EkfEstimator::add_frame(const Frame& frame) {
+  Impl& m = *impl_;
+  if (!estimation_detail::frame_is_finite(frame) || frame.time < m.newest) {
+    ++m.rejected;
+    return false;
+  }
+  m.newest = frame.time;
+  if (m.count == m.opt.capacity) {  // full: drop the oldest unfused frame
+    m.head = (m.head + 1) % m.opt.capacity;
+    --m.count;
+  }
+  m.ring[(m.head + m.count) % m.opt.capacity] = estimation_detail::store_frame(m.scene, frame);
+  ++m.count;
+  return true;
+}
+
+AttackerEstimate EkfEstimator::predict(double t) const {
+  if (!std::isfinite(t)) return impl_->est;
+  return impl_->predict(t);
+}
+
+const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary) {
+  Impl& m = *impl_;
+  const auto start = std::chrono::steady_clock::now();
+  EstimatorSummary s;
+  s.frames_rejected = m.rejected;
+  m.rejected = 0;
+  if (!std::isfinite(t)) {
+    s.status = EstimatorStatus::kFailed;
+    s.message = "non-finite time: estimate unchanged";
+  } else {
+    const Vector12 x_backup = m.x;
+    const Matrix12 P_backup = m.P;
+    const double tx_backup = m.tx;
+    double innov2 = 0.0, resid2 = 0.0;
+    int points = 0;
+    // Frames older than the filter state (possible only before the first fused frame, when the
+    // prior's time is 0 and a frame is stamped earlier) are fused without propagating back.
+    while (m.count > 0 && m.ring[m.head].time <= t) {
+      const StoredFrame& f = m.ring[m.head];
+      m.propagate(f.time - m.tx);
+      m.tx = std::max(m.tx, f.time);
+      bool used = false;
+      for (int j = 0; j < 2; ++j) {
+        const bool tip = j == 0;
+        if (!(tip ? f.pixels.tip_seen : f.pixels.base_seen)) continue;
+        const double e2 = m.fuse_point(f, tip);
+        if (e2 < 0.0) continue;
+        innov2 += e2;
+        resid2 += m.residual2(f, tip);
+        ++points;
+        used = true;
+      }
+      if (used && f.time >= t - m.opt.t_obs - 1e-9) ++s.frames_used;
+      m.head = (m.head + 1) % m.opt.capacity;
+      --m.count;
+    }
+    if (!m.x.allFinite() || !m.P.allFinite()) {
+      // Never hand out NaN: restore the filter and predict.
+      m.x = x_backup;
+      m.P = P_backup;
+      m.tx = tx_backup;
+      s.status = EstimatorStatus::kFailed;
+      s.message = "non-finite filter state: frames discarded, predicted";
+    } else if (points > 0) {
+      s.status = EstimatorStatus::kSolved;
+      s.message = "ekf: " + std::to_string(points) + " point updates";
+    } else {
+      s.status = EstimatorStatus::kPredicted;
+      s.message = "no point seen since the last update: predicted";
+    }
+    s.iterations = points;
+    s.initial_cost = innov2;  // sum of squared innovations, px^2
+    s.final_cost = resid2;    // sum of squared post-update residuals, px^2
+    s.residual_rms_px = points > 0 ? std::sqrt(resid2 / points) : 0.0;
+    m.est = m.predict(t);
+  }
+  s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (summary) *summary = std::move(s);
+  return m.est;
+}
+
+}  // namespace engarde
