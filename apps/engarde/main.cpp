@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "engarde/io/run_output.hpp"
 #include "engarde/io/scenario.hpp"
 #include "engarde/viz/scene_svg.hpp"
 
@@ -34,11 +35,27 @@ int main(int argc, char** argv) {
   add_common(draw);
   draw->add_option("--out", out_dir, "output folder");
 
+  CLI::App* run = app.add_subcommand("run", "simulate one attack in closed loop and report the outcome");
+  add_common(run);
+  std::string run_out;
+  run->add_option("--out", run_out, "write summary.json, trajectory.csv and scenario.toml here");
+
   CLI11_PARSE(app, argc, argv);
   try {
     const engarde::Scenario s = load(scenario_path, sets);
     if (*check) {
       std::cout << engarde::describe(s) << "ok: " << scenario_path << " is valid\n";
+    } else if (*run) {
+      const engarde::RunResult r = engarde::simulate(s);
+      const engarde::RunMetrics m = engarde::compute_metrics(r);
+      std::cout << engarde::run_report(s, m);
+      if (!run_out.empty()) {
+        std::filesystem::create_directories(run_out);
+        engarde::write_file_atomic(run_out + "/summary.json", engarde::summary_json(s, m));
+        engarde::write_file_atomic(run_out + "/trajectory.csv", engarde::trajectory_csv(r));
+        engarde::write_file_atomic(run_out + "/scenario.toml", engarde::to_toml(s));
+        std::cout << "wrote " << run_out << "/summary.json, trajectory.csv, scenario.toml\n";
+      }
     } else if (*draw) {
       std::filesystem::create_directories(out_dir);
       const std::string file = out_dir + "/scene.svg";

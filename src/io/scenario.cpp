@@ -507,8 +507,16 @@ void validate(const Scenario& s) {
   for (int i = 0; i < 2; ++i)
     if (!(s.controller.b_min[i] < s.controller.b_max[i]))
       fail("controller.b_min_mm", "b_min must be below b_max in both components");
-  if (s.sim.dt > s.defender.t_int)
-    fail("sim.dt_ms", "the simulation step must not exceed T_int");
+  // The simulator snaps frames, cycles and plan steps to its grid, so they must be multiples of it.
+  auto multiple = [&](double period) {
+    const double n = period / s.sim.dt;
+    return n >= 1.0 - 1e-9 && std::abs(n - std::round(n)) < 1e-6;
+  };
+  if (!multiple(s.camera.frame_period) || !multiple(s.defender.t_int) ||
+      !multiple(s.controller.t_disc) || (s.camera.latency > 0 && !multiple(s.camera.latency)))
+    fail("sim.dt_ms", "the simulation step must divide camera.frame_period_ms, defender.t_int_ms, "
+                      "controller.t_disc_ms and camera.latency_ms (got dt = " +
+                          std::to_string(s.sim.dt * 1e3) + " ms)");
   // At the start the blocking plane must separate the attacker's sword (h_bp >= 0) from every
   // target (h_bp <= 0), or the controller has no feasible start (SPEC 3.4c).
   const Pose Gd = sword_frame(s.scene.defender, s.defender_q0);

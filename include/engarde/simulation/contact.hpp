@@ -1,0 +1,31 @@
+#pragma once
+/// @file contact.hpp
+/// @brief Blade contact and target hits (SPEC 3.5). Blades are segments with a radius. A check
+/// between two simulation states sweeps the blades through the interval, so a fast blade cannot
+/// pass through the other between steps.
+#include <functional>
+#include <optional>
+
+#include "engarde/model/types.hpp"
+
+namespace engarde {
+
+/// @brief A blade as a segment from base to tip, m.
+struct BladeSegment {
+  Vec3 base = Vec3::Zero(), tip = Vec3::Zero();
+};
+
+/// @brief Shortest distance between two segments (closest points, clamped), m.
+double segment_distance(const BladeSegment& a, const BladeSegment& b);
+/// @brief Shortest distance from a point to a segment, m.
+double point_segment_distance(const Vec3& p, const BladeSegment& s);
+
+/// @brief First time in [t0, t1] at which `distance(t)` falls below `threshold`, or nothing.
+/// `distance` is evaluated at chosen times; `speed_bound` bounds |d distance / dt| on the
+/// interval. The interval is bisected until the bound proves it clear (conservative
+/// advancement), so contacts shorter than a step are found to within `tolerance` seconds.
+std::optional<double> first_crossing(const std::function<double(double)>& distance, double t0,
+                                     double t1, double speed_bound, double threshold,
+                                     double tolerance = 1e-5);
+
+}  // namespace engarde

@@ -1,0 +1,44 @@
+#pragma once
+/// @file metrics.hpp
+/// @brief The numbers a run is judged by (summary.json): outcome times, visibility, estimation
+/// errors, solve times and counts of every kind of solve.
+#include <array>
+#include <vector>
+
+#include "engarde/simulation/simulator.hpp"
+
+namespace engarde {
+
+/// @brief Median, 99th percentile and maximum of a sample (all zero when empty).
+struct Distribution {
+  int count = 0;
+  double median = 0.0, p99 = 0.0, max = 0.0;
+};
+/// @brief Percentile by linear interpolation between order statistics, p in [0, 100].
+double percentile(std::vector<double> v, double p);
+Distribution distribution(const std::vector<double>& v);
+
+struct RunMetrics {
+  Outcome outcome = Outcome::kTimeout;
+  std::optional<double> contact_time_ms, hit_time_ms, undefended_hit_time_ms;
+  double visible_fraction = 0.0;
+  int frames = 0, frames_both_seen = 0, frames_dropped = 0;
+  // Estimation errors over the cycles in which the estimator ran.
+  std::array<Distribution, 5> joint_error_deg;  ///< joints 1-5 separately
+  Distribution joints_error_deg;                ///< joints 1-5 pooled
+  Distribution tip_error_mm, base_error_mm;
+  std::vector<double> joint_error_samples_deg[5], tip_error_samples_mm, base_error_samples_mm;
+  // Wall time per cycle, ms.
+  Distribution rhe_ms, rhc_ms, cycle_ms;
+  std::vector<double> rhe_samples_ms, rhc_samples_ms, cycle_samples_ms;
+  Distribution rhc_iterations;
+  // Counts.
+  int cycles = 0;
+  int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0;
+  int est_solved = 0, est_predicted = 0, est_failed = 0, frames_rejected = 0;
+  int limit_violations = 0;
+};
+
+RunMetrics compute_metrics(const RunResult& r);
+
+}  // namespace engarde

@@ -1,0 +1,67 @@
+#pragma once
+/// @file simulator.hpp
+/// @brief The closed loop (paper section VI): the true attacker follows its script, the camera on
+/// the defender sees it at its frame period (noise, dropped frames, latency, sensor bounds),
+/// the Defender runs every T_int, and its plan drives the defender until the next cycle. Both
+/// arms are integrated exactly (piecewise-constant velocities). A run ends at blade contact
+/// (blocked), a hit, or sim.end (timeout).
+#include <optional>
+#include <vector>
+
+#include "engarde/control/defender.hpp"
+#include "engarde/simulation/contact.hpp"
+
+namespace engarde {
+
+enum class Outcome { kBlocked, kHit, kTimeout };
+const char* to_string(Outcome o);
+
+/// @brief One simulation step as recorded in trajectory.csv.
+struct TrajectoryRow {
+  double t = 0.0;
+  Vec6 qd = Vec6::Zero(), ud = Vec6::Zero();  ///< defender angles and velocity, rad, rad/s
+  Vec6 qa = Vec6::Zero(), ua = Vec6::Zero();  ///< true attacker angles and velocity
+  bool has_estimate = false;
+  Vec6 qa_est = Vec6::Zero(), ua_est = Vec6::Zero();  ///< estimate propagated to t
+  Vec3 tip = Vec3::Zero(), base = Vec3::Zero();          ///< true attacker sword, world
+  Vec3 tip_est = Vec3::Zero(), base_est = Vec3::Zero();  ///< estimated attacker sword, world
+  bool frame = false;  ///< a camera frame was exposed at this step
+  SwordPixels pixels;  ///< what it saw (after noise), when `frame`
+  double blade_distance = 0.0;  ///< between the two blade segments, m
+};
+
+/// @brief One estimate-and-plan cycle: what the Defender reported, and the errors against truth.
+struct CycleRecord {
+  DefenderStep step;
+  bool estimated = false;       ///< the estimator ran (rhc mode)
+  Vec6 q_error = Vec6::Zero();  ///< |estimate - truth| per joint, rad
+  double tip_error = 0.0, base_error = 0.0;  ///< m
+  double cycle_time = 0.0;      ///< wall time of the whole step, s
+};
+
+struct RunResult {
+  Outcome outcome = Outcome::kTimeout;
+  std::optional<double> contact_time, hit_time;  ///< s
+  std::optional<double> undefended_hit_time;     ///< the same attack against a still defender
+  int frames = 0, frames_both_seen = 0, frames_dropped = 0;
+  double end_time = 0.0;
+  int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
+  std::vector<CycleRecord> cycles;
+  std::vector<TrajectoryRow> trajectory;
+  double visible_fraction() const { return frames ? double(frames_both_seen) / frames : 0.0; }
+};
+
+struct SimOptions {
+  bool record_trajectory = true;
+  bool replay_undefended = true;  ///< also compute undefended_hit_time
+};
+
+/// @brief Run one scenario to its end. Deterministic for a given scenario (seeded), except the
+/// timing fields (and, with sim.compute_delay = "measured", what depends on them).
+RunResult simulate(const Scenario& s, const SimOptions& options = {});
+
+/// @brief When the scripted attack hits a target if the defender never moves (nothing if it
+/// misses before sim.end or is stopped by the still blade).
+std::optional<double> undefended_hit_time(const Scenario& s);
+
+}  // namespace engarde

@@ -1,0 +1,160 @@
+#include "engarde/io/run_output.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace engarde {
+namespace {
+
+using nlohmann::json;
+
+json opt(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+json dist(const Distribution& d) {
+  return {{"median", d.median}, {"p99", d.p99}, {"max", d.max}, {"count", d.count}};
+}
+json median_max(const Distribution& d) { return {{"median", d.median}, {"max", d.max}}; }
+
+}  // namespace
+
+std::string summary_json(const Scenario& s, const RunMetrics& m) {
+  json per_joint = json::array();
+  for (const auto& d : m.joint_error_deg) per_joint.push_back(median_max(d));
+  json j = {
+      {"scenario", s.name},
+      {"outcome", to_string(m.outcome)},
+      {"contact_time_ms", opt(m.contact_time_ms)},
+      {"hit_time_ms", opt(m.hit_time_ms)},
+      {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
+      {"visible_fraction", m.visible_fraction},
+      {"frames", {{"total", m.frames}, {"both_seen", m.frames_both_seen}, {"dropped", m.frames_dropped}}},
+      {"estimation_error",
+       {{"joints_deg", median_max(m.joints_error_deg)},
+        {"per_joint_deg", per_joint},
+        {"tip_mm", median_max(m.tip_error_mm)},
+        {"base_mm", median_max(m.base_error_mm)},
+        {"cycles", m.tip_error_mm.count}}},
+      {"timing", {{"rhe_ms", dist(m.rhe_ms)}, {"rhc_ms", dist(m.rhc_ms)}, {"cycle_ms", dist(m.cycle_ms)}}},
+      {"rhc_iterations", dist(m.rhc_iterations)},
+      {"solves",
+       {{"ok", m.rhc_ok}, {"slack", m.rhc_slack}, {"fallback", m.rhc_shifted + m.rhc_stopped},
+        {"shifted", m.rhc_shifted}, {"stopped", m.rhc_stopped}}},
+      {"estimator",
+       {{"kind", s.estimator.kind == EstimatorKind::kEkf ? "ekf" : "rhe"},
+        {"solved", m.est_solved}, {"predicted", m.est_predicted}, {"failed", m.est_failed},
+        {"frames_rejected", m.frames_rejected}}},
+      {"cycles", m.cycles},
+      {"limit_violations", m.limit_violations},
+  };
+  return j.dump(2) + "\n";
+}
+
+std::string trajectory_csv(const RunResult& r) {
+  std::ostringstream os;
+  os.precision(9);
+  os << "t_ms";
+  const char* groups[] = {"qd", "ud", "qa", "ua", "qa_est", "ua_est"};
+  for (const char* g : groups)
+    for (int i = 1; i <= 6; ++i) os << "," << g << i << (g[1] == 'd' && g[0] == 'u' ? "_rad_s" : "");
+  for (const char* p : {"tip", "base", "tip_est", "base_est"})
+    for (const char* c : {"x", "y", "z"}) os << "," << p << "_" << c << "_m";
+  os << ",tip_u_px,tip_v_px,base_u_px,base_v_px,blade_distance_m\n";
+  auto vec = [&](const auto& v, bool present) {
+    for (int i = 0; i < v.size(); ++i) {
+      os << ",";
+      if (present) os << v[i];
+    }
+  };
+  for (const TrajectoryRow& row : r.trajectory) {
+    os << row.t * 1e3;
+    vec(row.qd, true);
+    vec(row.ud, true);
+    vec(row.qa, true);
+    vec(row.ua, true);
+    vec(row.qa_est, row.has_estimate);
+    vec(row.ua_est, row.has_estimate);
+    vec(row.tip, true);
+    vec(row.base, true);
+    vec(row.tip_est, row.has_estimate);
+    vec(row.base_est, row.has_estimate);
+    vec(row.pixels.tip, row.frame && row.pixels.tip_seen);  // empty when unseen
+    vec(row.pixels.base, row.frame && row.pixels.base_seen);
+    os << "," << row.blade_distance << "\n";
+  }
+  return os.str();
+}
+
+std::string run_report(const Scenario& s, const RunMetrics& m) {
+  std::ostringstream os;
+  char line[256];
+  auto t = [](const std::optional<double>& v) {
+    char b[32];
+    if (!v) return std::string("-");
+    std::snprintf(b, sizeof b, "%.1f ms", *v);
+    return std::string(b);
+  };
+  os << s.name << ": " << to_string(m.outcome);
+  if (m.contact_time_ms) os << " at " << t(m.contact_time_ms);
+  if (m.hit_time_ms) os << " at " << t(m.hit_time_ms);
+  os << " (undefended hit " << t(m.undefended_hit_time_ms) << ")\n";
+  std::snprintf(line, sizeof line, "  %-28s %s\n", "contact time", t(m.contact_time_ms).c_str());
+  os << line;
+  std::snprintf(line, sizeof line, "  %-28s %s\n", "hit time", t(m.hit_time_ms).c_str());
+  os << line;
+  std::snprintf(line, sizeof line, "  %-28s %s\n", "undefended hit time", t(m.undefended_hit_time_ms).c_str());
+  os << line;
+  std::snprintf(line, sizeof line, "  %-28s %.1f %% of %d frames (%d dropped)\n",
+                "tip and base both seen", 100 * m.visible_fraction, m.frames, m.frames_dropped);
+  os << line;
+  if (m.tip_error_mm.count) {
+    std::snprintf(line, sizeof line, "  %-28s median %.3f, max %.3f\n", "joint 1-5 error [deg]",
+                  m.joints_error_deg.median, m.joints_error_deg.max);
+    os << line;
+    std::snprintf(line, sizeof line, "  %-28s median %.1f / %.1f, max %.1f / %.1f\n",
+                  "tip / base error [mm]", m.tip_error_mm.median, m.base_error_mm.median,
+                  m.tip_error_mm.max, m.base_error_mm.max);
+    os << line;
+    std::snprintf(line, sizeof line, "  %-28s median %.3f, p99 %.3f, max %.3f\n", "RHE solve [ms]",
+                  m.rhe_ms.median, m.rhe_ms.p99, m.rhe_ms.max);
+    os << line;
+  }
+  if (m.rhc_ms.count) {
+    std::snprintf(line, sizeof line, "  %-28s median %.3f, p99 %.3f, max %.3f\n", "RHC solve [ms]",
+                  m.rhc_ms.median, m.rhc_ms.p99, m.rhc_ms.max);
+    os << line;
+    std::snprintf(line, sizeof line, "  %-28s median %.3f, p99 %.3f, max %.3f\n", "cycle [ms]",
+                  m.cycle_ms.median, m.cycle_ms.p99, m.cycle_ms.max);
+    os << line;
+  }
+  std::snprintf(line, sizeof line, "  %-28s %d ok, %d slack, %d shifted, %d stopped of %d\n",
+                "RHC solves", m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped, m.cycles);
+  os << line;
+  if (m.tip_error_mm.count) {
+    std::snprintf(line, sizeof line, "  %-28s %d solved, %d predicted, %d failed\n",
+                  "estimator updates", m.est_solved, m.est_predicted, m.est_failed);
+    os << line;
+  }
+  if (m.limit_violations) {
+    std::snprintf(line, sizeof line, "  %-28s %d (commands clipped to the bounds)\n",
+                  "limit violations", m.limit_violations);
+    os << line;
+  }
+  return os.str();
+}
+
+void write_file_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out << text;
+    out.flush();
+    if (!out) throw std::runtime_error("cannot write " + tmp);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + ec.message());
+}
+
+}  // namespace engarde

@@ -1,0 +1,82 @@
+#include "engarde/simulation/metrics.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace engarde {
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = std::clamp(p, 0.0, 100.0) / 100.0 * (v.size() - 1);
+  const size_t i = static_cast<size_t>(std::floor(pos));
+  const double f = pos - i;
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+Distribution distribution(const std::vector<double>& v) {
+  Distribution d;
+  d.count = static_cast<int>(v.size());
+  if (v.empty()) return d;
+  d.median = percentile(v, 50);
+  d.p99 = percentile(v, 99);
+  d.max = *std::max_element(v.begin(), v.end());
+  return d;
+}
+
+RunMetrics compute_metrics(const RunResult& r) {
+  RunMetrics m;
+  m.outcome = r.outcome;
+  auto ms = [](const std::optional<double>& t) -> std::optional<double> {
+    if (!t) return std::nullopt;
+    return *t * 1e3;
+  };
+  m.contact_time_ms = ms(r.contact_time);
+  m.hit_time_ms = ms(r.hit_time);
+  m.undefended_hit_time_ms = ms(r.undefended_hit_time);
+  m.visible_fraction = r.visible_fraction();
+  m.frames = r.frames;
+  m.frames_both_seen = r.frames_both_seen;
+  m.frames_dropped = r.frames_dropped;
+  m.limit_violations = r.limit_violations;
+  std::vector<double> pooled, iterations;
+  for (const CycleRecord& c : r.cycles) {
+    ++m.cycles;
+    const DefenderStep& s = c.step;
+    if (!s.planned) continue;
+    switch (s.controller.status) {
+      case RhcStatus::kOptimal: ++m.rhc_ok; break;
+      case RhcStatus::kSlack: ++m.rhc_slack; break;
+      case RhcStatus::kShifted: ++m.rhc_shifted; break;
+      case RhcStatus::kStopped: ++m.rhc_stopped; break;
+    }
+    m.rhc_samples_ms.push_back(s.controller.wall_time * 1e3);
+    m.cycle_samples_ms.push_back(c.cycle_time * 1e3);
+    iterations.push_back(s.controller.iterations);
+    if (!c.estimated) continue;
+    switch (s.estimator.status) {
+      case EstimatorStatus::kSolved: ++m.est_solved; break;
+      case EstimatorStatus::kPredicted: ++m.est_predicted; break;
+      case EstimatorStatus::kFailed: ++m.est_failed; break;
+    }
+    m.frames_rejected += s.estimator.frames_rejected;
+    m.rhe_samples_ms.push_back(s.estimator.wall_time * 1e3);
+    for (int j = 0; j < 5; ++j) {
+      m.joint_error_samples_deg[j].push_back(c.q_error[j] * kRadToDeg);
+      pooled.push_back(c.q_error[j] * kRadToDeg);
+    }
+    m.tip_error_samples_mm.push_back(c.tip_error * 1e3);
+    m.base_error_samples_mm.push_back(c.base_error * 1e3);
+  }
+  for (int j = 0; j < 5; ++j) m.joint_error_deg[j] = distribution(m.joint_error_samples_deg[j]);
+  m.joints_error_deg = distribution(pooled);
+  m.tip_error_mm = distribution(m.tip_error_samples_mm);
+  m.base_error_mm = distribution(m.base_error_samples_mm);
+  m.rhe_ms = distribution(m.rhe_samples_ms);
+  m.rhc_ms = distribution(m.rhc_samples_ms);
+  m.cycle_ms = distribution(m.cycle_samples_ms);
+  m.rhc_iterations = distribution(iterations);
+  return m;
+}
+
+}  // namespace engarde

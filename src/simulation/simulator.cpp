@@ -1,0 +1,239 @@
+#include "engarde/simulation/simulator.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <deque>
+
+#include "engarde/simulation/camera_sensor.hpp"
+
+namespace engarde {
+
+const char* to_string(Outcome o) {
+  switch (o) {
+    case Outcome::kBlocked: return "blocked";
+    case Outcome::kHit: return "hit";
+    case Outcome::kTimeout: return "timeout";
+  }
+  return "?";
+}
+
+namespace {
+
+// Events are snapped to the simulation grid; validate() makes sure the periods are multiples of
+// sim.dt, so snapping only absorbs rounding.
+long to_steps(double t, double dt) { return std::lround(t / dt); }
+
+BladeSegment blade(const Arm& arm, const Vec6& q) {
+  const SwordPoints p = sword_points(arm, q);
+  return {p.base, p.tip};
+}
+
+// Largest speed of any point of a blade moving with joint velocity u: points of a segment move
+// with velocities interpolated between its ends, so the ends bound it.
+double blade_speed(const Arm& arm, const Vec6& q, const Vec6& u) {
+  const SwordPoints p = sword_points(arm, q);
+  return std::max((p.d_tip * u).norm(), (p.d_base * u).norm());
+}
+
+struct StepEvent {
+  std::optional<double> contact, hit;
+};
+
+// Sweep both blades through [t, t + dt]: the defender moves with constant u_d from qd, the
+// attacker follows its script. Conservative in time (SPEC 3.5): a blade cannot pass through.
+StepEvent check_step(const Scenario& s, const Vec6& qd, const Vec6& ud, double t, double dt) {
+  const Scene& sc = s.scene;
+  auto def = [&](double tau) { return blade(sc.defender, qd + ud * (tau - t)); };
+  auto att = [&](double tau) { return blade(sc.attacker, s.attacker_q(tau)); };
+  // Speeds at both ends with a 50 % margin for the change of the Jacobians within a step.
+  double va = 0, vd = 0;
+  for (double tau : {t, t + dt}) {
+    va = std::max(va, blade_speed(sc.attacker, s.attacker_q(tau), s.attack_qdot(tau)));
+    vd = std::max(vd, blade_speed(sc.defender, qd + ud * (tau - t), ud));
+  }
+  va = 1.5 * va + 1e-3;
+  vd = 1.5 * vd + 1e-3;
+  StepEvent e;
+  e.contact = first_crossing([&](double tau) { return segment_distance(att(tau), def(tau)); }, t,
+                             t + dt, va + vd, 2.0 * s.sim.blade_radius);
+  e.hit = first_crossing(
+      [&](double tau) {
+        const BladeSegment a = att(tau);
+        double d = INFINITY;
+        for (const Vec3& target : sc.targets) d = std::min(d, point_segment_distance(target, a));
+        return d;
+      },
+      t, t + dt, va, s.sim.hit_radius);
+  return e;
+}
+
+// Command within bounds: speed limits, and no joint driven past its limit within the step.
+Vec6 safe_command(const ArmModel& m, const Vec6& qd, Vec6 u, double dt, int* violations) {
+  bool clipped = false;
+  for (int i = 0; i < kJoints; ++i) {
+    if (!std::isfinite(u[i])) u[i] = 0.0, clipped = true;
+    if (std::abs(u[i]) > m.qdot_max[i] * (1 + 1e-9)) {
+      u[i] = std::copysign(m.qdot_max[i], u[i]);
+      clipped = true;
+    }
+    const double next = qd[i] + u[i] * dt;
+    if (std::abs(next) > m.q_max[i] + 1e-9) {
+      u[i] = (std::copysign(m.q_max[i], next) - qd[i]) / dt;
+      clipped = true;
+    }
+  }
+  if (clipped) ++*violations;
+  return u;
+}
+
+AttackerEstimate truth_at(const Scenario& s, double t) {
+  AttackerEstimate e;
+  e.time = t;
+  e.q = s.attacker_q(t);
+  e.qdot = s.attack_qdot(t);
+  const SwordPoints p = sword_points(s.scene.attacker, e.q);
+  e.tip = p.tip;
+  e.base = p.base;
+  return e;
+}
+
+}  // namespace
+
+std::optional<double> undefended_hit_time(const Scenario& s) {
+  const double dt = s.sim.dt;
+  const long steps = to_steps(s.sim.end, dt);
+  for (long k = 0; k < steps; ++k) {
+    const StepEvent e = check_step(s, s.defender_q0, Vec6::Zero(), k * dt, dt);
+    if (e.contact && (!e.hit || *e.contact <= *e.hit)) return std::nullopt;  // the still blade stops it
+    if (e.hit) return e.hit;
+  }
+  return std::nullopt;
+}
+
+RunResult simulate(const Scenario& s, const SimOptions& o) {
+  using Clock = std::chrono::steady_clock;
+  RunResult r;
+  if (o.replay_undefended) r.undefended_hit_time = undefended_hit_time(s);
+
+  Defender defender(s);
+  CameraSensor camera(s);
+  const ArmModel& model = s.scene.defender.model;
+  const double dt = s.sim.dt;
+  const long steps = to_steps(s.sim.end, dt);
+  const long frame_every = std::max(1L, to_steps(s.camera.frame_period, dt));
+  const long cycle_every = std::max(1L, to_steps(s.defender.t_int, dt));
+  const long latency = to_steps(s.camera.latency, dt);
+  const bool runs_estimator = s.defender.mode == DefenderMode::kRhc;
+
+  Vec6 qd = s.defender_q0;
+  std::deque<std::pair<long, Frame>> in_flight;  // (delivery step, frame)
+  std::vector<Frame> delivered;
+  Plan active, pending;
+  long pending_at = -1;
+  bool has_active = false;
+  AttackerEstimate last_estimate;
+  bool has_estimate = false;
+
+  for (long k = 0; k <= steps; ++k) {
+    const double t = k * dt;
+    const Vec6 qa = s.attacker_q(t);
+    TrajectoryRow row;
+    row.t = t;
+
+    if (k % frame_every == 0) {
+      Frame f;
+      const bool kept = camera.capture(t, qd, qa, &f);
+      ++r.frames;
+      row.frame = true;
+      row.pixels = f.pixels;
+      if (kept) {
+        if (f.pixels.tip_seen && f.pixels.base_seen) ++r.frames_both_seen;
+        in_flight.emplace_back(k + latency, f);
+      } else {
+        ++r.frames_dropped;
+        row.pixels = SwordPixels{};
+      }
+    }
+    while (!in_flight.empty() && in_flight.front().first <= k) {
+      delivered.push_back(in_flight.front().second);
+      in_flight.pop_front();
+    }
+
+    if (k % cycle_every == 0 && k < steps) {
+      const AttackerEstimate truth = truth_at(s, t);
+      const auto start = Clock::now();
+      const DefenderStep& step = defender.step(
+          t, qd, delivered, s.defender.mode == DefenderMode::kOracle ? &truth : nullptr);
+      const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+      delivered.clear();
+      CycleRecord c;
+      c.step = step;
+      c.cycle_time = wall;
+      c.estimated = runs_estimator;
+      if (runs_estimator) {
+        c.q_error = (step.estimate.q - truth.q).cwiseAbs();
+        c.tip_error = (step.estimate.tip - truth.tip).norm();
+        c.base_error = (step.estimate.base - truth.base).norm();
+      }
+      if (step.planned || s.defender.mode != DefenderMode::kStatic) {
+        last_estimate = step.estimate;
+        has_estimate = true;
+      }
+      r.cycles.push_back(std::move(c));
+      if (s.defender.mode != DefenderMode::kStatic) {
+        pending = defender.plan();
+        // "measured": the plan takes effect once its solve would have finished on this machine.
+        pending_at = s.sim.compute_delay == ComputeDelay::kMeasured
+                         ? k + static_cast<long>(std::ceil(wall / dt))
+                         : k;
+      }
+    }
+    if (pending_at >= 0 && k >= pending_at) {
+      active = pending;
+      has_active = true;
+      pending_at = -1;
+    }
+
+    const Vec6 ud = safe_command(model, qd, has_active ? active.command_at(t + 0.5 * dt) : Vec6::Zero(),
+                                 dt, &r.limit_violations);
+    if (o.record_trajectory) {
+      row.qd = qd;
+      row.ud = ud;
+      row.qa = qa;
+      row.ua = s.attack_qdot(t);
+      const SwordPoints tp = sword_points(s.scene.attacker, qa);
+      row.tip = tp.tip;
+      row.base = tp.base;
+      row.blade_distance = segment_distance({tp.base, tp.tip}, blade(s.scene.defender, qd));
+      if (has_estimate && runs_estimator) {
+        row.has_estimate = true;
+        row.qa_est = last_estimate.q + last_estimate.qdot * (t - last_estimate.time);
+        row.ua_est = last_estimate.qdot;
+        const SwordPoints ep = sword_points(s.scene.attacker, row.qa_est);
+        row.tip_est = ep.tip;
+        row.base_est = ep.base;
+      }
+      r.trajectory.push_back(row);
+    }
+    r.end_time = t;
+    if (k == steps) break;
+
+    const StepEvent e = check_step(s, qd, ud, t, dt);
+    if (e.contact && (!e.hit || *e.contact <= *e.hit)) {
+      r.outcome = Outcome::kBlocked;
+      r.contact_time = e.contact;
+      r.end_time = *e.contact;
+      break;
+    }
+    if (e.hit) {
+      r.outcome = Outcome::kHit;
+      r.hit_time = e.hit;
+      r.end_time = *e.hit;
+      break;
+    }
+    qd += ud * dt;
+  }
+  return r;
+}
+
+}  // namespace engarde
