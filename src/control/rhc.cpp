@@ -47,14 +47,15 @@ namespace {
 // changes (the slacks are always variables, fixed at zero outside slack mode).
 class RhcTnlp : public Ipopt::TNLP {
  public:
-  RhcTnlp(RhcProblem* p, std::vector<double>* x0, RhcSolution* sol) : p_(p), x0_(x0), sol_(sol) {}
+  RhcTnlp(RhcProblem* p, std::vector<double>* x0, RhcSolution* sol, bool exact_hessian)
+      : p_(p), x0_(x0), sol_(sol), exact_hessian_(exact_hessian) {}
 
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
                     Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
     n = p_->num_variables();
     m = p_->num_constraints();
     nnz_jac_g = p_->nnz_jacobian();
-    nnz_h_lag = 0;  // limited-memory Hessian (docs/controller.md)
+    nnz_h_lag = exact_hessian_ ? p_->nnz_hessian() : 0;
     index_style = C_STYLE;
     return true;
   }
@@ -87,6 +88,16 @@ class RhcTnlp : public Ipopt::TNLP {
     }
     return p_->jacobian_values(x, values);
   }
+  bool eval_h(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number obj_factor, Ipopt::Index,
+              const Ipopt::Number* lambda, bool, Ipopt::Index, Ipopt::Index* iRow,
+              Ipopt::Index* jCol, Ipopt::Number* values) override {
+    if (!exact_hessian_) return false;
+    if (values == nullptr) {
+      p_->hessian_structure(iRow, jCol);
+      return true;
+    }
+    return p_->lagrangian_hessian(x, obj_factor, lambda, values);
+  }
   void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x,
                          const Ipopt::Number* z_L, const Ipopt::Number* z_U, Ipopt::Index m,
                          const Ipopt::Number* g, const Ipopt::Number* lambda,
@@ -106,6 +117,7 @@ class RhcTnlp : public Ipopt::TNLP {
   RhcProblem* p_;
   std::vector<double>* x0_;
   RhcSolution* sol_;
+  bool exact_hessian_;
 };
 
 // A plan's violation below this (mm, deg/s, deg) counts as feasible when IPOPT stopped at a limit.
@@ -150,14 +162,14 @@ struct Rhc::Impl {
     sol.z_u.reserve(n);
     sol.lambda.reserve(problem.num_constraints());
     sol.g.reserve(problem.num_constraints());
-    tnlp = new RhcTnlp(&problem, &x0, &sol);
+    tnlp = new RhcTnlp(&problem, &x0, &sol, o.exact_hessian);
     app = IpoptApplicationFactory();
     Ipopt::SmartPtr<Ipopt::OptionsList> ol = app->Options();
-    ol->SetIntegerValue("print_level", 0);
+    ol->SetIntegerValue("print_level", o.print_level);
     ol->SetStringValue("sb", "yes");  // no banner
-    // Quasi-Newton Hessian: second derivatives of the kinematics are not worth writing for a
-    // 121-variable problem solved from a warm start (docs/controller.md).
-    ol->SetStringValue("hessian_approximation", "limited-memory");
+    // Exact Hessian by default: with L-BFGS IPOPT needed ~150 iterations on Example 1
+    // (docs/controller.md); the kinematics' second derivatives are cheap and block-diagonal.
+    ol->SetStringValue("hessian_approximation", o.exact_hessian ? "exact" : "limited-memory");
     ol->SetIntegerValue("max_iter", s.max_iterations);
     ol->SetNumericValue("max_cpu_time", s.max_cpu_time);
     ol->SetNumericValue("tol", o.tol);

@@ -369,3 +369,116 @@ Vec2 RhcProblem::base_pixels(const double* x, int k) {
 }
 
 }  // namespace engarde
+
+namespace engarde {
+
+Eigen::Matrix<double, 6, 6> RhcProblem::axis_hessian(const ArmFrames& f, int link, const Vec3& a,
+                                                     const Vec3& p, bool point) const {
+  // First derivative: d/d theta_i [a . (p - o)] = z_i . (a x w_i), w_i = p - o_i (for a direction
+  // p, a . p has d/d theta_i = z_i . (a x p)). Differentiating again by theta_l: a turns
+  // (d a = z_l x a); for l < i, z_i turns (d z_i = z_l x z_i) and o_i moves
+  // (d o_i = z_l x (o_i - o_l)); joints beyond i do not move z_i or o_i.
+  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+  for (int i = 1; i <= link; ++i) {
+    const Vec3 zi = f.axis(i), oi = f.origin(i);
+    const Vec3 w = point ? Vec3(p - oi) : p;
+    const Vec3 axw = a.cross(w);
+    for (int l = 1; l <= link; ++l) {
+      const Vec3 zl = f.axis(l);
+      double h = zi.dot(zl.cross(a).cross(w));
+      if (l < i) {
+        h += zl.cross(zi).dot(axw);
+        if (point) h -= zi.dot(a.cross(zl.cross(oi - f.origin(l))));
+      }
+      H(i - 1, l - 1) = h;
+    }
+  }
+  return H;
+}
+
+void RhcProblem::hessian_structure(int* rows, int* cols) const {
+  int e = 0;
+  for (int k = 1; k <= N_; ++k) {
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c <= r; ++c) {
+        rows[e] = q_index(k, r);
+        cols[e] = q_index(k, c);
+        ++e;
+      }
+    if (k < N_)
+      for (int j = 0; j < 6; ++j) {
+        rows[e] = q_index(k + 1, j);
+        cols[e] = q_index(k, j);
+        ++e;
+      }
+  }
+}
+
+bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const double* lambda,
+                                    double* values) {
+  if (!update(x)) return false;
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  const ControllerSettings& s = settings_;
+  const double L = units_.per_m;
+  const double dtu = dt_ * units_.per_s;
+  const double c = units_.per_rad / (dt_ * units_.per_s);
+  const double e2 = obj_factor * s.gamma4 * 2.0 * dtu * c * c;  // effort curvature per node pair
+  const int nt = num_targets();
+  int e = 0;
+  for (int k = 1; k <= N_; ++k) {
+    const ArmFrames& f = nodes_[k].frames;
+    const Mat3 Rd = f.frames[kJoints].linear();
+    Mat6 H = Mat6::Zero();
+    // Effort: ||q[k]-q[k-1]||^2 and ||q[k+1]-q[k]||^2 both curve q[k].
+    H.diagonal().setConstant(k < N_ ? 2.0 * e2 : e2);
+    // phi3, eq. (phi3): ||pix||^2 = 2 dpix^T dpix + 2 sum_m pix_m d^2 pix_m.
+    if (s.gamma3 != 0.0 && obj_factor != 0.0) {
+      const CameraPoint cp = to_camera(scene_, f, att_base_[k]);
+      const Pose Gc = scene_.camera_pose(f);
+      const double fp = scene_.camera.focal_px(), z = cp.p_cam.z();
+      const Mat23 JP = scene_.camera.project_jacobian(cp.p_cam);
+      Mat6 Hpix[2] = {Mat6::Zero(), Mat6::Zero()};
+      for (int r = 0; r < 3; ++r) {
+        const Mat6 Hr = axis_hessian(f, 3, Gc.linear().col(r), att_base_[k], true);
+        for (int m = 0; m < 2; ++m) Hpix[m] += JP(m, r) * Hr;
+      }
+      for (int m = 0; m < 2; ++m) {
+        Mat3 HP = Mat3::Zero();  // projection fp * p_m / p_z
+        HP(m, 2) = HP(2, m) = -fp / (z * z);
+        HP(2, 2) = 2.0 * fp * cp.p_cam[m] / (z * z * z);
+        Hpix[m] += cp.d_qd.transpose() * HP * cp.d_qd;
+      }
+      const Mat6 Hphi3 = 2.0 * (nodes_[k].dpix.transpose() * nodes_[k].dpix +
+                                nodes_[k].pix[0] * Hpix[0] + nodes_[k].pix[1] * Hpix[1]);
+      H += obj_factor * s.gamma3 * dtu * Hphi3;
+    }
+    // phi2 at t_f: gamma2 (h_bp(tip) + h_bp(base)).
+    if (k == N_ && obj_factor != 0.0 && s.gamma2 != 0.0)
+      H += obj_factor * s.gamma2 * L *
+           (axis_hessian(f, 6, Rd.col(0), att_tip_[k], true) +
+            axis_hessian(f, 6, Rd.col(0), att_base_[k], true));
+    // Constraint rows at node k (eqs. hbp_cons, hbox_cons).
+    const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
+    H += lambda[r0] * L * axis_hessian(f, 6, Rd.col(0), att_tip_[k], true);
+    H += lambda[r0 + 1] * L * axis_hessian(f, 6, Rd.col(0), att_base_[k], true);
+    for (int i = 0; i < nt; ++i)
+      H += lambda[r0 + 2 + i] * L * axis_hessian(f, 6, Rd.col(0), scene_.targets[i], true);
+    const Vec3* ends[2] = {&att_tip_[k], &att_base_[k]};
+    for (int j = 0; j < 2; ++j)
+      for (int a = 0; a < 2; ++a)
+        H += lambda[r0 + 2 + nt + 2 * j + a] * L * axis_hessian(f, 6, Rd.col(1 + a), *ends[j], true);
+    // phi1 epigraph rows s -+ v, v = z_d . (tip_a - base_a).
+    if (k == N_) {
+      const Mat6 Hv = L * axis_hessian(f, 6, Rd.col(2), att_tip_[k] - att_base_[k], false);
+      H += (lambda[m_ - 1] - lambda[m_ - 2]) * Hv;
+    }
+    // Lower triangle; the analytic blocks are symmetric up to rounding, so average.
+    for (int r = 0; r < 6; ++r)
+      for (int cc = 0; cc <= r; ++cc) values[e++] = 0.5 * (H(r, cc) + H(cc, r));
+    if (k < N_)
+      for (int j = 0; j < 6; ++j) values[e++] = -e2;
+  }
+  return true;
+}
+
+}  // namespace engarde

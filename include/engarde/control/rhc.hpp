@@ -42,6 +42,10 @@ struct RhcOptions {
   /// @brief When a solve fails, try the slack problem, then the shifted plan, then stopping.
   /// Off (reference tests): the IPOPT result is reported as it is.
   bool fallback = true;
+  int print_level = 0;  ///< IPOPT print_level (0: silent)
+  /// @brief Exact Lagrangian Hessian from the kinematics' second derivatives (default), or
+  /// IPOPT's limited-memory quasi-Newton approximation (docs/controller.md compares them).
+  bool exact_hessian = true;
 };
 
 /// @brief What the controller is given each cycle.

@@ -61,6 +61,9 @@ class RhcProblem {
   int num_variables() const { return n_; }
   int num_constraints() const { return m_; }
   int nnz_jacobian() const { return nnz_; }
+  /// @brief Nonzeros of the lower triangle of the Lagrangian Hessian: a 6x6 block per node and
+  /// the effort term's coupling of neighbouring nodes (the slacks and s enter linearly).
+  int nnz_hessian() const { return 21 * N_ + 6 * (N_ - 1); }
   int num_targets() const { return static_cast<int>(scene_.targets.size()); }
 
   /// @brief Index of Theta_d[k]_j in x, k = 1..N, j = 0..5.
@@ -81,6 +84,12 @@ class RhcProblem {
   bool constraints(const double* x, double* g);
   bool jacobian_values(const double* x, double* values);
   RhcCostTerms terms(const double* x);
+  /// @brief Lower-triangle pattern of the Lagrangian Hessian, nnz_hessian() entries.
+  void hessian_structure(int* rows, int* cols) const;
+  /// @brief Exact Hessian of obj_factor * cost + lambda^T constraints (lower triangle, in the
+  /// order of hessian_structure), from second derivatives of the kinematics.
+  bool lagrangian_hessian(const double* x, double obj_factor, const double* lambda,
+                          double* values);
 
   /// @brief Largest violation of the hard problem at x (slacks ignored), each row in its unit
   /// (mm, deg/s), joint bounds in deg.
@@ -113,6 +122,10 @@ class RhcProblem {
   Vec6 q_at(const double* x, int k) const;
   // a_c^T (p - o_d) and its gradient wrt Theta_d (eqs. hbp_cons, hbox_cons), in mm.
   double axis_row(const ArmFrames& f, int c, const Vec3& p, Vec6* grad) const;
+  // Hessian wrt Theta_d of a . (p - o) (point) or a . p (direction) for an axis a fixed to link
+  // `link`, unscaled (m).
+  Eigen::Matrix<double, 6, 6> axis_hessian(const ArmFrames& f, int link, const Vec3& a,
+                                           const Vec3& p, bool point) const;
 
   Scene scene_;
   ControllerSettings settings_;

@@ -1,0 +1,114 @@
+#pragma once
+// Helpers shared by the controller tests and benchmark: segment distances for contact and hit,
+// and the oracle closed loop (true attacker state fed to the RHC every T_int).
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "engarde/control/rhc.hpp"
+#include "engarde/io/scenario.hpp"
+
+namespace engarde::test {
+
+/// Distance between segments [p0,p1] and [q0,q1] (closest points, clamped; Ericson 5.1.9).
+inline double segment_distance(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
+  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0.0, t = 0.0;
+  if (a <= 1e-15 && e <= 1e-15) return r.norm();
+  if (a <= 1e-15) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= 1e-15) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), den = a * e - b * b;
+      s = den > 1e-15 ? std::clamp((b * f - c * e) / den, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0.0) {
+        t = 0.0;
+        s = std::clamp(-c / a, 0.0, 1.0);
+      } else if (t > 1.0) {
+        t = 1.0;
+        s = std::clamp((b - c) / a, 0.0, 1.0);
+      }
+    }
+  }
+  return ((p0 + s * d1) - (q0 + t * d2)).norm();
+}
+
+/// Distance from point p to segment [a,b].
+inline double point_segment_distance(const Vec3& p, const Vec3& a, const Vec3& b) {
+  const Vec3 d = b - a;
+  const double t = std::clamp(d.dot(p - a) / std::max(d.squaredNorm(), 1e-15), 0.0, 1.0);
+  return (a + t * d - p).norm();
+}
+
+struct ClosedLoopResult {
+  double contact_time = std::numeric_limits<double>::infinity();  ///< s, blades within 10 mm
+  double hit_time = std::numeric_limits<double>::infinity();      ///< s, attacker within 20 mm
+  double min_blade_distance = std::numeric_limits<double>::infinity();  ///< m
+  int solves = 0, optimal = 0, suboptimal = 0, slack = 0, shifted = 0, stopped = 0;
+  double max_solve_time = 0.0;  ///< s
+  std::vector<double> solve_times;
+  std::vector<Vec6> q_defender;  ///< at every solve
+};
+
+/// Oracle loop: solve every t_int with the attacker's TRUE state, apply the plan for t_int,
+/// integrate the defender exactly (piecewise-constant velocities), and check contact (blade
+/// segment distance < contact_m) and hit (attacker blade within hit_m of a target) every
+/// check_dt. Stops at the first contact or hit, or at t_end.
+inline ClosedLoopResult run_oracle(const Scenario& sc, const ControllerSettings& cs,
+                                   double t_int = 15e-3, double t_end = 0.3,
+                                   double contact_m = 10e-3, double hit_m = 20e-3,
+                                   double check_dt = 0.5e-3) {
+  Rhc rhc(sc.scene, cs, t_int);
+  ClosedLoopResult r;
+  Vec6 qd = sc.defender_q0;
+  double t = 0.0;
+  const int sub = static_cast<int>(std::lround(t_int / check_dt));
+  while (t < t_end - 1e-12) {
+    RhcInput in;
+    in.time = t;
+    in.q_defender = qd;
+    in.q_attacker = sc.attacker_q(t);
+    in.qdot_attacker = sc.attack_qdot(t);
+    RhcSummary sum;
+    const Plan& plan = rhc.solve(in, &sum);
+    r.q_defender.push_back(qd);
+    ++r.solves;
+    r.solve_times.push_back(sum.wall_time);
+    r.max_solve_time = std::max(r.max_solve_time, sum.wall_time);
+    switch (sum.status) {
+      case RhcStatus::kOptimal: ++r.optimal; break;
+      case RhcStatus::kSuboptimal: ++r.suboptimal; break;
+      case RhcStatus::kSlack: ++r.slack; break;
+      case RhcStatus::kShifted: ++r.shifted; break;
+      case RhcStatus::kStopped: ++r.stopped; break;
+    }
+    for (int i = 0; i < sub; ++i) {
+      // Exact integration: the command is constant on each check step (check_dt divides T_disc).
+      qd += check_dt * plan.command_at(t + (i + 0.5) * check_dt);
+      const double tc = t + (i + 1) * check_dt;
+      const SwordPoints d = sword_points(sc.scene.defender, qd);
+      const SwordPoints a = sword_points(sc.scene.attacker, sc.attacker_q(tc));
+      const double dist = segment_distance(d.base, d.tip, a.base, a.tip);
+      r.min_blade_distance = std::min(r.min_blade_distance, dist);
+      if (dist < contact_m) {
+        r.contact_time = tc;
+        return r;
+      }
+      for (const Vec3& p : sc.scene.targets)
+        if (point_segment_distance(p, a.base, a.tip) < hit_m) {
+          r.hit_time = tc;
+          return r;
+        }
+    }
+    t += t_int;
+  }
+  return r;
+}
+
+}  // namespace engarde::test
