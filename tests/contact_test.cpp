@@ -1,0 +1,63 @@
+#include "engarde/simulation/contact.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "test_support.hpp"
+
+namespace engarde {
+namespace {
+
+double brute_distance(const BladeSegment& a, const BladeSegment& b) {
+  double best = INFINITY;
+  for (int i = 0; i <= 400; ++i)
+    for (int j = 0; j <= 400; ++j)
+      best = std::min(best, ((a.base + (a.tip - a.base) * (i / 400.0)) -
+                             (b.base + (b.tip - b.base) * (j / 400.0)))
+                                .norm());
+  return best;
+}
+
+TEST(Contact, SegmentDistanceKnownCases) {
+  // Crossing at right angles, 0.1 apart.
+  EXPECT_NEAR(segment_distance({{-1, 0, 0}, {1, 0, 0}}, {{0, -1, 0.1}, {0, 1, 0.1}}), 0.1, 1e-15);
+  // Parallel, overlapping.
+  EXPECT_NEAR(segment_distance({{0, 0, 0}, {1, 0, 0}}, {{0.5, 0.2, 0}, {2, 0.2, 0}}), 0.2, 1e-15);
+  // End to end.
+  EXPECT_NEAR(segment_distance({{0, 0, 0}, {1, 0, 0}}, {{2, 0, 0}, {3, 0, 0}}), 1.0, 1e-15);
+  // Degenerate segment (a point).
+  EXPECT_NEAR(segment_distance({{0, 0, 0}, {0, 0, 0}}, {{-1, 1, 0}, {1, 1, 0}}), 1.0, 1e-15);
+  EXPECT_NEAR(point_segment_distance({0.5, 1, 0}, {{0, 0, 0}, {1, 0, 0}}), 1.0, 1e-15);
+  EXPECT_NEAR(point_segment_distance({-1, 0, 0}, {{0, 0, 0}, {1, 0, 0}}), 1.0, 1e-15);
+}
+
+TEST(Contact, SegmentDistanceMatchesBruteForce) {
+  std::mt19937 rng(test::test_seed());
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto p = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  for (int i = 0; i < 200; ++i) {
+    const BladeSegment a{p(), p()}, b{p(), p()};
+    // Sampling at 1/400 of each segment over-estimates by at most ~ |segment| / 400.
+    ASSERT_LE(segment_distance(a, b), brute_distance(a, b) + 1e-12);
+    ASSERT_GE(segment_distance(a, b), brute_distance(a, b) - 0.01);
+  }
+}
+
+// A blade that passes through the other within one step is caught: the distance dips below the
+// threshold for only 0.1 ms inside a 1 ms step, and both step ends are far.
+TEST(Contact, FastBladeCannotPassThroughBetweenSteps) {
+  const double tc = 0.4e-3, speed = 50.0;  // 50 m/s closing speed
+  auto d = [&](double t) { return std::abs(speed * (t - tc)); };
+  ASSERT_GT(d(0.0), 0.01);
+  ASSERT_GT(d(1e-3), 0.01);
+  const auto hit = first_crossing(d, 0.0, 1e-3, speed, 0.01);
+  ASSERT_TRUE(hit.has_value());
+  EXPECT_NEAR(*hit, tc - 0.01 / speed, 2e-5);
+  // Clear when the closest approach stays above the threshold.
+  auto far = [&](double t) { return 0.02 + std::abs(speed * (t - tc)); };
+  EXPECT_FALSE(first_crossing(far, 0.0, 1e-3, speed, 0.01).has_value());
+}
+
+}  // namespace
+}  // namespace engarde

@@ -1,0 +1,90 @@
+#include "engarde/simulation/simulator.hpp"
+
+#include <gtest/gtest.h>
+
+#include "engarde/io/run_output.hpp"
+#include "engarde/simulation/metrics.hpp"
+#include "test_support.hpp"
+
+namespace engarde {
+namespace {
+
+void expect_within_bounds(const Scenario& s, const RunResult& r) {
+  const ArmModel& m = s.scene.defender.model;
+  EXPECT_EQ(r.limit_violations, 0);
+  for (const TrajectoryRow& row : r.trajectory) {
+    for (int i = 0; i < kJoints; ++i) {
+      ASSERT_TRUE(std::isfinite(row.ud[i])) << "t = " << row.t;
+      ASSERT_LE(std::abs(row.ud[i]), m.qdot_max[i] * (1 + 1e-9)) << "joint " << i << " t = " << row.t;
+      ASSERT_LE(std::abs(row.qd[i]), m.q_max[i] + 1e-9) << "joint " << i << " t = " << row.t;
+    }
+  }
+}
+
+TEST(Simulator, StaticDefenderIsHitAtTheUndefendedTime) {
+  const Scenario s = load_scenario("examples/example1.toml", {{"defender.mode", "static"}});
+  const RunResult r = simulate(s);
+  EXPECT_EQ(r.outcome, Outcome::kHit);
+  ASSERT_TRUE(r.hit_time && r.undefended_hit_time);
+  EXPECT_NEAR(*r.hit_time, *r.undefended_hit_time, 1e-9);
+  for (const TrajectoryRow& row : r.trajectory) EXPECT_EQ(row.ud.norm(), 0.0);
+}
+
+TEST(Simulator, ClosedLoopBlocksExample2WithinBounds) {
+  const Scenario s = load_scenario("examples/example2.toml");
+  const RunResult r = simulate(s);
+  EXPECT_EQ(r.outcome, Outcome::kBlocked) << run_report(s, compute_metrics(r));
+  ASSERT_TRUE(r.contact_time && r.undefended_hit_time);
+  EXPECT_LT(*r.contact_time, *r.undefended_hit_time);
+  expect_within_bounds(s, r);
+  // The defender actually moved.
+  EXPECT_GT((r.trajectory.back().qd - s.defender_q0).norm(), 0.05);
+}
+
+TEST(Simulator, SameSeedSameSummary) {
+  const std::vector<Override> o = {{"camera.noise_px", "1"}, {"camera.dropout", "0.2"}, {"sim.end_ms", "120"}};
+  const Scenario s = load_scenario("examples/example1.toml", o);
+  const RunMetrics a = compute_metrics(simulate(s)), b = compute_metrics(simulate(s));
+  EXPECT_EQ(a.outcome, b.outcome);
+  EXPECT_EQ(a.frames_dropped, b.frames_dropped);
+  EXPECT_EQ(a.frames_both_seen, b.frames_both_seen);
+  EXPECT_EQ(a.tip_error_samples_mm, b.tip_error_samples_mm);
+  EXPECT_EQ(a.joint_error_samples_deg[1], b.joint_error_samples_deg[1]);
+  EXPECT_EQ(a.rhc_ok, b.rhc_ok);
+  EXPECT_GT(a.frames_dropped, 0);
+  // Another seed draws other noise and dropouts.
+  const Scenario s2 = load_scenario("examples/example1.toml",
+                                    {o[0], o[1], o[2], {"camera.seed", "7"}});
+  const RunMetrics c = compute_metrics(simulate(s2));
+  EXPECT_NE(a.tip_error_samples_mm, c.tip_error_samples_mm);
+}
+
+TEST(Simulator, LatencyDelaysFrames) {
+  auto cycles = [](const char* latency) {
+    const Scenario s = load_scenario("examples/example1.toml",
+                                     {{"camera.latency_ms", latency}, {"sim.end_ms", "20"}});
+    return simulate(s, {true, false}).cycles;
+  };
+  // Without latency the cycle at 0 ms already has the frame exposed at 0 ms.
+  const auto now = cycles("0");
+  ASSERT_GE(now.size(), 2u);
+  EXPECT_EQ(now[0].step.estimator.frames_used, 1);
+  // With 10 ms latency the cycle at 0 ms has nothing; the one at 15 ms has the frames exposed at
+  // 0 and 5 ms (delivered at 10 and 15 ms), not those of 10 and 15 ms.
+  const auto late = cycles("10");
+  ASSERT_GE(late.size(), 2u);
+  EXPECT_EQ(late[0].step.estimator.frames_used, 0);
+  EXPECT_EQ(late[1].step.estimator.frames_used, 2);
+  EXPECT_EQ(now[1].step.estimator.frames_used, 4);
+}
+
+TEST(Simulator, TrajectoryCsvHasOneRowPerStep) {
+  const Scenario s = load_scenario("examples/example1.toml", {{"sim.end_ms", "30"}, {"defender.mode", "static"}});
+  const RunResult r = simulate(s);
+  const std::string csv = trajectory_csv(r);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), static_cast<long>(r.trajectory.size()) + 1);
+  EXPECT_EQ(csv.rfind("t_ms,qd1,", 0), 0u);
+}
+
+}  // namespace
+}  // namespace engarde
