@@ -3,6 +3,7 @@
 // and the oracle closed loop (true attacker state fed to the RHC every T_int).
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <vector>
 
@@ -63,8 +64,9 @@ struct ClosedLoopResult {
 inline ClosedLoopResult run_oracle(const Scenario& sc, const ControllerSettings& cs,
                                    double t_int = 15e-3, double t_end = 0.3,
                                    double contact_m = 10e-3, double hit_m = 20e-3,
-                                   double check_dt = 0.5e-3) {
-  Rhc rhc(sc.scene, cs, t_int);
+                                   double check_dt = 0.5e-3, const RhcOptions& opt = {},
+                                   bool verbose = false) {
+  Rhc rhc(sc.scene, cs, t_int, opt);
   ClosedLoopResult r;
   Vec6 qd = sc.defender_q0;
   double t = 0.0;
@@ -81,6 +83,7 @@ inline ClosedLoopResult run_oracle(const Scenario& sc, const ControllerSettings&
     ++r.solves;
     r.solve_times.push_back(sum.wall_time);
     r.max_solve_time = std::max(r.max_solve_time, sum.wall_time);
+    if (verbose) std::printf("  t=%5.1f ms %s\n", t * 1e3, sum.BriefReport().c_str());
     switch (sum.status) {
       case RhcStatus::kOptimal: ++r.optimal; break;
       case RhcStatus::kSuboptimal: ++r.suboptimal; break;

@@ -35,7 +35,7 @@ std::string RhcSummary::BriefReport() const {
   char buf[320];
   std::snprintf(buf, sizeof(buf),
                 "RHC %s (%s): %d iterations, cost %.6g [phi1 %.4g mm, phi2 %.4g mm, "
-                "int phi3 %.4g px^2 s, effort %.4g (deg/s)^2 s], max violation %.3g, %.3f ms",
+                "int phi3 %.4g px^2 s, effort %.4g (rad/s)^2 s], max violation %.3g, %.3f ms",
                 to_string(status), solver_message.c_str(), iterations, cost, phi1, phi2, phi3,
                 effort, max_violation, wall_time * 1e3);
   return buf;
@@ -120,7 +120,7 @@ class RhcTnlp : public Ipopt::TNLP {
   bool exact_hessian_;
 };
 
-// A plan's violation below this (mm, deg/s, deg) counts as feasible when IPOPT stopped at a limit.
+// A plan's violation below this (mm, rad/s, rad) counts as feasible when IPOPT stopped at a limit.
 constexpr double kAcceptViolation = 1e-3;
 
 const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
@@ -177,6 +177,7 @@ struct Rhc::Impl {
     ol->SetNumericValue("acceptable_tol", o.acceptable_tol);
     ol->SetIntegerValue("acceptable_iter", o.acceptable_iter);
     ol->SetStringValue("mu_strategy", "adaptive");
+    ol->SetNumericValue("bound_relax_factor", o.bound_relax_factor);
     init_status = app->Initialize();
   }
 
@@ -267,7 +268,7 @@ struct Rhc::Impl {
           bool ok = true;
           for (const Vec6& uk : cmd)
             ok = ok && uk.allFinite() &&
-                 ((uk.cwiseAbs() - m.qdot_max).array() <= kAcceptViolation * kDegToRad).all();
+                 ((uk.cwiseAbs() - m.qdot_max).array() <= kAcceptViolation).all();
           if (ok) {
             status = RhcStatus::kSlack;
             done = true;

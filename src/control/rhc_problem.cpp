@@ -319,7 +319,7 @@ double RhcProblem::max_violation(const double* x) {
   double v = 0.0;
   for (int i = 0; i < m_; ++i) v = std::max({v, gl[i] - g[i], g[i] - gu[i]});
   for (int i = 0; i < 6 * N_; ++i)
-    v = std::max({v, (xl[i] - x[i]) * kRadToDeg, (x[i] - xu[i]) * kRadToDeg});
+    v = std::max({v, xl[i] - x[i], x[i] - xu[i]});
   return v;
 }
 

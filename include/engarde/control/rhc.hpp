@@ -24,12 +24,13 @@ struct Plan {
 
 /// @brief The unit system in which the costs and constraint rows are written and the gammas are
 /// read: how many units make one metre, one second, one radian (pixels are pixels).
-/// The default, mm / s / deg / px, is the paper's Table I; docs/controller.md explains why every
-/// term of eq. (rhc) matters in it and tests/rhc_test.cpp (EachTermChangesThePlan) shows it.
+/// The default is mm / s / rad / px: docs/controller.md explains why every term of eq. (rhc)
+/// matters in it, and tests/rhc_closed_loop_test.cpp (EveryTermIsNeededInExample2) shows that
+/// dropping any one gamma turns Example 2's block into a hit.
 struct RhcUnits {
-  double per_m = 1e3;          ///< length unit: mm
-  double per_s = 1.0;          ///< time unit of the running integrals: s
-  double per_rad = kRadToDeg;  ///< angle unit of u_d in the effort term: deg
+  double per_m = 1e3;  ///< length unit: mm (phi1, phi2, h_bp, h_box, slacks)
+  double per_s = 1.0;  ///< time unit of the running integrals and of u_d: s
+  double per_rad = 1.0;  ///< angle unit of u_d in the effort term and speed rows: rad
 };
 
 /// @brief Solver options that are not scenario settings (defaults are what the Defender uses).
@@ -39,6 +40,9 @@ struct RhcOptions {
   double constr_viol_tol = 1e-6;  ///< IPOPT constr_viol_tol, in the rows' units (mm, deg/s)
   double acceptable_tol = 1e-3;   ///< IPOPT acceptable_tol
   int acceptable_iter = 5;        ///< IPOPT acceptable_iter
+  /// @brief IPOPT bound_relax_factor (IPOPT's default). It relaxes the 600 mm box bound by
+  /// 6e-6 mm; set 1e-10 to keep every row within 1e-6 of its bound (the KKT test does).
+  double bound_relax_factor = 1e-8;
   /// @brief When a solve fails, try the slack problem, then the shifted plan, then stopping.
   /// Off (reference tests): the IPOPT result is reported as it is.
   bool fallback = true;

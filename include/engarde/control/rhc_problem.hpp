@@ -15,7 +15,7 @@
 ///  - joint bounds are variable bounds; speed bounds are linear rows; the blocking-plane
 ///    (eq. hbp_cons) and box (eq. hbox_cons) rows are imposed at nodes 1..N; phi1 enters through
 ///    two epigraph rows at node N.
-/// Every cost and constraint row is expressed in the unit system `RhcUnits` (mm, s, deg, px by
+/// Every cost and constraint row is expressed in the unit system `RhcUnits` (mm, s, rad, px by
 /// default), in which the paper's gamma values of Table I are read.
 #include <vector>
 
@@ -29,14 +29,14 @@ struct RhcCostTerms {
   double phi1 = 0.0;    ///< |z_d^T (tip_a - base_a)| at t_f, eq. (phi1), mm
   double phi2 = 0.0;    ///< sum_j h_bp(p_j) at t_f, eq. (phi2) without |.|, mm
   double phi3 = 0.0;    ///< int phi3 dtau, eq. (phi3), px^2 s
-  double effort = 0.0;  ///< int ||u_d||^2 dtau, (deg/s)^2 s
+  double effort = 0.0;  ///< int ||u_d||^2 dtau, (rad/s)^2 s
   double slack = 0.0;   ///< sum of slacks (0 unless the slack problem), mm
   double epigraph = 0.0;  ///< the epigraph variable s >= phi1, mm
 };
 
 /// @brief Meaning of each constraint row, for reports and tests.
 enum class RhcRow {
-  kSpeed,       ///< (Theta_d[k+1] - Theta_d[k]) / T_disc in [-u_max, u_max], deg/s
+  kSpeed,       ///< (Theta_d[k+1] - Theta_d[k]) / T_disc in [-u_max, u_max], rad/s
   kPlaneSword,  ///< h_bp(attacker tip or base) >= 0, mm (eq. hbp_cons)
   kPlaneTarget, ///< h_bp(target) <= 0, mm (eq. hbp_cons)
   kBox,         ///< b_min <= h_box <= b_max, mm (eq. hbox_cons)
@@ -92,7 +92,7 @@ class RhcProblem {
                           double* values);
 
   /// @brief Largest violation of the hard problem at x (slacks ignored), each row in its unit
-  /// (mm, deg/s), joint bounds in deg.
+  /// (mm, rad/s), joint bounds in rad.
   double max_violation(const double* x);
 
   /// @brief Starting point from a command sequence: integrate from node 0, clamp each command

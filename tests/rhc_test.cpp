@@ -1,0 +1,256 @@
+// The controller of paper eq. (rhc) solved by IPOPT: the optimum satisfies every constraint and
+// the KKT conditions, failures walk down the recovery ladder (slack, shifted plan, stop) with the
+// command inside the joint and speed bounds, and phi3 keeps the attacker's sword centred.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "engarde/control/rhc.hpp"
+#include "engarde/control/rhc_problem.hpp"
+#include "rhc_support.hpp"
+#include "test_support.hpp"
+
+namespace engarde::test {
+namespace {
+
+RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
+  RhcInput in;
+  in.time = t;
+  in.q_defender = qd;
+  in.q_attacker = sc.attacker_q(t);
+  in.qdot_attacker = sc.attack_qdot(t);
+  return in;
+}
+
+ControllerSettings generous(ControllerSettings c) {
+  c.max_iterations = 1000;
+  c.max_cpu_time = 20.0;
+  return c;
+}
+
+// Defender states along the oracle closed loop of Example 1 (one per 15 ms solve), so the
+// reference problems are the ones the controller actually meets.
+const std::vector<Vec6>& example1_states() {
+  static const std::vector<Vec6> q = [] {
+    ControllerSettings c = example1().controller;
+    c.max_cpu_time = 10.0;
+    return run_oracle(example1(), c).q_defender;
+  }();
+  return q;
+}
+
+// Every command within the speed bounds and, integrated from q0, within the joint bounds.
+void expect_within_bounds(const Scene& scene, const Plan& plan, const Vec6& q0) {
+  const ArmModel& m = scene.defender.model;
+  Vec6 q = q0;
+  ASSERT_FALSE(plan.u.empty());
+  for (const Vec6& u : plan.u) {
+    ASSERT_TRUE(u.allFinite());
+    EXPECT_TRUE(((u.cwiseAbs() - m.qdot_max).array() <= 1e-12).all()) << u.transpose();
+    q += plan.dt * u;
+    EXPECT_TRUE(within_joint_limits(m, q, 1e-12)) << q.transpose();
+  }
+}
+
+TEST(Plan, CommandAtIsPiecewiseConstantAndZeroOutside) {
+  Plan p;
+  p.t0 = 1.0;
+  p.dt = 5e-3;
+  p.u = {Vec6::Constant(1.0), Vec6::Constant(2.0)};
+  EXPECT_EQ(p.command_at(1.0)[0], 1.0);
+  EXPECT_EQ(p.command_at(1.0049)[3], 1.0);
+  EXPECT_EQ(p.command_at(1.0051)[5], 2.0);
+  EXPECT_EQ(p.command_at(0.999).norm(), 0.0);
+  EXPECT_EQ(p.command_at(1.0101).norm(), 0.0);
+}
+
+TEST(RhcSummary, NamesAndReport) {
+  const RhcStatus all[] = {RhcStatus::kOptimal, RhcStatus::kSuboptimal, RhcStatus::kSlack,
+                           RhcStatus::kShifted, RhcStatus::kStopped};
+  for (RhcStatus a : all)
+    for (RhcStatus b : all)
+      if (a != b) EXPECT_STRNE(to_string(a), to_string(b));
+  RhcSummary s;
+  s.status = RhcStatus::kSlack;
+  s.iterations = 17;
+  s.solver_message = "Infeasible_Problem_Detected";
+  const std::string r = s.BriefReport();
+  EXPECT_NE(r.find("slack"), std::string::npos) << r;
+  EXPECT_NE(r.find("17 iterations"), std::string::npos) << r;
+  EXPECT_NE(r.find("Infeasible_Problem_Detected"), std::string::npos) << r;
+}
+
+// At a converged optimum of a feasible problem every constraint holds within 1e-6 (mm, rad/s,
+// rad) and the KKT residual grad f + J^T lambda - z_L + z_U vanishes on the free variables.
+TEST(Rhc, OptimumSatisfiesConstraintsAndKkt) {
+  const Scenario& sc = example1();
+  RhcOptions o;
+  o.tol = 1e-9;
+  o.constr_viol_tol = 1e-8;
+  o.acceptable_tol = 1e-9;
+  o.acceptable_iter = 1000;
+  o.bound_relax_factor = 1e-10;  // IPOPT's 1e-8 would relax the 600 mm bound by 6e-6 mm
+  o.fallback = false;
+  Rhc rhc(sc.scene, generous(sc.controller), 15e-3, o);
+  ASSERT_GE(example1_states().size(), 10u);
+  for (int i : {0, 3, 6, 9}) {
+    const double t = 0.015 * i;
+    RhcSummary s;
+    const RhcInput in = oracle_input(sc, t, example1_states()[i]);
+    rhc.solve_cold(in, &s);
+    ASSERT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+    EXPECT_EQ(s.solver_message, "Solve_Succeeded");
+    const RhcSolution& sol = rhc.last_solution();
+    RhcProblem& p = rhc.problem();
+    ASSERT_EQ(static_cast<int>(sol.x.size()), p.num_variables());
+    EXPECT_LE(p.max_violation(sol.x.data()), 1e-6) << "t = " << t;
+    EXPECT_LE(s.max_violation, 1e-6) << s.BriefReport();
+    const int n = p.num_variables(), nnz = p.nnz_jacobian();
+    Eigen::VectorXd grad(n);
+    ASSERT_TRUE(p.cost_gradient(sol.x.data(), grad.data()));
+    std::vector<int> rows(nnz), cols(nnz);
+    std::vector<double> vals(nnz);
+    p.jacobian_structure(rows.data(), cols.data());
+    p.jacobian_values(sol.x.data(), vals.data());
+    Eigen::VectorXd r = grad;
+    for (int e = 0; e < nnz; ++e) r[cols[e]] += sol.lambda[rows[e]] * vals[e];
+    for (int i = 0; i < n; ++i) r[i] += sol.z_u[i] - sol.z_l[i];
+    // The slacks are fixed at zero outside slack mode (removed by IPOPT): no condition there.
+    const Eigen::VectorXd free = r.head(p.first_slack());
+    const double scale = std::max(1.0, grad.head(p.first_slack()).lpNorm<Eigen::Infinity>());
+    EXPECT_LT(free.lpNorm<Eigen::Infinity>() / scale, 1e-6) << "t = " << t;
+    // Dual feasibility: inequality multipliers have the right sign.
+    for (int i = 0; i < p.first_slack(); ++i) {
+      EXPECT_GE(sol.z_l[i], -1e-12);
+      EXPECT_GE(sol.z_u[i], -1e-12);
+    }
+    // The plan respects the joint and speed bounds.
+    expect_within_bounds(sc.scene, rhc.plan(), in.q_defender);
+  }
+}
+
+// An attacker out of reach (3 m away) makes the box constraint infeasible at every node: the
+// solve must report it, recover with the slack problem, and still command within bounds.
+TEST(Rhc, InfeasibleProblemRecoversWithSlacks) {
+  const Scenario& sc = example1();
+  Scene far = sc.scene;
+  far.attacker.base.translation() += Vec3(3.0, 3.0, 0.0);
+  Rhc rhc(far, generous(sc.controller), 15e-3);
+  RhcSummary s;
+  const RhcInput in = oracle_input(sc, 0.0, sc.defender_q0);
+  const Plan& plan = rhc.solve(in, &s);
+  EXPECT_EQ(s.status, RhcStatus::kSlack) << s.BriefReport();
+  EXPECT_NE(s.solver_message.find("slack"), std::string::npos);
+  EXPECT_GT(s.max_violation, 1.0) << "the box cannot be met, the summary must say so";
+  expect_within_bounds(far, plan, in.q_defender);
+}
+
+// When both IPOPT runs fail (here: a non-finite estimate, as from a diverged estimator), the
+// shifted previous plan is used; with no previous plan the arm stops. Nothing throws.
+TEST(Rhc, FailedSolveFallsBackToShiftedPlanThenStops) {
+  const Scenario& sc = example1();
+  Rhc rhc(sc.scene, generous(sc.controller), 15e-3);
+  RhcSummary s;
+  const RhcInput good = oracle_input(sc, 0.0, sc.defender_q0);
+  const Plan first = rhc.solve(good, &s);
+  ASSERT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+  RhcInput bad = oracle_input(sc, 0.015, sc.defender_q0 + 0.015 * first.command_at(0.0));
+  bad.q_attacker[1] = std::numeric_limits<double>::quiet_NaN();
+  const Plan& shifted = rhc.solve(bad, &s);
+  EXPECT_EQ(s.status, RhcStatus::kShifted) << s.BriefReport();
+  // The shifted plan is the previous plan from 15 ms on (where the bounds allow it).
+  for (double t : {0.0175, 0.0375, 0.0675})
+    EXPECT_LT((shifted.command_at(t) - first.command_at(t)).norm(), 1e-9) << "t = " << t;
+  expect_within_bounds(sc.scene, shifted, bad.q_defender);
+
+  Rhc fresh(sc.scene, generous(sc.controller), 15e-3);
+  const Plan& stopped = fresh.solve(bad, &s);
+  EXPECT_EQ(s.status, RhcStatus::kStopped) << s.BriefReport();
+  for (const Vec6& u : stopped.u) EXPECT_EQ(u.norm(), 0.0);
+}
+
+// A command that would drive a joint past its limit within the step is reduced: start at the
+// joint limits, where the plan (or any fallback) must not push further out.
+TEST(Rhc, CommandsStayWithinBoundsAtJointLimits) {
+  const Scenario& sc = example1();
+  Rhc rhc(sc.scene, generous(sc.controller), 15e-3);
+  Vec6 q = sc.defender_q0;
+  // The wrist joints (the camera rides on link 3, so the attacker stays in view).
+  q[3] = -sc.scene.defender.model.q_max[3];  // joint 4 at -limit
+  q[5] = sc.scene.defender.model.q_max[5];   // joint 6 at +limit
+  RhcSummary s;
+  const RhcInput in = oracle_input(sc, 0.0, q);
+  const Plan& plan = rhc.solve(in, &s);
+  EXPECT_NE(s.status, RhcStatus::kStopped) << s.BriefReport();
+  expect_within_bounds(sc.scene, plan, q);
+  // The same holds for the slack problem's answer.
+  const Plan& slack = rhc.solve_slack(in, &s);
+  EXPECT_EQ(s.status, RhcStatus::kSlack) << s.BriefReport();
+  expect_within_bounds(sc.scene, slack, q);
+}
+
+// phi3, eq. (phi3): with gamma3 > 0 the planned motion keeps the attacker's sword base closer to
+// the image centre than with gamma3 = 0, from the same state.
+TEST(Rhc, Gamma3KeepsTheSwordCloserToTheImageCentre) {
+  const Scenario& sc = example1();
+  for (double t : {0.0, 0.045}) {
+    const RhcInput in = oracle_input(sc, t, sc.defender_q0);
+    double mean_px[2] = {0.0, 0.0};
+    for (int w = 0; w < 2; ++w) {
+      ControllerSettings c = generous(sc.controller);
+      c.gamma3 = w == 0 ? 1e-4 : 0.0;
+      Rhc rhc(sc.scene, c, 15e-3);
+      RhcSummary s;
+      const Plan& plan = rhc.solve_cold(in, &s);
+      ASSERT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+      RhcProblem& p = rhc.problem();
+      std::vector<double> x(p.num_variables());
+      p.x_from_commands(plan.u, x.data());
+      for (int k = 1; k <= p.steps(); ++k) mean_px[w] += p.base_pixels(x.data(), k).norm() / p.steps();
+    }
+    std::printf("t = %.0f ms: mean distance of the attacker's base from the image centre %.1f px "
+                "(gamma3 = 1e-4) vs %.1f px (gamma3 = 0)\n",
+                t * 1e3, mean_px[0], mean_px[1]);
+    EXPECT_LT(mean_px[0], 0.9 * mean_px[1]);
+  }
+}
+
+// In the documented unit system (mm, s, rad, px) each weighted term moves the optimum: along
+// Example 1 there are states where setting its gamma to zero makes that term clearly worse at
+// the new optimum and changes the plan.
+TEST(Rhc, EachTermChangesThePlan) {
+  const Scenario& sc = example1();
+  auto solve = [&](const RhcInput& in, int zero, RhcSummary* s) {
+    ControllerSettings c = generous(sc.controller);
+    double* g[4] = {&c.gamma1, &c.gamma2, &c.gamma3, &c.gamma4};
+    if (zero >= 0) *g[zero] = 0.0;
+    Rhc rhc(sc.scene, c, 15e-3);
+    const Plan plan = rhc.solve_cold(in, s);
+    return plan;
+  };
+  bool matters[4] = {false, false, false, false};
+  for (size_t n = 0; n < example1_states().size(); n += 2) {
+    const RhcInput in = oracle_input(sc, 0.015 * n, example1_states()[n]);
+    RhcSummary base;
+    const Plan ref = solve(in, -1, &base);
+    if (base.status != RhcStatus::kOptimal) continue;
+    const double base_terms[4] = {base.phi1, base.phi2, base.phi3, base.effort};
+    for (int i = 0; i < 4; ++i) {
+      RhcSummary s;
+      const Plan p = solve(in, i, &s);
+      if (s.status != RhcStatus::kOptimal) continue;
+      const double terms[4] = {s.phi1, s.phi2, s.phi3, s.effort};
+      double du = 0.0;
+      for (size_t k = 0; k < p.u.size(); ++k)
+        du = std::max(du, (p.u[k] - ref.u[k]).cwiseAbs().maxCoeff());
+      std::printf("t = %3.0f ms, gamma%d = 0: term %.4g -> %.4g, max plan change %.3f rad/s\n",
+                  in.time * 1e3, i + 1, base_terms[i], terms[i], du);
+      if (terms[i] > 1.05 * base_terms[i] + 1e-6 && du > 0.05) matters[i] = true;
+    }
+  }
+  for (int i = 0; i < 4; ++i) EXPECT_TRUE(matters[i]) << "gamma" << i + 1 << " never matters";
+}
+
+}  // namespace
+}  // namespace engarde::test
