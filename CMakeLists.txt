@@ -45,7 +45,8 @@ target_link_libraries(engarde
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PkgConfig::IPOPT)
 target_compile_definitions(engarde PUBLIC ENGARDE_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
-add_executable(engarde_cli apps/engarde/main.cpp)
+file(GLOB ENGARDE_CLI_SOURCES CONFIGURE_DEPENDS apps/engarde/*.cpp)
+add_executable(engarde_cli ${ENGARDE_CLI_SOURCES})
 set_target_properties(engarde_cli PROPERTIES OUTPUT_NAME engarde)
 target_link_libraries(engarde_cli PRIVATE engarde::engarde CLI11::CLI11 nlohmann_json::nlohmann_json)
 

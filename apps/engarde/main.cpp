@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "commands.hpp"
 #include "engarde/io/run_output.hpp"
 #include "engarde/io/scenario.hpp"
 #include "engarde/viz/scene_svg.hpp"
@@ -40,7 +41,30 @@ int main(int argc, char** argv) {
   std::string run_out;
   run->add_option("--out", run_out, "write summary.json, trajectory.csv and scenario.toml here");
 
+  CLI::App* study = app.add_subcommand("study", "run many attacks times variants in parallel");
+  std::string study_path, study_out = "out/study";
+  int jobs = 2;
+  bool resume = false;
+  study->add_option("study", study_path, "study file (TOML)")->required();
+  study->add_option("--set", sets, "override a study key, KEY=VALUE (repeatable)");
+  study->add_option("--out", study_out, "output folder");
+  study->add_option("--jobs", jobs, "worker processes")->check(CLI::Range(1, 256));
+  study->add_flag("--resume", resume, "keep the runs already in OUT/runs.jsonl and run the rest");
+
   CLI11_PARSE(app, argc, argv);
+  if (*study) {
+    try {
+      std::vector<engarde::Override> overrides;
+      for (const auto& s : sets) overrides.push_back(engarde::parse_override(s));
+      return engarde::cli::study_command(study_path, overrides, study_out, jobs, resume);
+    } catch (const engarde::ScenarioError& e) {
+      std::cerr << "error: " << e.what() << "\n";
+      return 2;
+    } catch (const std::exception& e) {
+      std::cerr << "error: " << e.what() << "\n";
+      return 1;
+    }
+  }
   try {
     const engarde::Scenario s = load(scenario_path, sets);
     if (*check) {

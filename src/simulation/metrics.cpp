@@ -39,7 +39,7 @@ RunMetrics compute_metrics(const RunResult& r) {
   m.frames_both_seen = r.frames_both_seen;
   m.frames_dropped = r.frames_dropped;
   m.limit_violations = r.limit_violations;
-  std::vector<double> pooled, iterations;
+  std::vector<double> iterations;
   for (const CycleRecord& c : r.cycles) {
     ++m.cycles;
     const DefenderStep& s = c.step;
@@ -63,20 +63,28 @@ RunMetrics compute_metrics(const RunResult& r) {
     m.rhe_samples_ms.push_back(s.estimator.wall_time * 1e3);
     for (int j = 0; j < 5; ++j) {
       m.joint_error_samples_deg[j].push_back(c.q_error[j] * kRadToDeg);
-      pooled.push_back(c.q_error[j] * kRadToDeg);
     }
     m.tip_error_samples_mm.push_back(c.tip_error * 1e3);
     m.base_error_samples_mm.push_back(c.base_error * 1e3);
   }
-  for (int j = 0; j < 5; ++j) m.joint_error_deg[j] = distribution(m.joint_error_samples_deg[j]);
+  m.rhc_iterations = distribution(iterations);
+  update_distributions(&m);
+  return m;
+}
+
+void update_distributions(RunMetrics* mp) {
+  RunMetrics& m = *mp;
+  std::vector<double> pooled;
+  for (int j = 0; j < 5; ++j) {
+    m.joint_error_deg[j] = distribution(m.joint_error_samples_deg[j]);
+    pooled.insert(pooled.end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
+  }
   m.joints_error_deg = distribution(pooled);
   m.tip_error_mm = distribution(m.tip_error_samples_mm);
   m.base_error_mm = distribution(m.base_error_samples_mm);
   m.rhe_ms = distribution(m.rhe_samples_ms);
   m.rhc_ms = distribution(m.rhc_samples_ms);
   m.cycle_ms = distribution(m.cycle_samples_ms);
-  m.rhc_iterations = distribution(iterations);
-  return m;
 }
 
 }  // namespace engarde

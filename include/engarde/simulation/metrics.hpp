@@ -40,5 +40,7 @@ struct RunMetrics {
 };
 
 RunMetrics compute_metrics(const RunResult& r);
+/// @brief Recompute every Distribution of `m` from its samples (after reading them back).
+void update_distributions(RunMetrics* m);
 
 }  // namespace engarde

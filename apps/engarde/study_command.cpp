@@ -1,0 +1,93 @@
+// engarde study: many attacks times variants, in parallel, with a progress bar.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "commands.hpp"
+#include "engarde/io/run_output.hpp"
+#include "engarde/io/study_output.hpp"
+
+namespace engarde::cli {
+namespace {
+
+// A bar on a terminal; a plain line every 10 % elsewhere (logs, CI).
+class Progress {
+ public:
+  Progress(int total, int already) : total_(total), done_(already), tty_(isatty(STDERR_FILENO)) {}
+  void tick() {
+    ++done_;
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const int fresh = done_ - first_;
+    const double eta = fresh > 0 ? elapsed / fresh * (total_ - done_) : 0.0;
+    if (tty_) {
+      const int width = 30, fill = total_ ? width * done_ / total_ : width;
+      std::fprintf(stderr, "\r[%.*s%*s] %d/%d runs  %.0f s elapsed, %.0f s left ", fill,
+                   "##############################", width - fill, "", done_, total_, elapsed, eta);
+      if (done_ == total_) std::fprintf(stderr, "\n");
+    } else if (total_ && (done_ * 10 / total_ != (done_ - 1) * 10 / total_ || done_ == total_)) {
+      std::fprintf(stderr, "progress: %d/%d runs, %.0f s elapsed, %.0f s left\n", done_, total_, elapsed, eta);
+    }
+  }
+
+ private:
+  int total_, done_, first_ = done_;
+  bool tty_;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace
+
+int study_command(const std::string& path, const std::vector<Override>& sets, const std::string& out_dir,
+                  int jobs, bool resume) {
+  const StudySpec spec = load_study(path, sets);
+  std::cerr << "study " << spec.name << ": preparing runs...\n";
+  const std::vector<StudyRun> runs = expand_study(spec);
+
+  std::filesystem::create_directories(out_dir);
+  const std::string jsonl = out_dir + "/runs.jsonl";
+  std::vector<RunRecord> records;
+  StudyOptions opt;
+  opt.jobs = jobs;
+  if (resume) {
+    std::ifstream in(jsonl);
+    std::string line, err;
+    for (int n = 1; std::getline(in, line); ++n) {
+      RunRecord r;
+      // A line cut short by a kill is simply run again.
+      if (!record_from_json_line(line, &r, &err)) continue;
+      if (r.index < 0 || r.index >= static_cast<int>(runs.size())) continue;
+      if (opt.skip.insert(r.index).second) records.push_back(r);
+    }
+    std::cerr << "resume: " << records.size() << " of " << runs.size() << " runs already done\n";
+  } else {
+    std::ofstream(jsonl, std::ios::trunc);
+  }
+  std::ofstream log(jsonl, std::ios::app);
+  Progress progress(static_cast<int>(runs.size()), static_cast<int>(records.size()));
+  opt.on_record = [&](const RunRecord& r) {
+    log << record_to_json_line(r);  // each finished run is on disk before the next one is counted
+    log.flush();
+    progress.tick();
+  };
+  const StudyOutcome outcome = run_study(runs, opt);
+  records.insert(records.end(), outcome.records.begin(), outcome.records.end());
+  std::sort(records.begin(), records.end(), [](const RunRecord& a, const RunRecord& b) { return a.index < b.index; });
+
+  write_file_atomic(out_dir + "/runs.csv", runs_csv(spec, records));
+  write_file_atomic(out_dir + "/summary.json",
+                    study_summary_json(spec, records, static_cast<int>(runs.size()), outcome.interrupted));
+  std::cout << study_report(spec, records, static_cast<int>(runs.size()));
+  std::cout << "wrote " << out_dir << "/summary.json, runs.csv, runs.jsonl\n";
+  if (outcome.interrupted) {
+    std::cout << "interrupted: " << records.size() << " of " << runs.size()
+              << " runs kept; continue with --resume\n";
+    return 130;
+  }
+  return 0;
+}
+
+}  // namespace engarde::cli

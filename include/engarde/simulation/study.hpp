@@ -1,0 +1,45 @@
+#pragma once
+/// @file study.hpp
+/// @brief Run a study's runs in parallel and collect one record per run.
+///
+/// Workers are processes, not threads: IPOPT's linear solver in Debian (MUMPS, sequential) is
+/// not thread-safe, and two IPOPT solves in one process at once crash it. Each worker is forked
+/// with the expanded runs and streams one JSON line per finished run back through a pipe.
+/// Results are stored by run index, so they do not depend on the number of workers.
+#include <functional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "engarde/io/study.hpp"
+#include "engarde/simulation/metrics.hpp"
+
+namespace engarde {
+
+/// @brief What a study keeps of one run.
+struct RunRecord {
+  int index = 0;  ///< position in expand_study's list
+  int attack = 0, variant = 0;
+  std::string error;  ///< non-empty when the run itself failed (it is then not counted as a defence)
+  RunMetrics metrics;
+};
+
+struct StudyOptions {
+  int jobs = 1;
+  std::set<int> skip;  ///< run indices already done (--resume)
+  /// Called in the parent for every finished run, in completion order (write it, draw progress).
+  std::function<void(const RunRecord&)> on_record;
+};
+
+struct StudyOutcome {
+  std::vector<RunRecord> records;  ///< the runs finished in this call, sorted by index
+  bool interrupted = false;        ///< SIGINT or SIGTERM arrived; finished runs are kept
+};
+
+/// @brief One run, never throwing: a failure becomes RunRecord::error.
+RunRecord run_one(const StudyRun& run, int index);
+
+/// @brief Run every run not in `skip`. SIGINT/SIGTERM stop it cleanly (records so far returned).
+StudyOutcome run_study(const std::vector<StudyRun>& runs, const StudyOptions& options);
+
+}  // namespace engarde

@@ -1,0 +1,160 @@
+#include "engarde/io/study.hpp"
+
+#include "toml_reader.hpp"
+
+namespace engarde {
+
+using namespace io_detail;
+
+namespace {
+
+std::vector<Override> overrides(Ctx& c, const toml::table& t, const std::string& prefix) {
+  std::vector<Override> out;
+  const toml::node* n = take(c, t, prefix, "set");
+  if (!n) return out;
+  const std::string key = join(prefix, "set");
+  auto arr = n->as_array();
+  if (!arr) c.fail(key, n, "expected an array of \"KEY=VALUE\" strings, got " + show(*n));
+  for (size_t i = 0; i < arr->size(); ++i) {
+    auto s = arr->get(i)->as_string();
+    if (!s) c.fail(key, arr->get(i), "expected a \"KEY=VALUE\" string, got " + show(*arr->get(i)));
+    try {
+      out.push_back(parse_override(s->get()));
+    } catch (const ScenarioError& e) {
+      c.fail(key, arr->get(i), e.what());
+    }
+  }
+  return out;
+}
+
+std::string relative_to(const std::string& file, const std::string& path) {
+  std::filesystem::path p(path);
+  if (p.is_relative()) p = std::filesystem::path(file).parent_path() / p;
+  return p.lexically_normal().string();
+}
+
+std::string path_key(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) c.fail(join(prefix, key), nullptr, "missing: a scenario file path");
+  auto s = n->as_string();
+  if (!s) c.fail(join(prefix, key), n, "expected a file path, got " + show(*n));
+  const std::string p = relative_to(c.file, s->get());
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(p, ec))
+    c.fail(join(prefix, key), n, "scenario file does not exist: " + p);
+  return p;
+}
+
+}  // namespace
+
+StudySpec load_study(const std::string& path, const std::vector<Override>& cli) {
+  StudySpec spec;
+  spec.source = path;
+  spec.name = std::filesystem::path(path).stem().string();
+  toml::table root = parse_toml(read_file(path, "study"), path);
+  Ctx c{path, {}, {}, nullptr};
+  for (const auto& o : cli) apply_override(root, o, c);
+  if (auto n = take(c, root, "", "name")) {
+    if (auto s = n->as_string()) spec.name = s->get();
+    else c.fail("name", n, "expected a string, got " + show(*n));
+  }
+  spec.scenario = path_key(c, root, "", "scenario");
+  spec.set = overrides(c, root, "");
+
+  const toml::table* at = subtable(c, root, "", "attacks");
+  if (!at) c.fail("attacks", nullptr, "missing: an [attacks] table (kind = \"generated\" or \"scenarios\")");
+  const std::string kind = choice(c, *at, "attacks", "kind", "generated", {"generated", "scenarios"});
+  spec.generated = kind == "generated";
+  if (spec.generated) {
+    AttackGeneratorOptions& g = spec.generator;
+    g.count = integer(c, *at, "attacks", "count", g.count, 1, 100000);
+    g.seed = static_cast<unsigned>(integer(c, *at, "attacks", "seed", 1, 0, 2147483647));
+    g.hit_min = number(c, *at, "attacks", "hit_min_ms", g.hit_min, 1e-3, kPositive);
+    g.hit_max = number(c, *at, "attacks", "hit_max_ms", g.hit_max, 1e-3, kPositive);
+    g.speed_fraction = number(c, *at, "attacks", "speed_fraction", g.speed_fraction, 1.0,
+                              Range{0.0, 1.0, true, false});
+    if (!(g.hit_min < g.hit_max))
+      c.fail("attacks.hit_max_ms", at->get("hit_max_ms"), "expected hit_max_ms > hit_min_ms");
+  } else {
+    const toml::node* n = take(c, *at, "attacks", "files");
+    auto arr = n ? n->as_array() : nullptr;
+    if (!arr || arr->empty())
+      c.fail("attacks.files", n ? n : at, "expected a non-empty array of scenario files");
+    for (size_t i = 0; i < arr->size(); ++i) {
+      auto s = arr->get(i)->as_string();
+      if (!s) c.fail("attacks.files", arr->get(i), "expected a file path, got " + show(*arr->get(i)));
+      const std::string p = relative_to(path, s->get());
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(p, ec))
+        c.fail("attacks.files", arr->get(i), "scenario file does not exist: " + p);
+      spec.attack_scenarios.push_back(p);
+    }
+  }
+
+  if (const toml::node* vn = take(c, root, "", "variant")) {
+    auto arr = vn->as_array();
+    if (!arr || arr->empty()) c.fail("variant", vn, "expected [[variant]] tables with name and set");
+    for (size_t i = 0; i < arr->size(); ++i) {
+      const std::string p = "variant." + std::to_string(i);
+      auto t = arr->get(i)->as_table();
+      if (!t) c.fail(p, arr->get(i), "expected a table {name, set}");
+      StudyVariant v;
+      v.name = "variant " + std::to_string(i);
+      if (auto n = take(c, *t, p, "name")) {
+        if (auto s = n->as_string()) v.name = s->get();
+        else c.fail(p + ".name", n, "expected a string, got " + show(*n));
+      }
+      v.set = overrides(c, *t, p);
+      spec.variants.push_back(v);
+    }
+  } else {
+    spec.variants.push_back({"base", {}});
+  }
+  report_unknown(c, root, "");
+
+  // Fail now, not in run 137: every variant must give a valid scenario.
+  for (const auto& v : spec.variants) {
+    std::vector<Override> o = spec.set;
+    o.insert(o.end(), v.set.begin(), v.set.end());
+    for (const std::string& f : spec.generated ? std::vector<std::string>{spec.scenario} : spec.attack_scenarios) {
+      try {
+        load_scenario(f, o);
+      } catch (const ScenarioError& e) {
+        throw ScenarioError(path + ": variant \"" + v.name + "\": " + e.what());
+      }
+    }
+  }
+  return spec;
+}
+
+std::vector<StudyRun> expand_study(const StudySpec& spec) {
+  std::vector<std::vector<AttackSegment>> generated;
+  int attacks = static_cast<int>(spec.attack_scenarios.size());
+  if (spec.generated) {
+    const Scenario base = load_scenario(spec.scenario, spec.set);
+    generated = generate_attacks(base, spec.generator);
+    attacks = static_cast<int>(generated.size());
+  }
+  std::vector<StudyRun> runs;
+  for (int a = 0; a < attacks; ++a) {
+    for (int v = 0; v < static_cast<int>(spec.variants.size()); ++v) {
+      std::vector<Override> o = spec.set;
+      o.insert(o.end(), spec.variants[v].set.begin(), spec.variants[v].set.end());
+      StudyRun r;
+      r.attack = a;
+      r.variant = v;
+      r.scenario = load_scenario(spec.generated ? spec.scenario : spec.attack_scenarios[a], o);
+      if (spec.generated) {
+        r.scenario.attack = generated[a];
+        r.scenario.sim.end = std::max(r.scenario.sim.end, spec.generator.hit_max + 0.02);
+      }
+      // Each attack its own noise stream; every variant the same one (paired comparison).
+      r.scenario.camera.seed += static_cast<unsigned>(a);
+      r.scenario.name = spec.name + "/" + spec.variants[v].name + "/attack" + std::to_string(a);
+      runs.push_back(std::move(r));
+    }
+  }
+  return runs;
+}
+
+}  // namespace engarde

@@ -1,0 +1,239 @@
+#include "engarde/io/study_output.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace engarde {
+namespace {
+
+using nlohmann::json;
+
+json opt(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
+std::optional<double> opt_from(const json& j) {
+  if (j.is_null()) return std::nullopt;
+  return j.get<double>();
+}
+Outcome outcome_from(const std::string& s) {
+  return s == "blocked" ? Outcome::kBlocked : s == "hit" ? Outcome::kHit : Outcome::kTimeout;
+}
+
+// Percentiles a reader of a study wants: median, spread and the worst case.
+json spread(const std::vector<double>& v) {
+  if (v.empty()) return json(nullptr);
+  return {{"median", percentile(v, 50)}, {"p10", percentile(v, 10)}, {"p90", percentile(v, 90)},
+          {"p99", percentile(v, 99)}, {"max", percentile(v, 100)}, {"count", v.size()}};
+}
+
+struct VariantTotals {
+  int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
+  std::vector<double> contact_ms, visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
+  int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
+      limit_violations = 0;
+};
+
+std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::vector<VariantTotals> t(spec.variants.size());
+  for (const RunRecord& r : records) {
+    VariantTotals& v = t.at(r.variant);
+    ++v.runs;
+    if (!r.error.empty()) {
+      ++v.failed_runs;
+      continue;
+    }
+    const RunMetrics& m = r.metrics;
+    v.blocked += m.outcome == Outcome::kBlocked;
+    v.hit += m.outcome == Outcome::kHit;
+    v.timeout += m.outcome == Outcome::kTimeout;
+    v.undefended_hits += m.undefended_hit_time_ms.has_value();
+    if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
+    v.visible.push_back(m.visible_fraction);
+    for (int j = 0; j < 5; ++j) {
+      v.joint_err[j].insert(v.joint_err[j].end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
+      v.joints_err.insert(v.joints_err.end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
+    }
+    v.tip_err.insert(v.tip_err.end(), m.tip_error_samples_mm.begin(), m.tip_error_samples_mm.end());
+    v.base_err.insert(v.base_err.end(), m.base_error_samples_mm.begin(), m.base_error_samples_mm.end());
+    v.rhe.insert(v.rhe.end(), m.rhe_samples_ms.begin(), m.rhe_samples_ms.end());
+    v.rhc.insert(v.rhc.end(), m.rhc_samples_ms.begin(), m.rhc_samples_ms.end());
+    v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
+    v.rhc_ok += m.rhc_ok;
+    v.rhc_slack += m.rhc_slack;
+    v.rhc_shifted += m.rhc_shifted;
+    v.rhc_stopped += m.rhc_stopped;
+    v.est_predicted += m.est_predicted;
+    v.est_failed += m.est_failed;
+    v.limit_violations += m.limit_violations;
+  }
+  return t;
+}
+
+}  // namespace
+
+std::pair<double, double> wilson95(int k, int n) {
+  if (n <= 0) return {0.0, 1.0};
+  const double z = 1.959963984540054, p = double(k) / n, z2 = z * z;
+  const double centre = (p + z2 / (2 * n)) / (1 + z2 / n);
+  const double half = z * std::sqrt(p * (1 - p) / n + z2 / (4.0 * n * n)) / (1 + z2 / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+std::string record_to_json_line(const RunRecord& r) {
+  const RunMetrics& m = r.metrics;
+  json j = {{"index", r.index}, {"attack", r.attack}, {"variant", r.variant}, {"error", r.error},
+            {"outcome", to_string(m.outcome)}, {"contact_time_ms", opt(m.contact_time_ms)},
+            {"hit_time_ms", opt(m.hit_time_ms)}, {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
+            {"visible_fraction", m.visible_fraction}, {"frames", m.frames},
+            {"frames_both_seen", m.frames_both_seen}, {"frames_dropped", m.frames_dropped},
+            {"joint_error_deg", {m.joint_error_samples_deg[0], m.joint_error_samples_deg[1],
+                                 m.joint_error_samples_deg[2], m.joint_error_samples_deg[3],
+                                 m.joint_error_samples_deg[4]}},
+            {"tip_error_mm", m.tip_error_samples_mm}, {"base_error_mm", m.base_error_samples_mm},
+            {"rhe_ms", m.rhe_samples_ms}, {"rhc_ms", m.rhc_samples_ms}, {"cycle_ms", m.cycle_samples_ms},
+            {"rhc_iterations", {m.rhc_iterations.median, m.rhc_iterations.p99, m.rhc_iterations.max}},
+            {"cycles", m.cycles},
+            {"rhc", {m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped}},
+            {"estimator", {m.est_solved, m.est_predicted, m.est_failed, m.frames_rejected}},
+            {"limit_violations", m.limit_violations}};
+  return j.dump() + "\n";
+}
+
+bool record_from_json_line(const std::string& line, RunRecord* r, std::string* error) {
+  try {
+    const json j = json::parse(line);
+    RunMetrics& m = r->metrics;
+    r->index = j.at("index");
+    r->attack = j.at("attack");
+    r->variant = j.at("variant");
+    r->error = j.at("error");
+    m.outcome = outcome_from(j.at("outcome"));
+    m.contact_time_ms = opt_from(j.at("contact_time_ms"));
+    m.hit_time_ms = opt_from(j.at("hit_time_ms"));
+    m.undefended_hit_time_ms = opt_from(j.at("undefended_hit_time_ms"));
+    m.visible_fraction = j.at("visible_fraction");
+    m.frames = j.at("frames");
+    m.frames_both_seen = j.at("frames_both_seen");
+    m.frames_dropped = j.at("frames_dropped");
+    for (int k = 0; k < 5; ++k) m.joint_error_samples_deg[k] = j.at("joint_error_deg").at(k).get<std::vector<double>>();
+    m.tip_error_samples_mm = j.at("tip_error_mm").get<std::vector<double>>();
+    m.base_error_samples_mm = j.at("base_error_mm").get<std::vector<double>>();
+    m.rhe_samples_ms = j.at("rhe_ms").get<std::vector<double>>();
+    m.rhc_samples_ms = j.at("rhc_ms").get<std::vector<double>>();
+    m.cycle_samples_ms = j.at("cycle_ms").get<std::vector<double>>();
+    const auto it = j.at("rhc_iterations");
+    m.rhc_iterations.median = it.at(0);
+    m.rhc_iterations.p99 = it.at(1);
+    m.rhc_iterations.max = it.at(2);
+    m.cycles = j.at("cycles");
+    const auto rc = j.at("rhc");
+    m.rhc_ok = rc.at(0), m.rhc_slack = rc.at(1), m.rhc_shifted = rc.at(2), m.rhc_stopped = rc.at(3);
+    const auto es = j.at("estimator");
+    m.est_solved = es.at(0), m.est_predicted = es.at(1), m.est_failed = es.at(2), m.frames_rejected = es.at(3);
+    m.limit_violations = j.at("limit_violations");
+    update_distributions(&m);
+    return true;
+  } catch (const std::exception& e) {
+    if (error) *error = e.what();
+    return false;
+  }
+}
+
+std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::ostringstream os;
+  os << "variant,attack,outcome,contact_time_ms,hit_time_ms,undefended_hit_time_ms,visible_fraction,"
+        "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
+        "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
+        "estimator_failed,error\n";
+  auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
+  for (const RunRecord& r : records) {
+    const RunMetrics& m = r.metrics;
+    std::string err = r.error;
+    for (char& c : err)
+      if (c == ',' || c == '\n' || c == '"') c = ' ';
+    os << "\"" << spec.variants.at(r.variant).name << "\"," << r.attack << ","
+       << (r.error.empty() ? to_string(m.outcome) : "error") << "," << o(m.contact_time_ms) << ","
+       << o(m.hit_time_ms) << "," << o(m.undefended_hit_time_ms) << "," << m.visible_fraction << ","
+       << m.joints_error_deg.median << "," << m.joints_error_deg.max << "," << m.tip_error_mm.median
+       << "," << m.base_error_mm.median << "," << m.cycle_ms.median << "," << m.cycle_ms.p99 << ","
+       << m.rhc_ok << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
+       << m.est_predicted << "," << m.est_failed << "," << err << "\n";
+  }
+  return os.str();
+}
+
+std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecord>& records,
+                               int total_runs, bool interrupted) {
+  const auto t = totals(spec, records);
+  json variants = json::array();
+  for (size_t i = 0; i < t.size(); ++i) {
+    const VariantTotals& v = t[i];
+    const int valid = v.runs - v.failed_runs;
+    const auto ci = wilson95(v.blocked, valid);
+    json joints = json::array();
+    for (int j = 0; j < 5; ++j) joints.push_back(spread(v.joint_err[j]));
+    variants.push_back({
+        {"name", spec.variants[i].name},
+        {"set", [&] {
+           json s = json::array();
+           for (const auto& o : spec.variants[i].set) s.push_back(o.key + "=" + o.value);
+           return s;
+         }()},
+        {"runs", v.runs},
+        {"failed_runs", v.failed_runs},
+        {"blocked", v.blocked},
+        {"hit", v.hit},
+        {"timeout", v.timeout},
+        {"undefended_hits", v.undefended_hits},
+        {"block_rate", valid ? double(v.blocked) / valid : 0.0},
+        {"block_rate_ci95", {ci.first, ci.second}},
+        {"contact_time_ms", spread(v.contact_ms)},
+        {"visible_fraction", spread(v.visible)},
+        {"estimation_error", {{"per_joint_deg", joints}, {"joints_deg", spread(v.joints_err)},
+                              {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
+        {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)}}},
+        {"solves", {{"ok", v.rhc_ok}, {"slack", v.rhc_slack}, {"shifted", v.rhc_shifted},
+                    {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
+                    {"estimator_predicted", v.est_predicted}, {"estimator_failed", v.est_failed}}},
+        {"limit_violations", v.limit_violations},
+    });
+  }
+  json j = {{"study", spec.name}, {"scenario", spec.scenario}, {"runs_total", total_runs},
+            {"runs_finished", records.size()}, {"interrupted", interrupted},
+            {"attacks", spec.generated ? json{{"kind", "generated"}, {"count", spec.generator.count},
+                                              {"seed", spec.generator.seed}}
+                                       : json{{"kind", "scenarios"}, {"files", spec.attack_scenarios}}},
+            {"variants", variants}};
+  return j.dump(2) + "\n";
+}
+
+std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& records, int total_runs) {
+  const auto t = totals(spec, records);
+  std::ostringstream os;
+  char line[512];
+  os << spec.name << ": " << records.size() << " of " << total_runs << " runs\n";
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %10s %10s %10s %9s %9s %10s %8s\n", "variant",
+                "runs", "blocked (95%)", "contact", "joint err", "tip err", "visible", "cycle",
+                "cycle p99", "fallback");
+  os << line;
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %10s %10s %10s %9s %9s %10s %8s\n", "", "", "",
+                "med ms", "med deg", "med mm", "med", "med ms", "ms", "solves");
+  os << line;
+  for (size_t i = 0; i < t.size(); ++i) {
+    const VariantTotals& v = t[i];
+    const int valid = v.runs - v.failed_runs;
+    const auto ci = wilson95(v.blocked, valid);
+    char rate[64];
+    std::snprintf(rate, sizeof rate, "%d (%2.0f-%2.0f%%)", v.blocked, 100 * ci.first, 100 * ci.second);
+    auto med = [](const std::vector<double>& x) { return x.empty() ? NAN : percentile(x, 50); };
+    std::snprintf(line, sizeof line, "  %-22s %5d %14s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d\n",
+                  spec.variants[i].name.c_str(), v.runs, rate, med(v.contact_ms), med(v.joints_err),
+                  med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
+                  v.rhc_shifted + v.rhc_stopped);
+    os << line;
+    if (v.failed_runs) os << "    " << v.failed_runs << " runs failed (see runs.csv)\n";
+  }
+  return os.str();
+}
+
+}  // namespace engarde

@@ -1,0 +1,138 @@
+#include "engarde/simulation/study.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <unistd.h>
+
+#include "engarde/io/study_output.hpp"
+#include "test_support.hpp"
+
+namespace engarde {
+namespace {
+
+// Studies name their scenario relative to themselves; the temporary one names it absolutely.
+std::string write_temp(const std::string& name, std::string text) {
+  const std::string example = std::filesystem::absolute("examples/example1.toml").string();
+  text.replace(text.find("example1.toml"), 13, example);
+  const std::string path = (std::filesystem::temp_directory_path() / name).string();
+  std::ofstream(path) << text;
+  return path;
+}
+
+// A short study: 2 generated attacks x 2 variants, 150 ms of simulation each.
+StudySpec small_study() {
+  const std::string p = write_temp("engarde_study_test_" + std::to_string(::getpid()) + ".toml", R"(
+name = "small"
+scenario = "example1.toml"
+set = ["sim.end_ms=150", "camera.noise_px=1"]
+[attacks]
+kind = "generated"
+count = 2
+seed = 3
+[[variant]]
+name = "static"
+set = ["defender.mode=static"]
+[[variant]]
+name = "rhc"
+set = []
+)");
+  StudySpec s = load_study(p);
+  std::filesystem::remove(p);
+  return s;
+}
+
+TEST(AttackGenerator, AttacksReachTargetsUndefended) {
+  AttackGeneratorOptions o;
+  o.count = 5;
+  o.seed = 11;
+  const Scenario& base = test::example1();
+  const auto attacks = generate_attacks(base, o);
+  ASSERT_EQ(attacks.size(), 5u);
+  for (const auto& a : attacks) {
+    Scenario s = base;
+    s.attack = a;
+    s.sim.end = 0.35;
+    const auto hit = undefended_hit_time(s);
+    ASSERT_TRUE(hit.has_value());
+    EXPECT_GE(*hit, o.hit_min);
+    EXPECT_LE(*hit, o.hit_max);
+    for (int i = 0; i < kJoints; ++i) EXPECT_LE(std::abs(a[0].qdot[i]), base.scene.attacker.model.qdot_max[i]);
+  }
+  // Deterministic in the seed, different across seeds.
+  EXPECT_EQ(generate_attacks(base, o)[0][0].qdot, attacks[0][0].qdot);
+  o.seed = 12;
+  EXPECT_NE(generate_attacks(base, o)[0][0].qdot, attacks[0][0].qdot);
+}
+
+TEST(Study, ExpandsAttacksTimesVariantsWithPairedSeeds) {
+  const StudySpec spec = small_study();
+  const auto runs = expand_study(spec);
+  ASSERT_EQ(runs.size(), 4u);
+  EXPECT_EQ(runs[0].scenario.defender.mode, DefenderMode::kStatic);
+  EXPECT_EQ(runs[1].scenario.defender.mode, DefenderMode::kRhc);
+  // Both variants of one attack share the attack and its noise seed; attacks differ.
+  EXPECT_EQ(runs[0].scenario.attack[0].qdot, runs[1].scenario.attack[0].qdot);
+  EXPECT_EQ(runs[0].scenario.camera.seed, runs[1].scenario.camera.seed);
+  EXPECT_NE(runs[0].scenario.camera.seed, runs[2].scenario.camera.seed);
+  EXPECT_EQ(runs[0].scenario.camera.noise_px, 1.0);
+}
+
+TEST(Study, OneWorkerAndTwoWorkersGiveTheSameResults) {
+  const auto runs = expand_study(small_study());
+  StudyOptions one, two;
+  one.jobs = 1;
+  two.jobs = 2;
+  const StudyOutcome a = run_study(runs, one), b = run_study(runs, two);
+  ASSERT_EQ(a.records.size(), runs.size());
+  ASSERT_EQ(b.records.size(), runs.size());
+  for (size_t i = 0; i < runs.size(); ++i) {
+    const RunMetrics &x = a.records[i].metrics, &y = b.records[i].metrics;
+    EXPECT_EQ(a.records[i].error, "");
+    EXPECT_EQ(x.outcome, y.outcome) << "run " << i;
+    EXPECT_EQ(x.contact_time_ms, y.contact_time_ms) << "run " << i;
+    EXPECT_EQ(x.hit_time_ms, y.hit_time_ms) << "run " << i;
+    EXPECT_EQ(x.frames_both_seen, y.frames_both_seen) << "run " << i;
+    EXPECT_EQ(x.rhc_ok, y.rhc_ok) << "run " << i;
+    // Through JSON and back: exactly the same numbers (JSON keeps doubles round-trip exact).
+    ASSERT_EQ(x.tip_error_samples_mm.size(), y.tip_error_samples_mm.size());
+    for (size_t k = 0; k < x.tip_error_samples_mm.size(); ++k)
+      EXPECT_DOUBLE_EQ(x.tip_error_samples_mm[k], y.tip_error_samples_mm[k]);
+  }
+}
+
+TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
+  const StudySpec spec = small_study();
+  RunRecord r;
+  r.index = 3;
+  r.attack = 1;
+  r.variant = 1;
+  r.metrics.outcome = Outcome::kBlocked;
+  r.metrics.contact_time_ms = 141.5;
+  r.metrics.tip_error_samples_mm = {1.0, 2.0, 4.0};
+  r.metrics.joint_error_samples_deg[2] = {0.5};
+  RunRecord back;
+  std::string err;
+  ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
+  EXPECT_EQ(back.index, 3);
+  EXPECT_EQ(back.metrics.outcome, Outcome::kBlocked);
+  EXPECT_EQ(back.metrics.contact_time_ms, 141.5);
+  EXPECT_DOUBLE_EQ(back.metrics.tip_error_mm.median, 2.0);
+  EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
+  const std::string summary = study_summary_json(spec, {r}, 4, true);
+  EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"interrupted\": true"), std::string::npos);
+}
+
+TEST(StudyOutput, WilsonInterval) {
+  const auto [lo, hi] = wilson95(10, 20);
+  EXPECT_NEAR(lo, 0.2993, 1e-3);
+  EXPECT_NEAR(hi, 0.7007, 1e-3);
+  EXPECT_EQ(wilson95(0, 10).first, 0.0);
+  EXPECT_LT(wilson95(0, 10).second, 0.31);
+}
+
+}  // namespace
+}  // namespace engarde
