@@ -27,7 +27,7 @@ StudySpec small_study() {
   const std::string p = write_temp("engarde_study_test_" + std::to_string(::getpid()) + ".toml", R"(
 name = "small"
 scenario = "example1.toml"
-set = ["sim.end_ms=150", "camera.noise_px=1"]
+set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"]
 [attacks]
 kind = "generated"
 count = 2

@@ -49,7 +49,7 @@ struct ControllerSettings {
   Vec2 b_min = Vec2(-0.5, 0.01);  ///< box constraint lower bound (y_d, z_d), m
   Vec2 b_max = Vec2(0.5, 0.6);    ///< box constraint upper bound (y_d, z_d), m
   int max_iterations = 100;
-  double max_cpu_time = 0.1;      ///< s, per solve
+  double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
