@@ -176,7 +176,8 @@ struct Rhc::Impl {
     ol->SetNumericValue("constr_viol_tol", o.constr_viol_tol);
     ol->SetNumericValue("acceptable_tol", o.acceptable_tol);
     ol->SetIntegerValue("acceptable_iter", o.acceptable_iter);
-    ol->SetStringValue("mu_strategy", "adaptive");
+    ol->SetStringValue("mu_strategy", o.mu_strategy);
+    if (o.timing_statistics) ol->SetStringValue("print_timing_statistics", "yes");
     ol->SetNumericValue("bound_relax_factor", o.bound_relax_factor);
     init_status = app->Initialize();
   }

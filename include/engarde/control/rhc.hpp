@@ -50,6 +50,8 @@ struct RhcOptions {
   /// @brief Exact Lagrangian Hessian from the kinematics' second derivatives (default), or
   /// IPOPT's limited-memory quasi-Newton approximation (docs/controller.md compares them).
   bool exact_hessian = true;
+  std::string mu_strategy = "adaptive";  ///< IPOPT mu_strategy ("adaptive" or "monotone")
+  bool timing_statistics = false;        ///< IPOPT print_timing_statistics (with print_level > 0)
 };
 
 /// @brief What the controller is given each cycle.
