@@ -39,6 +39,7 @@ RunMetrics compute_metrics(const RunResult& r) {
   m.frames_both_seen = r.frames_both_seen;
   m.frames_dropped = r.frames_dropped;
   m.limit_violations = r.limit_violations;
+  m.longest_blind_ms = r.longest_blind * 1e3;
   std::vector<double> iterations;
   for (const CycleRecord& c : r.cycles) {
     ++m.cycles;
@@ -46,6 +47,7 @@ RunMetrics compute_metrics(const RunResult& r) {
     if (!s.planned) continue;
     switch (s.controller.status) {
       case RhcStatus::kOptimal: ++m.rhc_ok; break;
+      case RhcStatus::kSuboptimal: ++m.rhc_suboptimal; break;
       case RhcStatus::kSlack: ++m.rhc_slack; break;
       case RhcStatus::kShifted: ++m.rhc_shifted; break;
       case RhcStatus::kStopped: ++m.rhc_stopped; break;

@@ -34,9 +34,10 @@ struct RunMetrics {
   Distribution rhc_iterations;
   // Counts.
   int cycles = 0;
-  int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0;
+  int rhc_ok = 0, rhc_suboptimal = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0;
   int est_solved = 0, est_predicted = 0, est_failed = 0, frames_rejected = 0;
   int limit_violations = 0;
+  double longest_blind_ms = 0.0;  ///< longest stretch without a usable frame (RunResult::longest_blind)
 };
 
 RunMetrics compute_metrics(const RunResult& r);
