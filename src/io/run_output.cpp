@@ -1,5 +1,7 @@
 #include "engarde/io/run_output.hpp"
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -39,12 +41,13 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"timing", {{"rhe_ms", dist(m.rhe_ms)}, {"rhc_ms", dist(m.rhc_ms)}, {"cycle_ms", dist(m.cycle_ms)}}},
       {"rhc_iterations", dist(m.rhc_iterations)},
       {"solves",
-       {{"ok", m.rhc_ok}, {"slack", m.rhc_slack}, {"fallback", m.rhc_shifted + m.rhc_stopped},
+       {{"ok", m.rhc_ok}, {"suboptimal", m.rhc_suboptimal}, {"slack", m.rhc_slack},
+        {"fallback", m.rhc_shifted + m.rhc_stopped},
         {"shifted", m.rhc_shifted}, {"stopped", m.rhc_stopped}}},
       {"estimator",
        {{"kind", s.estimator.kind == EstimatorKind::kEkf ? "ekf" : "rhe"},
         {"solved", m.est_solved}, {"predicted", m.est_predicted}, {"failed", m.est_failed},
-        {"frames_rejected", m.frames_rejected}}},
+        {"frames_rejected", m.frames_rejected}, {"longest_blind_ms", m.longest_blind_ms}}},
       {"cycles", m.cycles},
       {"limit_violations", m.limit_violations},
   };
@@ -128,12 +131,18 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                   m.cycle_ms.median, m.cycle_ms.p99, m.cycle_ms.max);
     os << line;
   }
-  std::snprintf(line, sizeof line, "  %-28s %d ok, %d slack, %d shifted, %d stopped of %d\n",
-                "RHC solves", m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped, m.cycles);
+  std::snprintf(line, sizeof line,
+                "  %-28s %d ok, %d suboptimal, %d slack, %d shifted, %d stopped of %d\n",
+                "RHC solves", m.rhc_ok, m.rhc_suboptimal, m.rhc_slack, m.rhc_shifted,
+                m.rhc_stopped, m.cycles);
   os << line;
   if (m.tip_error_mm.count) {
     std::snprintf(line, sizeof line, "  %-28s %d solved, %d predicted, %d failed\n",
                   "estimator updates", m.est_solved, m.est_predicted, m.est_failed);
+    os << line;
+    // Sensor faults, so a user sees why the estimator only predicted.
+    std::snprintf(line, sizeof line, "  %-28s longest %.0f ms without a usable frame, %d frames rejected\n",
+                  "camera blind", m.longest_blind_ms, m.frames_rejected);
     os << line;
   }
   if (m.limit_violations) {
@@ -145,16 +154,26 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
 }
 
 void write_file_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
+  // A reader sees the old file or the new one, never half of one. The temporary name carries
+  // the pid so two processes writing the same file do not write into each other's.
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  std::error_code ec;
   {
     std::ofstream out(tmp, std::ios::binary);
     out << text;
     out.flush();
-    if (!out) throw std::runtime_error("cannot write " + tmp);
+    if (!out) {
+      out.close();
+      std::filesystem::remove(tmp, ec);
+      throw std::runtime_error("cannot write " + tmp);
+    }
   }
-  std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + ec.message());
+  if (ec) {
+    std::error_code ignored;
+    std::filesystem::remove(tmp, ignored);
+    throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + ec.message());
+  }
 }
 
 }  // namespace engarde

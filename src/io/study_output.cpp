@@ -30,7 +30,7 @@ struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
   std::vector<double> contact_ms, visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
-      limit_violations = 0;
+      limit_violations = 0, rhc_suboptimal = 0;
 };
 
 std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRecord>& records) {
@@ -59,6 +59,7 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.rhc.insert(v.rhc.end(), m.rhc_samples_ms.begin(), m.rhc_samples_ms.end());
     v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
     v.rhc_ok += m.rhc_ok;
+    v.rhc_suboptimal += m.rhc_suboptimal;
     v.rhc_slack += m.rhc_slack;
     v.rhc_shifted += m.rhc_shifted;
     v.rhc_stopped += m.rhc_stopped;
@@ -93,7 +94,8 @@ std::string record_to_json_line(const RunRecord& r) {
             {"rhe_ms", m.rhe_samples_ms}, {"rhc_ms", m.rhc_samples_ms}, {"cycle_ms", m.cycle_samples_ms},
             {"rhc_iterations", {m.rhc_iterations.median, m.rhc_iterations.p99, m.rhc_iterations.max}},
             {"cycles", m.cycles},
-            {"rhc", {m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped}},
+            {"rhc", {m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped, m.rhc_suboptimal}},
+            {"longest_blind_ms", m.longest_blind_ms},
             {"estimator", {m.est_solved, m.est_predicted, m.est_failed, m.frames_rejected}},
             {"limit_violations", m.limit_violations}};
   return j.dump() + "\n";
@@ -128,6 +130,9 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.cycles = j.at("cycles");
     const auto rc = j.at("rhc");
     m.rhc_ok = rc.at(0), m.rhc_slack = rc.at(1), m.rhc_shifted = rc.at(2), m.rhc_stopped = rc.at(3);
+    // Added later: lines written before them read as zero.
+    m.rhc_suboptimal = rc.size() > 4 ? rc.at(4).get<int>() : 0;
+    m.longest_blind_ms = j.value("longest_blind_ms", 0.0);
     const auto es = j.at("estimator");
     m.est_solved = es.at(0), m.est_predicted = es.at(1), m.est_failed = es.at(2), m.frames_rejected = es.at(3);
     m.limit_violations = j.at("limit_violations");
@@ -192,7 +197,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"estimation_error", {{"per_joint_deg", joints}, {"joints_deg", spread(v.joints_err)},
                               {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
         {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)}}},
-        {"solves", {{"ok", v.rhc_ok}, {"slack", v.rhc_slack}, {"shifted", v.rhc_shifted},
+        {"solves", {{"ok", v.rhc_ok}, {"suboptimal", v.rhc_suboptimal}, {"slack", v.rhc_slack},
+                    {"shifted", v.rhc_shifted},
                     {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
                     {"estimator_predicted", v.est_predicted}, {"estimator_failed", v.est_failed}}},
         {"limit_violations", v.limit_violations},

@@ -133,6 +133,7 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   bool has_active = false;
   AttackerEstimate last_estimate;
   bool has_estimate = false;
+  double last_seen = 0.0;  // delivery time of the last frame with both points seen, s
 
   for (long k = 0; k <= steps; ++k) {
     const double t = k * dt;
@@ -155,9 +156,12 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
       }
     }
     while (!in_flight.empty() && in_flight.front().first <= k) {
-      delivered.push_back(in_flight.front().second);
+      const Frame& f = in_flight.front().second;
+      if (f.pixels.tip_seen && f.pixels.base_seen) last_seen = t;
+      delivered.push_back(f);
       in_flight.pop_front();
     }
+    r.longest_blind = std::max(r.longest_blind, t - last_seen);
 
     if (k % cycle_every == 0 && k < steps) {
       const AttackerEstimate truth = truth_at(s, t);

@@ -46,6 +46,9 @@ struct RunResult {
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
   double end_time = 0.0;
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
+  /// @brief Longest stretch, s, in which no frame with both tip and base seen reached the
+  /// estimator (occlusion, dropped frames, latency at the start, a camera that sees nothing).
+  double longest_blind = 0.0;
   std::vector<CycleRecord> cycles;
   std::vector<TrajectoryRow> trajectory;
   double visible_fraction() const { return frames ? double(frames_both_seen) / frames : 0.0; }
