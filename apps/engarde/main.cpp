@@ -51,7 +51,12 @@ int main(int argc, char** argv) {
   study->add_option("--jobs", jobs, "worker processes")->check(CLI::Range(1, 256));
   study->add_flag("--resume", resume, "keep the runs already in OUT/runs.jsonl and run the rest");
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // A command line the parser refuses is bad input (2); --help and --version are not (0).
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   if (*study) {
     try {
       std::vector<engarde::Override> overrides;

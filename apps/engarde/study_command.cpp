@@ -53,15 +53,20 @@ int study_command(const std::string& path, const std::vector<Override>& sets, co
   StudyOptions opt;
   opt.jobs = jobs;
   if (resume) {
-    std::ifstream in(jsonl);
-    std::string line, err;
-    for (int n = 1; std::getline(in, line); ++n) {
-      RunRecord r;
-      // A line cut short by a kill is simply run again.
-      if (!record_from_json_line(line, &r, &err)) continue;
-      if (r.index < 0 || r.index >= static_cast<int>(runs.size())) continue;
-      if (opt.skip.insert(r.index).second) records.push_back(r);
+    std::string kept;
+    {
+      std::ifstream in(jsonl);
+      std::string line, err;
+      for (int n = 1; std::getline(in, line); ++n) {
+        RunRecord r;
+        // A line cut short by a kill is simply run again.
+        if (!record_from_json_line(line, &r, &err)) continue;
+        if (r.index < 0 || r.index >= static_cast<int>(runs.size())) continue;
+        if (opt.skip.insert(r.index).second) records.push_back(r), kept += line + "\n";
+      }
     }
+    // Keep only whole, distinct lines, so new lines never append to a cut-short one.
+    write_file_atomic(jsonl, kept);
     std::cerr << "resume: " << records.size() << " of " << runs.size() << " runs already done\n";
   } else {
     std::ofstream(jsonl, std::ios::trunc);

@@ -236,9 +236,23 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   return s;
 }
 
+namespace {
+// Milliseconds as a short number for messages: 150, 0.5.
+std::string num_ms(double t) {
+  std::ostringstream os;
+  os << t * 1e3;
+  return os.str();
+}
+}  // namespace
+
 void validate(const Scenario& s) {
   auto fail = [&](const std::string& key, const std::string& what) {
     throw ScenarioError(s.where(key) + ": " + what);
+  };
+  // Of two keys that contradict each other, name the one the file (or --set) gave, so the
+  // message points at a line: T_obs too short may be a frame period set too long.
+  auto given = [&](const std::string& a, const std::string& b) {
+    return s.key_locations.count(a) || !s.key_locations.count(b) ? a : b;
   };
   const ArmModel& m = s.scene.defender.model;
   for (int i = 0; i < kJoints; ++i) {
@@ -254,15 +268,29 @@ void validate(const Scenario& s) {
                                         std::to_string(m.q_max[i] * kRadToDeg) + " deg");
   }
   if (s.estimator.t_obs < 2.0 * s.camera.frame_period - 1e-12)
-    fail("estimator.t_obs_ms", "T_obs must span at least two camera frames (frame period " +
-                                   std::to_string(s.camera.frame_period * 1e3) + " ms)");
+    fail(given("estimator.t_obs_ms", "camera.frame_period_ms"),
+         "T_obs must span at least two camera frames (frame period " +
+             std::to_string(s.camera.frame_period * 1e3) + " ms)");
   const double steps = s.controller.t_con / s.controller.t_disc;
   if (steps < 1.0 - 1e-9 || std::abs(steps - std::round(steps)) > 1e-6)
-    fail("controller.t_con_ms", "T_con must be a whole multiple of T_disc (" +
-                                    std::to_string(s.controller.t_disc * 1e3) + " ms)");
+    fail(given("controller.t_con_ms", "controller.t_disc_ms"),
+         "T_con must be a whole multiple of T_disc (" + std::to_string(s.controller.t_disc * 1e3) +
+             " ms)");
+  // The plan must last until the next solve replaces it (the first part of it is applied for
+  // T_int), and the NLP must stay a size IPOPT solves within a cycle.
+  if (s.defender.t_int > s.controller.t_con + 1e-12)
+    fail(given("defender.t_int_ms", "controller.t_con_ms"),
+         "T_int (" + num_ms(s.defender.t_int) + " ms) must not exceed T_con (" +
+             num_ms(s.controller.t_con) + " ms)");
+  if (steps > 1000.0)
+    fail(given("controller.t_disc_ms", "controller.t_con_ms"),
+         "T_con / T_disc = " + std::to_string(std::lround(steps)) + " steps, expected at most 1000");
+  if (s.sim.end / s.sim.dt > 1e7)
+    fail(given("sim.dt_ms", "sim.end_ms"), "sim.end / sim.dt exceeds 1e7 simulation steps");
   for (int i = 0; i < 2; ++i)
     if (!(s.controller.b_min[i] < s.controller.b_max[i]))
-      fail("controller.b_min_mm", "b_min must be below b_max in both components");
+      fail(given("controller.b_min_mm", "controller.b_max_mm"),
+           "b_min must be below b_max in both components");
   // The simulator snaps frames, cycles and plan steps to its grid, so they must be multiples of it.
   auto multiple = [&](double period) {
     const double n = period / s.sim.dt;

@@ -93,7 +93,11 @@ inline double as_number(const Ctx& c, const std::string& key, const toml::node& 
     v = f->get();
   else
     c.fail(key, &n, "expected a number, got " + show(n));
-  if (!r.ok(v)) c.fail(key, &n, "expected a number " + r.text() + ", got " + show(n));
+  if (!r.ok(v)) {
+    const bool bounded = std::isfinite(r.lo) || std::isfinite(r.hi);
+    c.fail(key, &n, (bounded ? "expected a number " + r.text() : std::string("expected a finite number")) +
+                        ", got " + show(n));
+  }
   return v;
 }
 
