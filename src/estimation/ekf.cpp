@@ -24,6 +24,7 @@ bool EkfOptions::IsValid(std::string* error) const {
   if (!(prior_q_std > 0.0) || !(prior_qdot_std > 0.0)) return fail("prior std. devs must be > 0");
   if (!(t_obs > 0.0) || !std::isfinite(t_obs)) return fail("t_obs must be > 0");
   if (capacity < 1) return fail("capacity must be >= 1");
+  if (iterations < 1) return fail("iterations must be >= 1");
   if (!prior_q.allFinite() || !prior_qdot.allFinite()) return fail("prior must be finite");
   return true;
 }
@@ -97,34 +98,65 @@ struct EkfEstimator::Impl {
     }
   }
 
-  // One 2-D pixel measurement of tip or base; returns the squared innovation (px^2) or -1 when
-  // the point's predicted depth is too small to linearise the projection.
-  double fuse_point(const StoredFrame& f, bool tip) {
-    FrameModel m;
-    estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
-    const Vec3& pc = tip ? m.tip_cam : m.base_cam;
-    if (pc.z() < scene.camera.eps_min) return -1.0;
-    const Vec2 innov = (tip ? f.pixels.tip : f.pixels.base) - (tip ? m.tip_px : m.base_px);
-    Mat2x12 H = Mat2x12::Zero();
-    H.leftCols<6>() = tip ? m.tip_J : m.base_J;
+  // Measurement update with every point seen in frame f, stacked (2 or 4 rows). With
+  // opt.iterations > 1 this is the iterated EKF: Gauss-Newton on the frame's MAP problem,
+  //   x_{i+1} = x^- + K_i (z - h(x_i) - H_i (x^- - x_i)),
+  // relinearising at each iterate; iterations = 1 is the textbook EKF. Returns the number of
+  // points fused and adds their squared innovations and post-update residuals (px^2).
+  int fuse_frame(const StoredFrame& f, double* innov2, double* resid2) {
+    using MatZ = Eigen::Matrix<double, Eigen::Dynamic, 12, 0, 4, 12>;
+    using VecZ = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4, 1>;
+    using MatS = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 4, 4>;
+    using MatK = Eigen::Matrix<double, 12, Eigen::Dynamic, 0, 12, 4>;
+    const Vector12 x_prior = x;
     const double r2 = opt.pixel_noise * opt.pixel_noise;
-    const Mat12x2 PHt = P * H.transpose();
-    const Eigen::Matrix2d S = H * PHt + r2 * Eigen::Matrix2d::Identity();
-    const Mat12x2 K = PHt * S.inverse();
-    x += K * innov;
-    x.head<6>() = clamp_box(x.head<6>(), q_max);
-    x.tail<6>() = clamp_box(x.tail<6>(), u_max);
+    MatZ H;
+    VecZ z, hx;
+    MatK K;
+    int n = 0;
+    bool use_tip = false, use_base = false;
+    for (int it = 0; it < opt.iterations; ++it) {
+      FrameModel m;
+      estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
+      if (it == 0) {
+        // A point predicted too close to (or behind) the camera cannot be linearised: skip it.
+        use_tip = f.pixels.tip_seen && m.tip_cam.z() >= scene.camera.eps_min;
+        use_base = f.pixels.base_seen && m.base_cam.z() >= scene.camera.eps_min;
+        n = 2 * (int(use_tip) + int(use_base));
+        if (n == 0) return 0;
+        H.setZero(n, 12);
+        z.resize(n);
+        hx.resize(n);
+      }
+      int row = 0;
+      if (use_tip) {
+        z.segment<2>(row) = f.pixels.tip;
+        hx.segment<2>(row) = m.tip_px;
+        H.block<2, 6>(row, 0) = m.tip_J;
+        row += 2;
+      }
+      if (use_base) {
+        z.segment<2>(row) = f.pixels.base;
+        hx.segment<2>(row) = m.base_px;
+        H.block<2, 6>(row, 0) = m.base_J;
+      }
+      if (it == 0) *innov2 += (z - hx).squaredNorm();
+      const MatK PHt = P * H.transpose();
+      MatS S = H * PHt;
+      S.diagonal().array() += r2;
+      K = PHt * S.inverse();
+      x = x_prior + K * (z - hx - H * (x_prior - x));
+      x.head<6>() = clamp_box(x.head<6>(), q_max);
+      x.tail<6>() = clamp_box(x.tail<6>(), u_max);
+    }
     // Joseph form keeps P symmetric positive semi-definite in finite precision.
     const Matrix12 IKH = Matrix12::Identity() - K * H;
     P = IKH * P * IKH.transpose() + r2 * K * K.transpose();
-    return innov.squaredNorm();
-  }
-
-  // Squared post-update residual of a fused point, px^2.
-  double residual2(const StoredFrame& f, bool tip) const {
     FrameModel m;
     estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
-    return tip ? (f.pixels.tip - m.tip_px).squaredNorm() : (f.pixels.base - m.base_px).squaredNorm();
+    if (use_tip) *resid2 += (f.pixels.tip - m.tip_px).squaredNorm();
+    if (use_base) *resid2 += (f.pixels.base - m.base_px).squaredNorm();
+    return n / 2;
   }
 };
 
@@ -176,25 +208,17 @@ const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary
     const Matrix12 P_backup = m.P;
     const double tx_backup = m.tx;
     double innov2 = 0.0, resid2 = 0.0;
-    int points = 0;
+    int points = 0, frames_fused = 0;
     // Frames older than the filter state (possible only before the first fused frame, when the
     // prior's time is 0 and a frame is stamped earlier) are fused without propagating back.
     while (m.count > 0 && m.ring[m.head].time <= t) {
       const StoredFrame& f = m.ring[m.head];
       m.propagate(f.time - m.tx);
       m.tx = std::max(m.tx, f.time);
-      bool used = false;
-      for (int j = 0; j < 2; ++j) {
-        const bool tip = j == 0;
-        if (!(tip ? f.pixels.tip_seen : f.pixels.base_seen)) continue;
-        const double e2 = m.fuse_point(f, tip);
-        if (e2 < 0.0) continue;
-        innov2 += e2;
-        resid2 += m.residual2(f, tip);
-        ++points;
-        used = true;
-      }
-      if (used && f.time >= t - m.opt.t_obs - 1e-9) ++s.frames_used;
+      const int fused = m.fuse_frame(f, &innov2, &resid2);
+      points += fused;
+      if (fused > 0) ++frames_fused;
+      if (fused > 0 && f.time >= t - m.opt.t_obs - 1e-9) ++s.frames_used;
       m.head = (m.head + 1) % m.opt.capacity;
       --m.count;
     }
@@ -207,12 +231,13 @@ const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary
       s.message = "non-finite filter state: frames discarded, predicted";
     } else if (points > 0) {
       s.status = EstimatorStatus::kSolved;
-      s.message = "ekf: " + std::to_string(points) + " point updates";
+      s.message = "ekf: " + std::to_string(points) + " points in " + std::to_string(frames_fused) +
+                  " frames fused";
     } else {
       s.status = EstimatorStatus::kPredicted;
       s.message = "no point seen since the last update: predicted";
     }
-    s.iterations = points;
+    s.iterations = frames_fused * m.opt.iterations;  // linearised measurement updates
     s.initial_cost = innov2;  // sum of squared innovations, px^2
     s.final_cost = resid2;    // sum of squared post-update residuals, px^2
     s.residual_rms_px = points > 0 ? std::sqrt(resid2 / points) : 0.0;

@@ -98,33 +98,52 @@ class VelocityCost final : public ceres::SizedCostFunction<6, 6> {
   double c_;
 };
 
-// Theta_a in [-Theta_max, Theta_max] over the window. Theta_a(tau) is linear in tau, so the
-// bound holds on the whole window iff it holds at both ends; the start (xi) is a Ceres bound,
-// the end xi + T_obs u_a is this one-sided quadratic penalty.
-class WindowEndCost final : public ceres::SizedCostFunction<6, 6, 6> {
+// Bounds of eq. (rhe): Theta_a(tau) in [-Theta_max, Theta_max] on the window and u_a in
+// [-u_max, u_max]. Theta_a is linear in tau, so the angle bound holds on the whole window iff it
+// holds at both ends, xi and xi + T_obs u_a. Each bound is a one-sided quadratic penalty
+// r = sqrt(mu) * (distance outside the bound), zero inside: smooth (C1), and unable to move a
+// minimiser that satisfies the bounds, even one on a bound (Example 1's u_3 = -u_max,3).
+//   r[0:6] start angles, r[6:12] end angles (rad), r[12:18] T_obs * u_a (rad).
+// Ceres' own parameter bounds were tried first: its projected trust-region steps stall for
+// tens of iterations when the optimum lies on a bound, so they are not used.
+class BoundsCost final : public ceres::SizedCostFunction<18, 6, 6> {
  public:
-  WindowEndCost(const Shared* shared, const Vec6& q_max, double t_obs)
-      : sh_(shared), q_max_(q_max), t_obs_(t_obs) {}
+  BoundsCost(const Shared* shared, const Vec6& q_max, const Vec6& u_max, double t_obs)
+      : sh_(shared), q_max_(q_max), u_max_(u_max), t_obs_(t_obs) {}
   bool Evaluate(double const* const* p, double* residuals, double** jacobians) const override {
-    const Vec6 q_end = Vec6CMap(p[0]) + t_obs_ * Vec6CMap(p[1]);
-    Eigen::Map<Vec6> r(residuals);
-    Mat66R J = Mat66R::Zero();
+    const Vec6CMap xi(p[0]), u(p[1]);
+    const Vec6 q_end = xi + t_obs_ * u;
+    Eigen::Map<Eigen::Matrix<double, 18, 1>> r(residuals);
+    Eigen::Matrix<double, 18, 6, Eigen::RowMajor> Jx, Ju;
+    Jx.setZero();
+    Ju.setZero();
     const double mu = sh_->sqrt_penalty;
+    // Writes the hinge of value v against [-lim, lim], scaled by s, into row `row`.
+    auto hinge = [&](int row, double v, double lim, double s, double* dv) {
+      const double over = v - lim, under = v + lim;
+      r[row] = over > 0.0 ? mu * s * over : under < 0.0 ? mu * s * under : 0.0;
+      *dv = (over > 0.0 || under < 0.0) ? mu * s : 0.0;
+    };
     for (int i = 0; i < kJoints; ++i) {
-      const double over = q_end[i] - q_max_[i], under = q_end[i] + q_max_[i];
-      r[i] = over > 0.0 ? mu * over : under < 0.0 ? mu * under : 0.0;
-      if (over > 0.0 || under < 0.0) J(i, i) = mu;
+      double d;
+      hinge(i, xi[i], q_max_[i], 1.0, &d);
+      Jx(i, i) = d;
+      hinge(6 + i, q_end[i], q_max_[i], 1.0, &d);
+      Jx(6 + i, i) = d;
+      Ju(6 + i, i) = t_obs_ * d;
+      hinge(12 + i, u[i], u_max_[i], t_obs_, &d);
+      Ju(12 + i, i) = d;
     }
     if (jacobians) {
-      if (jacobians[0]) Eigen::Map<Mat66R>{jacobians[0]} = J;
-      if (jacobians[1]) Eigen::Map<Mat66R>{jacobians[1]} = t_obs_ * J;
+      if (jacobians[0]) Eigen::Map<Eigen::Matrix<double, 18, 6, Eigen::RowMajor>>{jacobians[0]} = Jx;
+      if (jacobians[1]) Eigen::Map<Eigen::Matrix<double, 18, 6, Eigen::RowMajor>>{jacobians[1]} = Ju;
     }
     return true;
   }
 
  private:
   const Shared* sh_;
-  Vec6 q_max_;
+  Vec6 q_max_, u_max_;
   double t_obs_;
 };
 
@@ -179,7 +198,7 @@ struct RheEstimator::Impl {
   std::deque<Slot> slots;
   std::vector<FrameCost*> frame_costs;  // owned by the problem
   VelocityCost* velocity_cost = nullptr;
-  WindowEndCost* end_cost = nullptr;
+  BoundsCost* bounds_cost = nullptr;
   double xi[6] = {0}, u[6] = {0};       // parameter blocks
   ceres::Problem problem;
   ceres::Solver::Options solver_options;
@@ -206,17 +225,11 @@ struct RheEstimator::Impl {
     const Vec6& u_max = scene.attacker.model.qdot_max;
     problem.AddParameterBlock(xi, 6, new ceres::SubsetManifold(6, {5}));  // xi_6 held
     problem.AddParameterBlock(u, 6);
-    for (int i = 0; i < kJoints; ++i) {
-      problem.SetParameterLowerBound(xi, i, -q_max[i]);
-      problem.SetParameterUpperBound(xi, i, q_max[i]);
-      problem.SetParameterLowerBound(u, i, -u_max[i]);
-      problem.SetParameterUpperBound(u, i, u_max[i]);
-    }
     const double t_obs_units = opt.t_obs / opt.time_unit;
     velocity_cost = new VelocityCost(std::sqrt(opt.alpha1 * t_obs_units) * opt.time_unit);
     problem.AddResidualBlock(velocity_cost, nullptr, u);
-    end_cost = new WindowEndCost(&shared, q_max, opt.t_obs);
-    problem.AddResidualBlock(end_cost, nullptr, xi, u);
+    bounds_cost = new BoundsCost(&shared, q_max, u_max, opt.t_obs);
+    problem.AddResidualBlock(bounds_cost, nullptr, xi, u);
     grow_slots(static_cast<int>(std::floor(opt.t_obs / opt.frame_period + 1e-9)) + 2);
 
     solver_options.linear_solver_type = ceres::DENSE_QR;
@@ -327,26 +340,28 @@ struct RheEstimator::Impl {
     return n > 0 ? std::sqrt(sum / n) : 0.0;
   }
 
-  // All residual blocks with their full 12-column Jacobians, for window_cost / window_jacobian.
+  // Every residual block with its full Jacobians (row-major, n x 6 per parameter block; xi_6
+  // included), for window_cost and window_jacobian. f(kind, frame, n, r, J_xi, J_u) with kind
+  // 0 = frame (frame null when the slot is inactive), 1 = bounds, 2 = velocity.
   template <typename F>
   void for_each_block(const RheEstimator::Vector12& x, F&& f) const {
     double xv[6], uv[6];
     Vec6Map{xv} = x.head<6>();
     Vec6Map{uv} = x.tail<6>();
     const double* params[2] = {xv, uv};
-    double r[6], j0[36], j1[36];
+    double r[18], j0[108], j1[108];
     double* jac2[2] = {j0, j1};
     for (size_t i = 0; i < frame_costs.size(); ++i) {
       frame_costs[i]->Evaluate(params, r, jac2);
-      f(0, slots[i].active ? slots[i].frame : nullptr, r, j0, j1);
+      f(0, slots[i].active ? slots[i].frame : nullptr, 6, r, j0, j1);
     }
-    end_cost->Evaluate(params, r, jac2);
-    f(1, nullptr, r, j0, j1);
+    bounds_cost->Evaluate(params, r, jac2);
+    f(1, nullptr, 18, r, j0, j1);
     const double* pu[1] = {uv};
     double* ju[1] = {j1};
     velocity_cost->Evaluate(pu, r, ju);
     std::fill(j0, j0 + 36, 0.0);
-    f(2, nullptr, r, j0, j1);
+    f(2, nullptr, 6, r, j0, j1);
   }
 };
 
@@ -468,15 +483,16 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
 }
 
 double RheEstimator::window_cost(const Vector12& x, Vector12* gradient) const {
+  using MatX6R = Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor>;
   double cost = 0.0;
   if (gradient) gradient->setZero();
-  impl_->for_each_block(x, [&](int, const StoredFrame*, const double* r, const double* j0,
+  impl_->for_each_block(x, [&](int, const StoredFrame*, int n, const double* r, const double* j0,
                                const double* j1) {
-    const Vec6CMap rv(r);
+    const Eigen::Map<const Eigen::VectorXd> rv(r, n);
     cost += rv.squaredNorm();
     if (gradient) {
-      gradient->head<6>() += 2.0 * Eigen::Map<const Mat66R>(j0).transpose() * rv;
-      gradient->tail<6>() += 2.0 * Eigen::Map<const Mat66R>(j1).transpose() * rv;
+      gradient->head<6>() += 2.0 * Eigen::Map<const MatX6R>(j0, n, 6).transpose() * rv;
+      gradient->tail<6>() += 2.0 * Eigen::Map<const MatX6R>(j1, n, 6).transpose() * rv;
     }
   });
   return cost;
@@ -484,8 +500,8 @@ double RheEstimator::window_cost(const Vector12& x, Vector12* gradient) const {
 
 Eigen::MatrixXd RheEstimator::window_jacobian(const Vector12& x) const {
   std::vector<Eigen::Matrix<double, 1, 12>> rows;
-  impl_->for_each_block(x, [&](int kind, const StoredFrame* f, const double*, const double* j0,
-                               const double* j1) {
+  impl_->for_each_block(x, [&](int kind, const StoredFrame* f, int, const double*,
+                               const double* j0, const double* j1) {
     if (kind != 0 || f == nullptr) return;
     const Eigen::Map<const Mat66R> J0(j0), J1(j1);
     for (int i = 0; i < 4; ++i) {

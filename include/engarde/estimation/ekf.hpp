@@ -6,8 +6,9 @@
 ///
 ///   predict over dt:  Theta += dt u,  P = F P F^T + Q,
 ///     Q per joint = q^2 [dt^4/4  dt^3/2; dt^3/2  dt^2]  (acceleration q constant over dt);
-///   update per point seen:  z = pixel (2), h(x) = K Pi_0 q_j / [q_j]_z (as in eq. (rhe)),
-///     H = [d pixel / d Theta, 0],  Joseph-form covariance update.
+///   update per frame with the points seen stacked: z = pixels (2 or 4),
+///     h(x) = K Pi_0 q_j / [q_j]_z (as in eq. (rhe)), H = [d pixel / d Theta, 0], R = sigma^2 I,
+///     Joseph-form covariance update (optionally iterated, EkfOptions::iterations).
 ///
 /// Joint 6 does not move tip or base, so its column of H is zero: theta_6 and u_6 stay at the
 /// prior while their variance grows, exactly as the data dictate.
@@ -26,6 +27,9 @@ struct EkfOptions {
   double prior_qdot_std = 5.0;   ///< initial std. dev. of u_a, rad/s
   double t_obs = 50e-3;          ///< no frame seen in [t - T_obs, t]: status kPredicted, s
   int capacity = 64;             ///< frames waiting to be fused (oldest dropped)
+  /// @brief Gauss-Newton relinearisations per frame update: 1 is the textbook EKF (default),
+  /// more is the iterated EKF.
+  int iterations = 1;
   Vec6 prior_q = Vec6::Zero();     ///< initial Theta_a, rad
   Vec6 prior_qdot = Vec6::Zero();  ///< initial u_a, rad/s
 

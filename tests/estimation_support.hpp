@@ -1,0 +1,55 @@
+#pragma once
+// Shared by the estimator tests (rhe_test, ekf_test, estimator_test): camera frames of a
+// scripted attack, generated with the scene's own ideal camera (observe_attacker) plus seeded
+// Gaussian pixel noise.
+#include <random>
+#include <string>
+#include <vector>
+
+#include "engarde/estimation/estimator.hpp"
+#include "engarde/io/scenario.hpp"
+
+namespace engarde::testing_support {
+
+inline Scenario example(int n) {
+  return load_scenario("examples/example" + std::to_string(n) + ".toml");
+}
+
+/// Frames every camera.frame_period from t_begin to t_end (inclusive, s), defender held at
+/// its Theta_0, true attacker from Scenario::attacker_q. noise_px > 0 adds N(0, noise_px^2) to
+/// every pixel coordinate seen, from std::mt19937(seed).
+inline std::vector<Frame> record(const Scenario& s, double t_begin, double t_end,
+                                 double noise_px = 0.0, unsigned seed = 1) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<Frame> out;
+  const double h = s.camera.frame_period;
+  for (int k = 0;; ++k) {
+    const double t = t_begin + k * h;
+    if (t > t_end + 1e-12) break;
+    Frame f;
+    f.time = t;
+    f.q_defender = s.defender_q0;
+    f.pixels = observe_attacker(s.scene, s.defender_q0, s.attacker_q(t));
+    if (noise_px > 0.0) {
+      f.pixels.tip += noise_px * Vec2(n01(rng), n01(rng));
+      f.pixels.base += noise_px * Vec2(n01(rng), n01(rng));
+    }
+    out.push_back(f);
+  }
+  return out;
+}
+
+/// True attacker state at t, as an AttackerEstimate.
+inline AttackerEstimate truth(const Scenario& s, double t) {
+  AttackerEstimate e;
+  e.time = t;
+  e.q = s.attacker_q(t);
+  e.qdot = s.attack_qdot(t);
+  const SwordPoints sp = sword_points(s.scene.attacker, e.q);
+  e.tip = sp.tip;
+  e.base = sp.base;
+  return e;
+}
+
+}  // namespace engarde::testing_support
