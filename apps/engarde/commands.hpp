@@ -4,10 +4,20 @@
 #include <vector>
 
 #include "engarde/io/scenario.hpp"
+#include "engarde/simulation/simulator.hpp"
+#include "engarde/simulation/study.hpp"
 
 namespace engarde::cli {
 
 int study_command(const std::string& path, const std::vector<Override>& sets, const std::string& out_dir,
                   int jobs, bool resume);
+
+/// @brief After `run --out DIR`: DIR/figures/*, with `compare` (KEY=VALUE overrides) a second run
+/// drawn beside the first, with `html` DIR/replay.html. Returns the exit code (figures_command.cpp).
+int run_figures(const Scenario& s, const RunResult& r, const std::string& out_dir, bool html,
+                const std::string& scenario_path, const std::vector<std::string>& sets,
+                const std::vector<std::string>& compare);
+/// @brief After `study --out DIR`: DIR/figures/*.
+void study_figures(const StudySpec& spec, const std::vector<RunRecord>& records, const std::string& out_dir);
 
 }  // namespace engarde::cli

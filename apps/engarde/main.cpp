@@ -40,6 +40,11 @@ int main(int argc, char** argv) {
   add_common(run);
   std::string run_out;
   run->add_option("--out", run_out, "write summary.json, trajectory.csv and scenario.toml here");
+  bool run_html = false;
+  std::vector<std::string> compare_sets;
+  run->add_flag("--html", run_html, "also write OUT/replay.html, a self-contained 3-D replay");
+  run->add_option("--compare", compare_sets,
+                  "run again with this override too (KEY=VALUE, repeatable); figures show both runs");
 
   CLI::App* study = app.add_subcommand("study", "run many attacks times variants in parallel");
   std::string study_path, study_out = "out/study";
@@ -84,6 +89,11 @@ int main(int argc, char** argv) {
         engarde::write_file_atomic(run_out + "/trajectory.csv", engarde::trajectory_csv(r));
         engarde::write_file_atomic(run_out + "/scenario.toml", engarde::to_toml(s));
         std::cout << "wrote " << run_out << "/summary.json, trajectory.csv, scenario.toml\n";
+        if (const int rc = engarde::cli::run_figures(s, r, run_out, run_html, scenario_path, sets, compare_sets))
+          return rc;
+      } else if (run_html || !compare_sets.empty()) {
+        std::cerr << "error: --html and --compare write into the --out folder: give --out\n";
+        return 2;
       }
     } else if (*draw) {
       std::filesystem::create_directories(out_dir);

@@ -86,6 +86,7 @@ int study_command(const std::string& path, const std::vector<Override>& sets, co
   write_file_atomic(out_dir + "/summary.json",
                     study_summary_json(spec, records, static_cast<int>(runs.size()), outcome.interrupted));
   std::cout << study_report(spec, records, static_cast<int>(runs.size()));
+  study_figures(spec, records, out_dir);
   std::cout << "wrote " << out_dir << "/summary.json, runs.csv, runs.jsonl\n";
   if (outcome.interrupted) {
     std::cout << "interrupted: " << records.size() << " of " << runs.size()

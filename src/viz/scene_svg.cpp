@@ -24,6 +24,7 @@ struct Segment {
   std::string color;
   double width;
   bool scales = true;  ///< counts for the panel's extent (the camera cone does not)
+  bool dashed = false;
 };
 
 std::vector<Segment> scene_segments(const Scenario& s, const SceneSnapshot& snap) {
@@ -38,6 +39,8 @@ std::vector<Segment> scene_segments(const Scenario& s, const SceneSnapshot& snap
   const SwordPoints as = sword_points(s.scene.attacker, af);
   segs.push_back({ds.base, ds.tip, "#d62728", 2.5});
   segs.push_back({as.base, as.tip, "#1f4fd6", 2.5});
+  if (snap.has_estimate)
+    segs.push_back({snap.estimate_base, snap.estimate_tip, "#7fa8ff", 2.0, true, true});
   // The camera's view cone out to 1.5 m: the four corner rays and the far rectangle.
   const Pose Gc = s.scene.camera_pose(df);
   const PinholeCamera& c = s.scene.camera;
@@ -74,8 +77,8 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
   os << "<text x='" << W / 2 << "' y='22' font-size='16' text-anchor='middle'>" << title
      << "</text>\n";
   os << "<text x='" << W / 2 << "' y='40' font-size='11' text-anchor='middle' fill='#444'>"
-     << "attacker sword blue, defender sword red, targets purple, arms grey, camera view cone light "
-        "grey</text>\n";
+     << "attacker sword blue (estimate dashed light blue), defender sword red, targets purple, arms "
+        "grey, camera view cone light grey</text>\n";
   for (int v = 0; v < 2; ++v) {
     // One scale per row so the columns compare.
     Eigen::AlignedBox2d box;
@@ -97,27 +100,35 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
         const Vec2 q = (views[v].project(p) - box.min()) * scale;
         return Vec2(ox + q.x(), oy + q.y());
       };
-      const std::string clip = "p" + std::to_string(v) + "_" + std::to_string(cidx);
+      std::string clip = "p";
+      clip += std::to_string(v) + "_" + std::to_string(cidx);
       os << "<clipPath id='" << clip << "'><rect x='" << cidx * panel + 4 << "' y='"
          << top + v * panel + 4 << "' width='" << panel - 8 << "' height='" << panel - 8
          << "'/></clipPath>\n";
       os << "<rect x='" << cidx * panel + 4 << "' y='" << top + v * panel + 4 << "' width='"
          << panel - 8 << "' height='" << panel - 8 << "' fill='none' stroke='#ccc'/>\n";
-      os << "<g clip-path='url(#" << clip << ")'>\n";
+      os << "<g class='panel' data-row='" << v << "' data-col='" << cidx << "' clip-path='url(#" << clip
+         << ")'>\n";
       for (const auto& g : all[cidx]) {
         const Vec2 a = X(g.a), b = X(g.b);
         os << "<line x1='" << a.x() << "' y1='" << a.y() << "' x2='" << b.x() << "' y2='" << b.y()
-           << "' stroke='" << g.color << "' stroke-width='" << g.width
-           << "' stroke-linecap='round'/>\n";
+           << "' stroke='" << g.color << "' stroke-width='" << g.width << "' stroke-linecap='round'"
+           << (g.dashed ? " stroke-dasharray='6,4'" : "") << "/>\n";
       }
       for (const auto& t : s.scene.targets) {
         const Vec2 p = X(t);
         os << "<circle cx='" << p.x() << "' cy='" << p.y() << "' r='4' fill='#9b30d9'/>\n";
       }
       os << "</g>\n";
-      if (cidx == 0)
+      if (cidx == 0) {
         os << "<text x='" << cidx * panel + 10 << "' y='" << top + v * panel + 20
            << "' font-size='12' fill='#333'>" << views[v].name << "</text>\n";
+        // Scale bar: 200 mm at this row's scale.
+        const double bx = cidx * panel + 12, by = top + (v + 1) * panel - 14, len = 0.2 * scale;
+        os << "<line x1='" << bx << "' y1='" << by << "' x2='" << bx + len << "' y2='" << by
+           << "' stroke='black' stroke-width='2'/>\n<text x='" << bx + len + 6 << "' y='" << by + 4
+           << "' font-size='11'>200 mm</text>\n";
+      }
     }
   }
   for (int cidx = 0; cidx < cols; ++cidx)

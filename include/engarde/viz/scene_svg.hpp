@@ -14,10 +14,15 @@ struct SceneSnapshot {
   Vec6 q_defender = Vec6::Zero();
   Vec6 q_attacker = Vec6::Zero();
   std::string caption;
+  /// @brief The estimated attacker sword (world, m), drawn dashed when `has_estimate`.
+  bool has_estimate = false;
+  Vec3 estimate_base = Vec3::Zero(), estimate_tip = Vec3::Zero();
 };
 
 /// @brief Snapshots in columns, an inclined view on top and a lateral view below (paper
-/// Figs. 3-4): attacker sword blue, defender sword red, targets purple, camera cone grey.
+/// Figs. 3-4): attacker sword blue, defender sword red, targets purple, camera cone grey, the
+/// estimated attacker sword dashed light blue; a 200 mm scale bar in each row. Each panel is a
+/// `<g class='panel' data-row='R' data-col='C'>` (tests count them).
 std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps,
                       const std::string& title);
 

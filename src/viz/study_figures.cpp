@@ -1,0 +1,266 @@
+// The figures of a study: estimation-error box plots per variant (paper Fig. 6), block rate with
+// its 95 % interval, contact-time histogram, solve times against the T_int budget.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "engarde/io/study_output.hpp"
+#include "engarde/viz/figures.hpp"
+#include "engarde/viz/gnuplot.hpp"
+
+namespace engarde {
+namespace {
+
+using plot::BoxStats;
+using plot::Figure;
+using plot::quote;
+
+// One colour per variant (then they repeat).
+const char* kColours[] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#17becf"};
+const char* colour(int v) { return kColours[v % 7]; }
+// Medians are drawn in this colour alone, so tests can find them in the SVG.
+constexpr const char* kMedianColour = "#111111";
+
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+struct VariantSamples {
+  int runs = 0, valid = 0, blocked = 0;
+  std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms;
+};
+
+std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::vector<VariantSamples> out(spec.variants.size());
+  for (const RunRecord& r : records) {
+    if (r.variant < 0 || r.variant >= static_cast<int>(out.size())) continue;
+    VariantSamples& v = out[r.variant];
+    ++v.runs;
+    if (!r.error.empty()) continue;  // a failed run is not a defence either way
+    ++v.valid;
+    const RunMetrics& m = r.metrics;
+    v.blocked += m.outcome == Outcome::kBlocked;
+    for (int j = 0; j < 5; ++j)
+      v.joint[j].insert(v.joint[j].end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
+    v.tip.insert(v.tip.end(), m.tip_error_samples_mm.begin(), m.tip_error_samples_mm.end());
+    v.base.insert(v.base.end(), m.base_error_samples_mm.begin(), m.base_error_samples_mm.end());
+    v.rhe.insert(v.rhe.end(), m.rhe_samples_ms.begin(), m.rhe_samples_ms.end());
+    v.rhc.insert(v.rhc.end(), m.rhc_samples_ms.begin(), m.rhc_samples_ms.end());
+    v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
+    if (m.outcome == Outcome::kBlocked && m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
+    if (m.undefended_hit_time_ms) v.undefended_ms.push_back(*m.undefended_hit_time_ms);
+  }
+  return out;
+}
+
+// Box plots of groups (x = 1, 2, ...) with one box per variant side by side. `groups[g][v]` is
+// the sample of group g and variant v. Returns the plot command; adds the datablocks to `fig`.
+std::string box_panel(Figure* fig, const std::string& id, const StudySpec& spec,
+                      const std::vector<std::vector<std::vector<double>>>& groups, bool* log_scale) {
+  const int V = static_cast<int>(spec.variants.size());
+  const double slot = 0.8 / V;
+  double max_q3 = 0.0, max_all = 0.0, min_median = 1e300;
+  std::vector<std::ostringstream> boxes(V), outliers(V);
+  for (size_t g = 0; g < groups.size(); ++g)
+    for (int v = 0; v < V; ++v) {
+      const BoxStats b = plot::box_stats(groups[g][v]);
+      if (b.n == 0) continue;
+      const double x = g + 1 + (v - 0.5 * (V - 1)) * slot;
+      boxes[v] << x << " " << num(b.q1) << " " << num(b.whisker_low) << " " << num(b.whisker_high) << " "
+               << num(b.q3) << " " << num(b.median) << " " << b.n << "\n";
+      for (double o : b.outliers) outliers[v] << x << " " << num(o) << "\n";
+      max_q3 = std::max(max_q3, b.q3);
+      max_all = std::max({max_all, b.whisker_high, b.outliers.empty() ? 0.0 : b.outliers.back()});
+      if (b.median > 0) min_median = std::min(min_median, b.median);
+    }
+  // Lost-track outliers can be 100 times the typical error: a log axis keeps both readable.
+  *log_scale = max_q3 > 0 && max_all > 20 * max_q3 && min_median < 1e300;
+  std::ostringstream cmd;
+  cmd << "set boxwidth " << 0.85 * slot << " absolute\n";
+  if (*log_scale) cmd << "set logscale y\n";
+  cmd << "plot ";
+  for (int v = 0; v < V; ++v) {
+    const std::string bx = "box" + id + "_" + std::to_string(v), ol = "out" + id + "_" + std::to_string(v);
+    fig->data.push_back({bx, boxes[v].str()});
+    fig->data.push_back({ol, outliers[v].str().empty() ? "NaN NaN\n" : outliers[v].str()});
+    if (v) cmd << ", \\\n     ";
+    cmd << "$" << bx << " using 1:2:3:4:5 with candlesticks whiskerbars 0.5 fs solid 0.25 lw 1.5 lc rgb '"
+        << colour(v) << "' title " << quote(spec.variants[v].name) << ", \\\n     $" << bx
+        << " using 1:6:6:6:6 with candlesticks lw 3 lc rgb '" << kMedianColour << "' notitle, \\\n     $" << ol
+        << " using 1:2 with points pt 6 ps 0.6 lc rgb '" << colour(v) << "' notitle";
+  }
+  cmd << "\nunset logscale y\n";
+  return cmd.str();
+}
+
+Figure error_boxes(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
+  Figure fig;
+  fig.name = "error_boxes";
+  fig.width_px = 1400;
+  fig.height_px = 620;
+  const int V = static_cast<int>(vs.size());
+  std::vector<std::vector<std::vector<double>>> joints(5, std::vector<std::vector<double>>(V)),
+      points(2, std::vector<std::vector<double>>(V));
+  int samples = 0;
+  for (int v = 0; v < V; ++v) {
+    for (int j = 0; j < 5; ++j) joints[j][v] = vs[v].joint[j];
+    points[0][v] = vs[v].tip;
+    points[1][v] = vs[v].base;
+    samples += static_cast<int>(vs[v].tip.size());
+  }
+  std::ostringstream b;
+  b << "set multiplot layout 1,2 title "
+    << quote("Estimation error per variant: " + spec.name + " (" + std::to_string(samples) +
+             " estimator cycles; box = quartiles, bar = median, whiskers = 1.5 IQR, circles = outliers)")
+    << " font ',13'\n"
+    << "set grid ytics lc rgb '#eeeeee'; set key top left font ',10'; set style fill solid 0.25\n";
+  bool log_scale = false;
+  b << "set title \"attacker's joint angles\" font ',12'; set xrange [0.4:5.6]\n"
+    << "set xtics ('theta_1' 1, 'theta_2' 2, 'theta_3' 3, 'theta_4' 4, 'theta_5' 5)\n"
+    << "set ylabel 'estimation error (deg)'; set xlabel 'joint'\n";
+  b << box_panel(&fig, "j", spec, joints, &log_scale);
+  b << "set title \"attacker's sword\" font ',12'; set xrange [0.4:2.6]; set xtics ('tip' 1, 'base' 2)\n"
+    << "set ylabel 'estimation error (mm)'; set xlabel 'point'\n";
+  b << box_panel(&fig, "p", spec, points, &log_scale);
+  b << "unset multiplot\n";
+  fig.body = b.str();
+  return fig;
+}
+
+Figure block_rate(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
+  Figure fig;
+  fig.name = "block_rate";
+  const int V = static_cast<int>(vs.size());
+  fig.width_px = std::max(700, 220 * V);
+  fig.height_px = 560;
+  std::ostringstream data, tics;
+  for (int v = 0; v < V; ++v) {
+    const auto ci = wilson95(vs[v].blocked, vs[v].valid);
+    const double rate = vs[v].valid ? 100.0 * vs[v].blocked / vs[v].valid : 0.0;
+    data << v + 1 << " " << num(rate) << " " << num(100 * ci.first) << " " << num(100 * ci.second) << " "
+         << vs[v].blocked << " " << vs[v].valid << "\n";
+    tics << (v ? ", " : "") << quote(spec.variants[v].name) << " " << v + 1;
+  }
+  fig.data.push_back({"rate", data.str()});
+  std::ostringstream b;
+  b << "set title " << quote("Block rate per variant: " + spec.name + " (bars: 95 % Wilson interval)") << " font ',13'\n"
+    << "set yrange [0:110]; set xrange [0.4:" << V + 0.6 << "]; set xtics (" << tics.str() << ")\n"
+    << "set ylabel 'attacks blocked (%)'; set xlabel 'variant'; set grid ytics lc rgb '#eeeeee'\n"
+    << "set boxwidth 0.5; set style fill solid 0.35; set key top left font ',10'\n"
+    << "plot $rate using 1:2 with boxes lc rgb '#1f4fd6' title 'block rate', \\\n"
+    << "     $rate using 1:2:3:4 with yerrorbars pt 7 ps 0.8 lw 2 lc rgb 'black' title '95 % interval', \\\n"
+    << "     $rate using 1:(($4)+4):(sprintf('%d of %d', $5, $6)) with labels font ',10' notitle\n";
+  fig.body = b.str();
+  return fig;
+}
+
+Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
+  Figure fig;
+  fig.name = "contact_time";
+  fig.width_px = 1000;
+  fig.height_px = 560;
+  const int V = static_cast<int>(vs.size());
+  const double bin = 10.0;
+  double t_max = bin;
+  for (const auto& v : vs) {
+    for (double t : v.contact_ms) t_max = std::max(t_max, t);
+    for (double t : v.undefended_ms) t_max = std::max(t_max, t);
+  }
+  const int bins = static_cast<int>(std::ceil(t_max / bin)) + 1;
+  auto histogram = [&](const std::vector<double>& xs, double offset) {
+    std::vector<int> c(bins, 0);
+    for (double t : xs) ++c[std::clamp(static_cast<int>(t / bin), 0, bins - 1)];
+    std::ostringstream os;
+    for (int i = 0; i < bins; ++i) os << (i + 0.5) * bin + offset << " " << c[i] << "\n";
+    return os.str();
+  };
+  std::ostringstream b;
+  b << "set title " << quote("Contact time of the blocked attacks: " + spec.name + " (bins of 10 ms)") << " font ',13'\n"
+    << "set xlabel 'time from the start of the attack (ms)'; set ylabel 'attacks'; set grid ytics lc rgb '#eeeeee'\n"
+    << "set xrange [0:" << bins * bin << "]; set yrange [0:*]; set ytics 1; set key top left font ',10'\n"
+    << "set style fill solid 0.5; set boxwidth " << 0.8 * bin / V << " absolute\n"
+    << "plot ";
+  std::vector<double> undefended;
+  for (int v = 0; v < V; ++v) {
+    const double offset = (v - 0.5 * (V - 1)) * 0.8 * bin / V;
+    fig.data.push_back({std::string("h") + std::to_string(v), histogram(vs[v].contact_ms, offset)});
+    b << "$h" << v << " using 1:2 with boxes lc rgb '" << colour(v) << "' title "
+      << quote(spec.variants[v].name + ": " + std::to_string(vs[v].contact_ms.size()) + " blocked") << ", \\\n     ";
+  }
+  // Every variant faces the same attacks: the first variant's undefended hit times suffice.
+  fig.data.push_back({"und", histogram(vs.empty() ? std::vector<double>{} : vs[0].undefended_ms, 0.0)});
+  b << "$und using ($1-" << 0.5 * bin << "):2 with steps lw 2 dt 2 lc rgb '#555555' title 'when the attack would hit an undefended target'\n";
+  fig.body = b.str();
+  return fig;
+}
+
+Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, double budget_ms) {
+  Figure fig;
+  fig.name = "solve_time";
+  fig.width_px = 1100;
+  fig.height_px = 600;
+  const int V = static_cast<int>(vs.size());
+  std::vector<std::vector<std::vector<double>>> groups(3, std::vector<std::vector<double>>(V));
+  std::string over;
+  for (int v = 0; v < V; ++v) {
+    groups[0][v] = vs[v].rhe;
+    groups[1][v] = vs[v].rhc;
+    groups[2][v] = vs[v].cycle;
+    int n_over = 0;
+    for (double t : vs[v].cycle) n_over += t > budget_ms;
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "%s%s: %d of %zu cycles over budget", v ? "; " : "", spec.variants[v].name.c_str(),
+                  n_over, vs[v].cycle.size());
+    over += buf;
+  }
+  // Solve times span orders of magnitude: always a log axis.
+  for (auto& g : groups)
+    for (auto& s : g)
+      for (double& t : s) t = std::max(t, 1e-3);
+  std::ostringstream b;
+  bool log_scale = false;
+  b << "set title " << quote("Solve time per cycle against the T_int budget: " + spec.name + "\\n" + over)
+    << " font ',12'\n"
+    << "set ylabel 'wall time per cycle (ms, log scale)'; set xlabel 'stage'; set grid ytics lc rgb '#eeeeee'\n"
+    << "set xrange [0.4:3.6]; set xtics ('estimator (RHE)' 1, 'controller (RHC)' 2, 'whole cycle' 3)\n"
+    << "set logscale y; set key top left font ',10'\n"
+    << "set arrow 1 from graph 0, first " << budget_ms << " to graph 1, first " << budget_ms
+    << " nohead lw 2 dt 2 lc rgb '#d62728'\n"
+    << "set label 1 " << quote("budget T_int = " + num(budget_ms) + " ms") << " at graph 0.99, first "
+    << budget_ms * 1.15 << " right textcolor rgb '#d62728'\n";
+  std::string panel = box_panel(&fig, "t", spec, groups, &log_scale);
+  // box_panel sets and clears its own log scale; this figure keeps one throughout.
+  const std::string unset = "unset logscale y\n";
+  if (auto pos = panel.rfind(unset); pos != std::string::npos) panel.erase(pos, unset.size());
+  b << "set logscale y\n" << panel;
+  fig.body = b.str();
+  return fig;
+}
+
+}  // namespace
+
+std::vector<std::string> write_study_figures(const StudySpec& spec, const std::vector<RunRecord>& records,
+                                             const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  const std::vector<VariantSamples> vs = collect(spec, records);
+  double budget_ms = 15.0;
+  try {
+    budget_ms = 1e3 * load_scenario(spec.scenario, spec.set).defender.t_int;
+  } catch (const std::exception&) {
+    // The study's scenario was readable when the study ran; fall back to Table I's T_int.
+  }
+  std::vector<std::string> written;
+  for (const Figure& f : {error_boxes(spec, vs), block_rate(spec, vs), contact_time(spec, vs),
+                          solve_time(spec, vs, budget_ms)}) {
+    plot::render(f, dir);
+    written.push_back(dir + "/" + f.name + ".svg");
+    written.push_back(dir + "/" + f.name + ".png");
+  }
+  return written;
+}
+
+}  // namespace engarde
