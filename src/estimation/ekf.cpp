@@ -211,7 +211,7 @@ const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary
     int points = 0, frames_fused = 0;
     // Frames older than the filter state (possible only before the first fused frame, when the
     // prior's time is 0 and a frame is stamped earlier) are fused without propagating back.
-    while (m.count > 0 && m.ring[m.head].time <= t) {
+    while (m.count > 0 && m.ring[m.head].time <= t + 1e-9) {
       const StoredFrame& f = m.ring[m.head];
       m.propagate(f.time - m.tx);
       m.tx = std::max(m.tx, f.time);

@@ -1,0 +1,153 @@
+// Tests of the EKF baseline (src/estimation/ekf.cpp).
+#include "engarde/estimation/ekf.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+
+#include <cmath>
+
+#include "estimation_support.hpp"
+
+namespace engarde {
+namespace {
+
+using testing_support::example;
+using testing_support::record;
+using testing_support::truth;
+
+double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
+
+// Feed frames and update every `every` s up to t_end; returns the last estimate.
+AttackerEstimate run(Estimator* est, const std::vector<Frame>& frames, double every, double t_end,
+                     EstimatorSummary* sum) {
+  size_t i = 0;
+  AttackerEstimate e;
+  for (int k = 1; every * k <= t_end + 1e-9; ++k) {
+    const double t = every * k;
+    while (i < frames.size() && frames[i].time <= t + 1e-9) est->add_frame(frames[i++]);
+    e = est->update(t, sum);
+  }
+  return e;
+}
+
+TEST(Ekf, MeasurementAndMotionModelsAreExact) {
+  // Started on the truth with a tight prior, noiseless pixels must keep the filter on the
+  // truth: its projection, Jacobian and constant-velocity prediction are those of the scene.
+  const Scenario s = example(1);
+  EkfOptions o = EkfOptions::FromScenario(s);
+  o.prior_q = s.attacker_q0;
+  o.prior_qdot = s.attack_qdot(0.0);
+  o.prior_q_std = 1e-6;
+  o.prior_qdot_std = 1e-6;
+  EkfEstimator ekf(s.scene, o);
+  EstimatorSummary sum;
+  const AttackerEstimate e = run(&ekf, record(s, 0.0, 0.045), 0.005, 0.045, &sum);
+  ASSERT_EQ(sum.status, EstimatorStatus::kSolved);
+  EXPECT_LT(max_err5(e.q, truth(s, 0.045).q), 1e-9);
+  EXPECT_LT(max_err5(e.qdot, truth(s, 0.045).qdot), 1e-9);
+  EXPECT_LT(sum.residual_rms_px, 1e-6);
+}
+
+TEST(Ekf, NoiselessFromThePriorConvergesButNotTo1e6) {
+  // From the prior (Theta_0, 0) the EKF closes most of the gap in the 10 frames where both
+  // points are seen, but not to the RHE's 1e-6: the window has weakly observable velocity
+  // directions (singular values 2e-4 of the largest, rhe_test), where the filter's Gaussian
+  // summary of the first, badly linearised frames dominates the little the pixels add. This
+  // test pins that behaviour (docs/estimator.md); the RHE side is rhe_test's
+  // NoiselessColdSolveRecoversTheAttack.
+  const Scenario s = example(1);
+  EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));
+  EstimatorSummary sum;
+  const AttackerEstimate e = run(&ekf, record(s, 0.0, 0.045), 0.015, 0.045, &sum);
+  const AttackerEstimate tr = truth(s, 0.045);
+  const AttackerEstimate prior = ekf.predict(0.045);
+  ASSERT_EQ(sum.status, EstimatorStatus::kSolved) << sum.BriefReport();
+  const double q_err0 = max_err5(s.estimator.prior_q, tr.q);
+  EXPECT_LT(max_err5(e.q, tr.q), 0.25 * q_err0);
+  EXPECT_LT((e.tip - tr.tip).norm(), 0.02);
+  EXPECT_LT((e.base - tr.base).norm(), 0.01);
+  EXPECT_GT(max_err5(e.qdot, tr.qdot), 1e-6);  // the documented limitation
+  EXPECT_EQ(prior.q, e.q);                     // predict(t) at the update time is the estimate
+  // theta_6 has a zero column in H: it stays at the prior (to round-off in P).
+  EXPECT_NEAR(e.q[5], s.estimator.prior_q[5], 1e-12);
+}
+
+TEST(Ekf, CovarianceStaysSymmetricPositiveDefinite) {
+  const Scenario s = example(1);
+  EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));
+  EstimatorSummary sum;
+  run(&ekf, record(s, 0.0, 0.09, 1.0, 5), 0.015, 0.09, &sum);
+  const EkfEstimator::Matrix12& P = ekf.covariance();
+  EXPECT_LT((P - P.transpose()).cwiseAbs().maxCoeff(), 1e-12 * P.cwiseAbs().maxCoeff());
+  Eigen::SelfAdjointEigenSolver<EkfEstimator::Matrix12> eig(0.5 * (P + P.transpose()));
+  EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+  // Joint 6 is never measured: its angle variance only grows.
+  EXPECT_GT(P(5, 5), ekf.options().prior_q_std * ekf.options().prior_q_std);
+}
+
+TEST(Ekf, NoisyPixelsGiveBoundedErrors) {
+  const Scenario s = example(1);
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));
+    EstimatorSummary sum;
+    const AttackerEstimate e = run(&ekf, record(s, 0.0, 0.045, 1.0, seed), 0.015, 0.045, &sum);
+    const AttackerEstimate tr = truth(s, 0.045);
+    ASSERT_TRUE(e.q.allFinite() && e.qdot.allFinite());
+    EXPECT_LT(max_err5(e.q, tr.q), 0.3) << "seed " << seed;
+    EXPECT_LT((e.tip - tr.tip).norm(), 0.05) << "seed " << seed;
+    EXPECT_LT(sum.residual_rms_px, 5.0) << sum.BriefReport();
+  }
+}
+
+TEST(Ekf, NoFramesPredictsAndOnlySeenPointsAreFused) {
+  const Scenario s = example(1);
+  EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));
+  std::vector<Frame> frames = record(s, 0.0, 0.02);
+  frames[2].pixels.tip_seen = false;
+  frames[2].pixels.tip = Vec2::Constant(std::nan(""));  // not seen: ignored, not rejected
+  frames[3].pixels.tip_seen = frames[3].pixels.base_seen = false;
+  EstimatorSummary sum;
+  for (const Frame& f : frames) ASSERT_TRUE(ekf.add_frame(f));
+  const AttackerEstimate first = ekf.update(0.02, &sum);
+  EXPECT_EQ(sum.status, EstimatorStatus::kSolved);
+  EXPECT_EQ(sum.frames_used, 4);  // frame 3 had nothing in view
+  EXPECT_NE(sum.message.find("7 points"), std::string::npos) << sum.message;
+  const AttackerEstimate& later = ekf.update(0.1, &sum);
+  EXPECT_EQ(sum.status, EstimatorStatus::kPredicted);
+  EXPECT_EQ(sum.frames_used, 0);
+  EXPECT_LT((later.q - (first.q + 0.08 * first.qdot)).norm(), 1e-12);
+}
+
+TEST(Ekf, BadFramesAreRejectedAtTheBoundary) {
+  const Scenario s = example(1);
+  EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));
+  std::vector<Frame> frames = record(s, 0.0, 0.02);
+  for (const Frame& f : frames) ASSERT_TRUE(ekf.add_frame(f));
+  Frame bad = frames.back();
+  bad.pixels.base.y() = INFINITY;
+  EXPECT_FALSE(ekf.add_frame(bad));
+  EXPECT_FALSE(ekf.add_frame(frames[0]));  // older than the newest frame
+  bad = frames.back();
+  bad.time = std::nan("");
+  EXPECT_FALSE(ekf.add_frame(bad));
+  EstimatorSummary sum;
+  const AttackerEstimate& e = ekf.update(0.02, &sum);
+  EXPECT_EQ(sum.frames_rejected, 3);
+  EXPECT_TRUE(e.q.allFinite() && e.tip.allFinite());
+  EXPECT_TRUE(ekf.update(std::nan(""), &sum).q.allFinite());
+  EXPECT_EQ(sum.status, EstimatorStatus::kFailed);
+}
+
+TEST(Ekf, InvalidOptionsThrow) {
+  const Scenario s = example(1);
+  EkfOptions o = EkfOptions::FromScenario(s);
+  o.pixel_noise = 0.0;
+  std::string err;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("pixel_noise"), std::string::npos);
+  EXPECT_THROW(EkfEstimator(s.scene, o), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace engarde
