@@ -31,6 +31,8 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"hit_time_ms", opt(m.hit_time_ms)},
       {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
       {"visible_fraction", m.visible_fraction},
+      {"tip_visible_fraction", m.tip_visible_fraction},
+      {"base_visible_fraction", m.base_visible_fraction},
       {"frames", {{"total", m.frames}, {"both_seen", m.frames_both_seen}, {"dropped", m.frames_dropped}}},
       {"estimation_error",
        {{"joints_deg", median_max(m.joints_error_deg)},
@@ -110,6 +112,9 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
   os << line;
   std::snprintf(line, sizeof line, "  %-28s %.1f %% of %d frames (%d dropped)\n",
                 "tip and base both seen", 100 * m.visible_fraction, m.frames, m.frames_dropped);
+  os << line;
+  std::snprintf(line, sizeof line, "  %-28s %.1f %% / %.1f %%\n", "tip / base seen",
+                100 * m.tip_visible_fraction, 100 * m.base_visible_fraction);
   os << line;
   if (m.tip_error_mm.count) {
     std::snprintf(line, sizeof line, "  %-28s median %.3f, max %.3f\n", "joint 1-5 error [deg]",

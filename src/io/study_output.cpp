@@ -28,7 +28,7 @@ json spread(const std::vector<double>& v) {
 
 struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
-  std::vector<double> contact_ms, visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
+  std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
       limit_violations = 0, rhc_suboptimal = 0;
 };
@@ -49,6 +49,8 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.undefended_hits += m.undefended_hit_time_ms.has_value();
     if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     v.visible.push_back(m.visible_fraction);
+    v.tip_visible.push_back(m.tip_visible_fraction);
+    v.base_visible.push_back(m.base_visible_fraction);
     for (int j = 0; j < 5; ++j) {
       v.joint_err[j].insert(v.joint_err[j].end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
       v.joints_err.insert(v.joints_err.end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
@@ -85,7 +87,8 @@ std::string record_to_json_line(const RunRecord& r) {
   json j = {{"index", r.index}, {"attack", r.attack}, {"variant", r.variant}, {"error", r.error},
             {"outcome", to_string(m.outcome)}, {"contact_time_ms", opt(m.contact_time_ms)},
             {"hit_time_ms", opt(m.hit_time_ms)}, {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
-            {"visible_fraction", m.visible_fraction}, {"frames", m.frames},
+            {"visible_fraction", m.visible_fraction}, {"tip_visible_fraction", m.tip_visible_fraction},
+            {"base_visible_fraction", m.base_visible_fraction}, {"frames", m.frames},
             {"frames_both_seen", m.frames_both_seen}, {"frames_dropped", m.frames_dropped},
             {"joint_error_deg", {m.joint_error_samples_deg[0], m.joint_error_samples_deg[1],
                                  m.joint_error_samples_deg[2], m.joint_error_samples_deg[3],
@@ -114,6 +117,8 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.hit_time_ms = opt_from(j.at("hit_time_ms"));
     m.undefended_hit_time_ms = opt_from(j.at("undefended_hit_time_ms"));
     m.visible_fraction = j.at("visible_fraction");
+    m.tip_visible_fraction = j.value("tip_visible_fraction", 0.0);
+    m.base_visible_fraction = j.value("base_visible_fraction", 0.0);
     m.frames = j.at("frames");
     m.frames_both_seen = j.at("frames_both_seen");
     m.frames_dropped = j.at("frames_dropped");
@@ -194,6 +199,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"block_rate_ci95", {ci.first, ci.second}},
         {"contact_time_ms", spread(v.contact_ms)},
         {"visible_fraction", spread(v.visible)},
+        {"tip_visible_fraction", spread(v.tip_visible)},
+        {"base_visible_fraction", spread(v.base_visible)},
         {"estimation_error", {{"per_joint_deg", joints}, {"joints_deg", spread(v.joints_err)},
                               {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
         {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)}}},

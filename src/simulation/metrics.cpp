@@ -35,6 +35,8 @@ RunMetrics compute_metrics(const RunResult& r) {
   m.hit_time_ms = ms(r.hit_time);
   m.undefended_hit_time_ms = ms(r.undefended_hit_time);
   m.visible_fraction = r.visible_fraction();
+  m.tip_visible_fraction = r.frames ? double(r.frames_tip_seen) / r.frames : 0.0;
+  m.base_visible_fraction = r.frames ? double(r.frames_base_seen) / r.frames : 0.0;
   m.frames = r.frames;
   m.frames_both_seen = r.frames_both_seen;
   m.frames_dropped = r.frames_dropped;

@@ -149,6 +149,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
       row.pixels = f.pixels;
       if (kept) {
         if (f.pixels.tip_seen && f.pixels.base_seen) ++r.frames_both_seen;
+        r.frames_tip_seen += f.pixels.tip_seen;
+        r.frames_base_seen += f.pixels.base_seen;
         in_flight.emplace_back(k + latency, f);
       } else {
         ++r.frames_dropped;

@@ -21,7 +21,8 @@ Distribution distribution(const std::vector<double>& v);
 struct RunMetrics {
   Outcome outcome = Outcome::kTimeout;
   std::optional<double> contact_time_ms, hit_time_ms, undefended_hit_time_ms;
-  double visible_fraction = 0.0;
+  double visible_fraction = 0.0;            ///< frames with both tip and base seen
+  double tip_visible_fraction = 0.0, base_visible_fraction = 0.0;
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
   // Estimation errors over the cycles in which the estimator ran.
   std::array<Distribution, 5> joint_error_deg;  ///< joints 1-5 separately

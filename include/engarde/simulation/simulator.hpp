@@ -44,6 +44,7 @@ struct RunResult {
   std::optional<double> contact_time, hit_time;  ///< s
   std::optional<double> undefended_hit_time;     ///< the same attack against a still defender
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
+  int frames_tip_seen = 0, frames_base_seen = 0;  ///< frames in which that point was seen
   double end_time = 0.0;
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
   /// @brief Longest stretch, s, in which no frame with both tip and base seen reached the
