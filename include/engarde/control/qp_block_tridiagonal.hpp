@@ -1,0 +1,144 @@
+#pragma once
+/// @file qp_block_tridiagonal.hpp
+/// @brief A convex QP whose Hessian is block tridiagonal (6x6 blocks, one per horizon node)
+/// bordered by one scalar variable, with rows that touch one node or two neighbouring nodes and
+/// the border, solved by a primal-dual interior-point method (Mehrotra predictor-corrector).
+///
+///   min  1/2 x^T H x + g^T x + sum_i w_i sigma_i
+///   s.t. lo_r <= a_r^T x (+ sigma_r) (- sigma'_r) <= hi_r   (rows; sigma >= 0 only if w_r > 0)
+///        x_lo <= x <= x_hi                                   (bounds)
+///
+/// x = [x_0 .. x_{N-1} (6 each), s]. A row r touches block k_r (coefficients a_r), optionally
+/// block k_r + 1 (b_r) and the border s (c_r). Rows with a weight w_r > 0 are elastic: each
+/// side may be violated by sigma >= 0 at the price w_r sigma (an L1 penalty, Fletcher's Sl1QP),
+/// so the QP stays feasible whenever the hard rows and the bounds are.
+///
+/// Why our own solver: the real-time SQP (sqp_rhc.hpp) solves one such QP per iteration and
+/// the cycle has a budget of well under a millisecond. Debian 12 packages no structure-exploiting
+/// QP solver (no OSQP, qpOASES, HPIPM, acados); IPOPT with MUMPS spends 2-3 ms per iteration on
+/// a general sparse factorisation (docs/controller.md). Here the normal matrix
+/// H + A^T D^{-1} A keeps the 6x6 block-tridiagonal structure plus the border, so one
+/// factorisation is N fixed-size 6x6 Cholesky factorisations (~20k flops for N = 20) with no
+/// symbolic analysis and no allocation. All storage is allocated by the constructor.
+#include <string>
+#include <vector>
+
+#include <Eigen/Cholesky>
+
+#include "engarde/model/types.hpp"
+
+namespace engarde {
+
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+enum class QpStatus {
+  kSolved,            ///< residuals and complementarity below the tolerances
+  kMaxIterations,     ///< stopped at the iteration limit (the last iterate is returned)
+  kNumericalFailure,  ///< the normal matrix lost positive definiteness or a value is not finite
+};
+const char* to_string(QpStatus s);
+
+struct QpOptions {
+  int max_iterations = 40;
+  /// Stop when the mean complementarity is below this and the residuals below the next two.
+  double complementarity_tol = 1e-9;
+  double primal_tol = 1e-8;  ///< row / bound residual, in the rows' units
+  double dual_tol = 1e-8;    ///< dual residual relative to 1 + |g|_inf
+  double step_to_boundary = 0.995;  ///< fraction-to-the-boundary rule
+  double infinity = 1e18;           ///< |bound| at or above this means "no bound"
+  /// @brief A side of a row or bound starts with slack max(value, init_slack) and multiplier
+  /// init_dual / slack.
+  double init_slack = 1.0;
+  double init_dual = 1.0;
+  bool IsValid(std::string* error) const;
+};
+
+struct QpSummary {
+  QpStatus status = QpStatus::kNumericalFailure;
+  int iterations = 0;
+  double objective = 0.0;     ///< 1/2 x^T H x + g^T x + sum w sigma
+  double primal_residual = 0.0, dual_residual = 0.0, complementarity = 0.0;
+  double elastic_sum = 0.0;   ///< sum of the elastic violations sigma at the solution
+};
+
+class BlockTridiagonalQp {
+ public:
+  static constexpr int kB = 6;  ///< block size
+  /// @param blocks N, the number of 6-blocks; @param rows the number of rows.
+  BlockTridiagonalQp(int blocks, int rows);
+
+  // ---- Problem data, written by the caller before solve() -------------------------------
+  struct Row {
+    int block = 0;            ///< k_r
+    bool next = false;        ///< also touches block k_r + 1 through b
+    Vec6 a = Vec6::Zero();    ///< coefficients on x_{k_r}
+    Vec6 b = Vec6::Zero();    ///< coefficients on x_{k_r + 1} (when next)
+    double c = 0.0;           ///< coefficient on s
+    double lo = 0.0, hi = 0.0;  ///< bounds; +-infinity (see QpOptions) for none
+    double weight = 0.0;      ///< L1 price of violating the row (0: hard)
+  };
+  std::vector<Mat6> H_diag;  ///< N diagonal blocks (symmetric, full)
+  std::vector<Mat6> H_sub;   ///< N-1 blocks H(k+1, k)
+  double H_ss = 0.0;         ///< curvature of s (s has no coupling in H)
+  std::vector<Vec6> g;       ///< N gradient blocks
+  double g_s = 0.0;
+  std::vector<Vec6> x_lo, x_hi;  ///< N bound blocks
+  double s_lo = 0.0, s_hi = 1e19;
+  std::vector<Row> rows;
+
+  // ---- Solution --------------------------------------------------------------------------
+  std::vector<Vec6> x;  ///< N blocks
+  double s = 0.0;
+  /// @brief Row multipliers y_r = lambda_lo - lambda_hi: at the optimum H x + g = sum_r y_r a_r
+  /// + bound multipliers (y_r > 0 where the lower side is active).
+  std::vector<double> y;
+  std::vector<double> elastic;  ///< sigma_lo + sigma_hi per row
+
+  int blocks() const { return N_; }
+  int num_rows() const { return static_cast<int>(rows.size()); }
+
+  /// @brief Solve from x = 0 (clipped into the bounds). Allocates nothing.
+  QpSummary solve(const QpOptions& options);
+
+  /// @brief 1/2 x^T H x + g^T x at the stored x, s (without the elastic term).
+  double quadratic_objective() const;
+
+ private:
+  // One side of a row or bound: e = sgn (a^T x) - beta, with e + sigma - t = 0, slack t >= 0 and
+  // multiplier lam >= 0; elastic sides also carry sigma >= 0 with multiplier mu (lam + mu = w).
+  struct Side {
+    bool on = false, elastic = false;
+    double t = 0, lam = 0, sig = 0, mu = 0;
+    double dt = 0, dlam = 0, dsig = 0, dmu = 0;
+    double D = 1, rho = 0, rt = 0, rmu = 0, rsig = 0;  // reduced-system quantities
+  };
+  void initialise(const QpOptions& o);
+  void row_values(const std::vector<Vec6>& xx, double ss, std::vector<double>* v) const;
+  void residuals(const QpOptions& o);
+  void side_rhs(double tau, bool corrector);
+  void build_matrix();
+  void build_rhs();
+  bool factor();
+  void solve_tridiagonal(std::vector<Vec6>* v) const;
+  void solve_normal();
+  void recover();
+  double max_step(double frac) const;
+  double mean_complementarity(double alpha) const;
+
+  int N_;
+  std::vector<Side> rs_;  // 2 per row: lower, upper
+  std::vector<Side> bs_;  // 2 per variable (6N + 1): lower, upper
+  std::vector<double> rv_, dv_;  // row values of x and of the step
+  std::vector<double> rp_;    // per row side: e + sigma - t
+  std::vector<double> rsig_;  // per elastic side: w - lam - mu
+  std::vector<double> bp_;    // per bound side: e - t
+  std::vector<Vec6> rd_;      // dual residual blocks
+  double rd_s_ = 0;
+  // Normal matrix (overwritten by its factor), border, right-hand side, step.
+  std::vector<Mat6> M_diag_, M_sub_, L_sub_;
+  std::vector<Eigen::LLT<Mat6>> chol_;
+  std::vector<Vec6> m_border_, z_border_, rhs_, dx_;
+  double m_ss_ = 0, schur_ = 0, rhs_s_ = 0, ds_ = 0;
+};
+
+}  // namespace engarde
