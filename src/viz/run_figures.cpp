@@ -333,7 +333,8 @@ Figure joints_figure(const Scenario& s, const RunResult& r, const std::string& t
     const double bd = bound[j] * kRadToDeg;
     double lo = y_range[a][j][0], hi = y_range[a][j][1];
     if (!(lo <= hi)) lo = -1, hi = 1;
-    const double span = std::max(hi - lo, 1.0);
+    if (hi - lo < 1.0) lo -= 0.5, hi += 0.5;  // a joint that never moves still gets an axis
+    const double span = hi - lo;
     // A limit far off the data would squash the curves: draw it only when it is within one span
     // (velocity limits always), and say where it is otherwise.
     const bool show_upper = commands || bd <= hi + span, show_lower = commands || -bd >= lo - span;

@@ -19,6 +19,20 @@ struct View {
   Vec2 project(const Vec3& p) const { return {p.dot(right), -p.dot(up)}; }
 };
 
+// Text inside an SVG element: the XML specials escaped.
+std::string xml_text(const std::string& t) {
+  std::string out;
+  for (char c : t) {
+    switch (c) {
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '&': out += "&amp;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
 struct Segment {
   Vec3 a, b;
   std::string color;
@@ -74,7 +88,7 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
   os << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H
      << "' viewBox='0 0 " << W << " " << H << "' font-family='sans-serif'>\n";
   os << "<rect width='100%' height='100%' fill='white'/>\n";
-  os << "<text x='" << W / 2 << "' y='22' font-size='16' text-anchor='middle'>" << title
+  os << "<text x='" << W / 2 << "' y='22' font-size='16' text-anchor='middle'>" << xml_text(title)
      << "</text>\n";
   os << "<text x='" << W / 2 << "' y='40' font-size='11' text-anchor='middle' fill='#444'>"
      << "attacker sword blue (estimate dashed light blue), defender sword red, targets purple, arms "
@@ -133,7 +147,7 @@ std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps
   }
   for (int cidx = 0; cidx < cols; ++cidx)
     os << "<text x='" << (cidx + 0.5) * panel << "' y='" << H - 10
-       << "' font-size='14' text-anchor='middle'>" << snaps[cidx].caption << "</text>\n";
+       << "' font-size='14' text-anchor='middle'>" << xml_text(snaps[cidx].caption) << "</text>\n";
   os << "</svg>\n";
   return os.str();
 }

@@ -1,0 +1,339 @@
+// Figures (src/viz): box-plot statistics, snapshot layout, constraint margins against the
+// paper's definitions, every run and study figure written and well formed, box-plot medians
+// drawn where the data's medians are, and the 3-D replay's data and its error without three.js.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "engarde/io/scenario.hpp"
+#include "engarde/viz/figures.hpp"
+#include "engarde/viz/gnuplot.hpp"
+#include "engarde/viz/replay_html.hpp"
+#include "engarde/viz/scene_svg.hpp"
+
+namespace engarde {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string example(const std::string& name) { return std::string(ENGARDE_SOURCE_DIR) + "/examples/" + name; }
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+int count(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (size_t p = text.find(what); p != std::string::npos; p = text.find(what, p + what.size())) ++n;
+  return n;
+}
+
+// Tags balance (a small XML check: no attributes parsing, CDATA and comments skipped).
+::testing::AssertionResult well_formed(const std::string& xml) {
+  std::vector<std::string> stack;
+  size_t i = 0;
+  int elements = 0;
+  while ((i = xml.find('<', i)) != std::string::npos) {
+    if (xml.compare(i, 9, "<![CDATA[") == 0) {
+      i = xml.find("]]>", i);
+      if (i == std::string::npos) return ::testing::AssertionFailure() << "unclosed CDATA";
+      continue;
+    }
+    if (xml.compare(i, 4, "<!--") == 0) {
+      i = xml.find("-->", i);
+      if (i == std::string::npos) return ::testing::AssertionFailure() << "unclosed comment";
+      continue;
+    }
+    const size_t end = xml.find('>', i);
+    if (end == std::string::npos) return ::testing::AssertionFailure() << "unclosed tag at " << i;
+    const std::string tag = xml.substr(i + 1, end - i - 1);
+    i = end + 1;
+    if (tag.empty() || tag[0] == '?' || tag[0] == '!') continue;
+    if (tag[0] == '/') {
+      const std::string name = tag.substr(1, tag.find_first_of(" \t\n") - 1);
+      if (stack.empty() || stack.back() != name)
+        return ::testing::AssertionFailure() << "</" << name << "> closes <" << (stack.empty() ? "" : stack.back()) << ">";
+      stack.pop_back();
+      continue;
+    }
+    ++elements;
+    if (tag.back() == '/') continue;
+    stack.push_back(tag.substr(0, tag.find_first_of(" \t\n/")));
+  }
+  if (!stack.empty()) return ::testing::AssertionFailure() << "<" << stack.back() << "> never closed";
+  if (elements < 3) return ::testing::AssertionFailure() << "only " << elements << " elements";
+  return ::testing::AssertionSuccess();
+}
+
+bool is_png(const std::string& path) {
+  const std::string s = slurp(path);
+  return s.size() > 1000 && s.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0;
+}
+
+// A run without the closed loop: the defender holds Theta_0 while the scripted attack plays,
+// the camera sees what it would see, and the "estimate" is the truth offset by 10 mm.
+RunResult synthetic_run(const Scenario& s, double contact_s) {
+  RunResult r;
+  r.outcome = Outcome::kBlocked;
+  r.contact_time = contact_s;
+  for (int k = 0; k * 1e-3 <= contact_s + 1e-9; ++k) {
+    TrajectoryRow row;
+    row.t = k * 1e-3;
+    row.qd = s.defender_q0;
+    row.qa = s.attacker_q(row.t);
+    row.ua = s.attack_qdot(row.t);
+    const SwordPoints a = sword_points(s.scene.attacker, row.qa);
+    row.tip = a.tip;
+    row.base = a.base;
+    row.has_estimate = k >= 15;
+    row.qa_est = row.qa;
+    row.tip_est = a.tip + Vec3(0.01, 0, 0);
+    row.base_est = a.base;
+    row.frame = k % 5 == 0;
+    if (row.frame) {
+      row.pixels = observe_attacker(s.scene, row.qd, row.qa);
+      ++r.frames;
+      r.frames_both_seen += row.pixels.tip_seen && row.pixels.base_seen;
+    }
+    row.blade_distance = 0.1;
+    r.trajectory.push_back(row);
+  }
+  r.end_time = r.trajectory.back().t;
+  return r;
+}
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("engarde_figures_test_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(BoxStats, QuartilesWhiskersAndOutliers) {
+  const plot::BoxStats b = plot::box_stats({9, 1, 2, 3, 4, 5, 6, 7, 8, 100});
+  EXPECT_EQ(b.n, 10);
+  EXPECT_DOUBLE_EQ(b.median, 5.5);
+  EXPECT_DOUBLE_EQ(b.q1, 3.25);
+  EXPECT_DOUBLE_EQ(b.q3, 7.75);
+  ASSERT_EQ(b.outliers.size(), 1u);
+  EXPECT_DOUBLE_EQ(b.outliers[0], 100);
+  EXPECT_DOUBLE_EQ(b.whisker_low, 1);
+  EXPECT_DOUBLE_EQ(b.whisker_high, 9);
+  EXPECT_EQ(plot::box_stats({}).n, 0);
+}
+
+TEST(Quote, EscapesQuotesAndBackslashes) {
+  EXPECT_EQ(plot::quote("a \"b\" \\ c"), "\"a \\\"b\\\" \\\\ c\"");
+}
+
+TEST(SnapshotTimes, FiveInstantsFromStartToContact) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  const RunResult r = synthetic_run(s, 0.145);
+  const std::vector<double> t = snapshot_times(r);
+  ASSERT_EQ(t.size(), 5u);
+  EXPECT_DOUBLE_EQ(t.front(), 0.0);
+  EXPECT_NEAR(t.back(), 0.145, 1e-9);
+  for (int i = 1; i < 5; ++i) EXPECT_NEAR(t[i] - t[i - 1], 0.145 / 4, 0.0011);
+}
+
+TEST(SceneSvg, OnePanelPerSnapshotAndView) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  std::vector<SceneSnapshot> snaps(5, {s.defender_q0, s.attacker_q0, "t = 0 ms"});
+  snaps[2].has_estimate = true;
+  const std::string svg = scene_svg(s, snaps, "title <a&b>");
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_EQ(count(svg, "class='panel'"), 10);
+  EXPECT_EQ(count(svg, "data-row='0'"), 5);
+  EXPECT_EQ(count(svg, "data-row='1'"), 5);
+  // The estimate is drawn dashed in both views of its column only.
+  EXPECT_EQ(count(svg, "stroke-dasharray"), 2);
+  EXPECT_EQ(count(svg, "200 mm"), 2);
+}
+
+TEST(ConstraintMargins, MatchThePaperDefinitions) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  const Vec6 qa = s.attacker_q(0.05);
+  const ConstraintMargins m = constraint_margins(s, s.defender_q0, qa);
+  // h_bp(p) = x_d^T (p - G_d p_b), in mm, computed here from the sword frame's columns.
+  const Pose Gd = sword_frame(s.scene.defender, s.defender_q0);
+  const Vec3 xd = Gd.linear().col(0), yd = Gd.linear().col(1), zd = Gd.linear().col(2), od = Gd.translation();
+  const SwordPoints a = sword_points(s.scene.attacker, qa);
+  EXPECT_NEAR(m.plane_tip, 1e3 * xd.dot(a.tip - od), 1e-9);
+  EXPECT_NEAR(m.plane_base, 1e3 * xd.dot(a.base - od), 1e-9);
+  ASSERT_EQ(m.plane_target.size(), s.scene.targets.size());
+  for (size_t i = 0; i < s.scene.targets.size(); ++i)
+    EXPECT_NEAR(m.plane_target[i], -1e3 * xd.dot(s.scene.targets[i] - od), 1e-9);
+  const double y = 1e3 * yd.dot(a.tip - od), z = 1e3 * zd.dot(a.tip - od);
+  EXPECT_NEAR(m.box_y_tip, std::min(y - 1e3 * s.controller.b_min.x(), 1e3 * s.controller.b_max.x() - y), 1e-9);
+  EXPECT_NEAR(m.box_z_tip, std::min(z - 1e3 * s.controller.b_min.y(), 1e3 * s.controller.b_max.y() - z), 1e-9);
+  // The scenario is valid, so the blocking plane separates sword and targets at the start.
+  const ConstraintMargins m0 = constraint_margins(s, s.defender_q0, s.attacker_q0);
+  EXPECT_GE(m0.plane_tip, 0);
+  EXPECT_GE(m0.plane_base, 0);
+  for (double v : m0.plane_target) EXPECT_GE(v, 0);
+}
+
+TEST(ScenarioValue, ReadsResolvedKeys) {
+  const Scenario s = load_scenario(example("example2.toml"), {{"controller.gamma3", "0.0001"}});
+  EXPECT_EQ(scenario_value(s, "controller.gamma3"), "0.0001");
+  EXPECT_EQ(scenario_value(s, "no.such.key"), "?");
+}
+
+TEST(RunFigures, EveryFigureIsWrittenAndWellFormed) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed (apt-get install gnuplot-nox)";
+  const Scenario s = load_scenario(example("example1.toml"));
+  const RunResult r = synthetic_run(s, 0.145);
+  const fs::path dir = fresh_dir("run");
+  const std::vector<std::string> files = write_run_figures(s, r, dir.string());
+  EXPECT_EQ(files.size(), 12u);
+  for (const char* name : {"snapshots", "camera_view", "estimate", "joints", "commands", "margins"}) {
+    const std::string svg = (dir / (std::string(name) + ".svg")).string();
+    ASSERT_TRUE(fs::exists(svg)) << svg;
+    EXPECT_TRUE(well_formed(slurp(svg))) << svg;
+    EXPECT_TRUE(is_png((dir / (std::string(name) + ".png")).string())) << name;
+  }
+  // Snapshots: five columns captioned with the snapshot instants.
+  const std::string snaps = slurp((dir / "snapshots.svg").string());
+  EXPECT_EQ(count(snaps, "class='panel'"), 10);
+  for (double t : snapshot_times(r)) {
+    std::ostringstream caption;
+    caption << ">t = " << std::round(t * 1e4) / 10.0 << " ms<";
+    EXPECT_EQ(count(snaps, caption.str()), 1) << caption.str();
+  }
+  // Camera view: one tip point per frame in which the tip was seen, and the title names the scenario.
+  int tip_seen = 0;
+  for (const auto& row : r.trajectory) tip_seen += row.frame && row.pixels.tip_seen;
+  ASSERT_GT(tip_seen, 5);
+  const std::string gp = slurp((dir / "src" / "camera_view.gp").string());
+  const std::string head = "$tip0 << EOD\n";
+  const size_t a = gp.find(head);
+  ASSERT_NE(a, std::string::npos);
+  const size_t first = a + head.size(), b = gp.find("EOD\n", first);
+  EXPECT_EQ(count(gp.substr(first, b - first), "\n"), tip_seen);
+  EXPECT_NE(slurp((dir / "camera_view.svg").string()).find("Camera view over time: example1"), std::string::npos);
+  // The estimate figure reports the 10 mm tip offset of the synthetic estimate.
+  EXPECT_NE(slurp((dir / "estimate.svg").string()).find("tip error 10 mm"), std::string::npos);
+}
+
+TEST(RunFigures, ComparisonDrawsBothRunsSideBySide) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const Scenario s = load_scenario(example("example2.toml"));
+  const RunResult r1 = synthetic_run(s, 0.16), r2 = synthetic_run(s, 0.1);
+  const fs::path dir = fresh_dir("compare");
+  write_comparison_figures({{"gamma3 = 1e-4", &s, &r1}, {"gamma3 = 0", &s, &r2}}, dir.string());
+  const std::string svg = slurp((dir / "camera_compare.svg").string());
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_NE(svg.find("gamma3 = 1e-4: both ends seen"), std::string::npos);
+  EXPECT_NE(svg.find("gamma3 = 0: both ends seen"), std::string::npos);
+  EXPECT_TRUE(is_png((dir / "estimate_compare.png").string()));
+}
+
+// Screen y of value v on the first panel's y axis, from two of gnuplot's tick marks.
+struct Axis {
+  double v0 = 0, y0 = 0, v1 = 0, y1 = 0;
+  double y(double v) const { return y0 + (v - v0) * (y1 - y0) / (v1 - v0); }
+};
+
+TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  StudySpec spec;
+  spec.name = "synthetic";
+  spec.scenario = example("example1.toml");
+  spec.variants = {{"only", {}}};
+  std::vector<RunRecord> records(4);
+  for (int i = 0; i < 4; ++i) {
+    records[i].index = i;
+    RunMetrics& m = records[i].metrics;
+    m.outcome = i < 3 ? Outcome::kBlocked : Outcome::kHit;
+    if (i < 3) m.contact_time_ms = 140 + 10 * i;
+    // Joint j's samples over all runs: j+1 .. j+12 (median j + 6.5).
+    for (int j = 0; j < 5; ++j)
+      for (int k = 0; k < 3; ++k) m.joint_error_samples_deg[j].push_back(j + 1 + 3 * i + k);
+    for (int k = 0; k < 3; ++k) {
+      m.tip_error_samples_mm.push_back(10 + k);
+      m.base_error_samples_mm.push_back(20 + k);
+      m.cycle_samples_ms.push_back(1 + k);
+      m.rhe_samples_ms.push_back(0.5);
+      m.rhc_samples_ms.push_back(0.5 + k);
+    }
+  }
+  const fs::path dir = fresh_dir("study");
+  const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
+  EXPECT_EQ(files.size(), 8u);
+  for (const auto& f : files) {
+    ASSERT_TRUE(fs::exists(f)) << f;
+    if (f.ends_with(".svg")) EXPECT_TRUE(well_formed(slurp(f))) << f;
+    if (f.ends_with(".png")) EXPECT_TRUE(is_png(f)) << f;
+  }
+  const std::string svg = slurp((dir / "error_boxes.svg").string());
+  // Left-hand y tick marks (x < half the 1400 px width) with their labels.
+  const std::regex tick(R"re(d='M([0-9.]+),([0-9.]+) L[0-9.]+,[0-9.]+ M[0-9.]+,[0-9.]+ L[0-9.]+,[0-9.]+\s*'/>\s*<g transform="translate\(([0-9.]+),[0-9.]+\)"[^>]*>\s*<text>\s*([-0-9.]+)</text>)re");
+  std::vector<std::pair<double, double>> ticks;  // (value, screen y)
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), tick); it != std::sregex_iterator(); ++it)
+    if (std::stod((*it)[3]) < 700 && std::stod((*it)[1]) < 700) ticks.push_back({std::stod((*it)[4]), std::stod((*it)[2])});
+  // Keep the y axis: the ticks whose screen y differ (x-axis ticks share one y).
+  std::vector<std::pair<double, double>> yticks;
+  for (const auto& t : ticks) {
+    int same = 0;
+    for (const auto& u : ticks) same += std::abs(u.second - t.second) < 0.01;
+    if (same == 1) yticks.push_back(t);
+  }
+  ASSERT_GE(yticks.size(), 2u) << "no y-axis ticks found in error_boxes.svg";
+  const Axis axis{yticks.front().first, yticks.front().second, yticks.back().first, yticks.back().second};
+  // Median bars: the only paths in the median colour; the five left-most are joints 1-5.
+  const std::regex median(R"re(stroke='rgb\(\s*17,\s*17,\s*17\)'\s+d='M([0-9.]+),([0-9.]+) L)re");
+  std::vector<std::pair<double, double>> medians;  // (x, y)
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), median); it != std::sregex_iterator(); ++it)
+    medians.push_back({std::stod((*it)[1]), std::stod((*it)[2])});
+  ASSERT_EQ(medians.size(), 7u) << "5 joints + tip + base";
+  std::sort(medians.begin(), medians.end());
+  for (int j = 0; j < 5; ++j)
+    EXPECT_NEAR(medians[j].second, axis.y(j + 6.5), 1.0) << "joint " << j + 1 << " median bar";
+  // And the block rate names its counts.
+  EXPECT_NE(slurp((dir / "block_rate.svg").string()).find("3 of 4"), std::string::npos);
+}
+
+TEST(Replay, JsonHasEveryFrameAndTheOutcome) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  const RunResult r = synthetic_run(s, 0.145);
+  const std::string json = replay_json(s, r, 50);
+  EXPECT_EQ(count(json, "\"t\":"), 50) << "146 steps subsampled to at most 50 (stride 3) plus the last";
+  EXPECT_NE(json.find("\"outcome\":\"blocked\""), std::string::npos);
+  EXPECT_EQ(json.find("</"), std::string::npos);
+}
+
+TEST(Replay, SaysHowToGetThreeJsWhenItIsMissing) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  const RunResult r = synthetic_run(s, 0.145);
+  const fs::path empty = fresh_dir("noweb");
+  setenv("ENGARDE_WEB_DIR", empty.c_str(), 1);
+  try {
+    replay_html(s, r);
+    ADD_FAILURE() << "replay_html did not throw without a template and three.js";
+  } catch (const plot::FigureError& e) {
+    EXPECT_NE(std::string(e.what()).find("scripts/setup-web.sh"), std::string::npos) << e.what();
+  }
+  unsetenv("ENGARDE_WEB_DIR");
+}
+
+TEST(Replay, InlinesThreeJsWhenInstalled) {
+  if (!fs::exists(web_dir() + "/node_modules/three/build/three.module.js"))
+    GTEST_SKIP() << "three.js not installed (scripts/setup-web.sh)";
+  const Scenario s = load_scenario(example("example1.toml"));
+  const std::string html = replay_html(s, synthetic_run(s, 0.145));
+  EXPECT_GT(html.size(), 1000000u);
+  EXPECT_EQ(html.find("@THREE_"), std::string::npos);
+  EXPECT_EQ(html.find("@ENGARDE_"), std::string::npos);
+  EXPECT_EQ(html.find("<script src="), std::string::npos) << "nothing may load from elsewhere";
+  EXPECT_EQ(count(html, "<script"), count(html, "</script>"));
+}
+
+}  // namespace
+}  // namespace engarde
