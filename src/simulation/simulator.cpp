@@ -157,13 +157,15 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
         row.pixels = SwordPixels{};
       }
     }
+    // Blind time: from the start or the last usable frame up to now (a perfect camera gives
+    // one frame period).
+    r.longest_blind = std::max(r.longest_blind, t - last_seen);
     while (!in_flight.empty() && in_flight.front().first <= k) {
       const Frame& f = in_flight.front().second;
       if (f.pixels.tip_seen && f.pixels.base_seen) last_seen = t;
       delivered.push_back(f);
       in_flight.pop_front();
     }
-    r.longest_blind = std::max(r.longest_blind, t - last_seen);
 
     if (k % cycle_every == 0 && k < steps) {
       const AttackerEstimate truth = truth_at(s, t);
