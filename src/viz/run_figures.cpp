@@ -148,16 +148,16 @@ void add_camera_column(const LabelledRun& run, int c, int ncols, Figure* fig, st
     << "set palette defined (0 '#c6dbef', 0.5 '#4292c6', 1 '#08306b')\n"
     << "set colorbox user origin screen " << R + 0.012 / ncols << ", screen 0.40 size screen "
     << 0.02 / ncols << ", screen 0.48\n"
-    << "set key top left Left reverse opaque box font ',10'\n"
+    << "set key inside top left Left reverse opaque box font ',10'\n"
     << "plot $sword" << id << " using 1:2:3:4:5 with vectors nohead lw 0.6 lc palette title 'sword image (both ends seen)', \\\n"
     << "     $tip" << id << " using 2:3:1 with points pt 7 ps 0.7 lc palette title 'tip seen', \\\n"
     << "     $base" << id << " using 2:3:1 with points pt 5 ps 0.6 lc palette title 'base seen', \\\n"
     << "     $lost" << id << " using 2:3 with points pt 2 ps 0.8 lc rgb '#d62728' title 'out of view: where it was (at the edge: further out)'\n"
     << "unset object; unset label; unset colorbox; unset grid\n"
     << margins(L, R, 0.08, 0.26) << "set title\n"
-    << "set xrange [0:" << t_end << "]; set yrange [-0.7:1.7]; set xtics auto; set ytics ('base' 0, 'tip' 1)\n"
+    << "set xrange [0:" << t_end << "]; set yrange [-0.6:2.3]; set xtics auto; set ytics ('base' 0, 'tip' 1)\n"
     << "set xlabel 'time (ms)'; set ylabel 'camera frames'\n"
-    << "set key outside right center vertical font ',9' noopaque nobox\n"
+    << "set key inside top center horizontal font ',9' noopaque nobox\n"
     << "plot $seentl" << id << " using 1:2 with points pt 7 ps 0.4 lc rgb '#2ca02c' title 'seen', \\\n"
     << "     $losttl" << id << " using 1:2 with points pt 2 ps 0.7 lc rgb '#d62728' title 'out of view', \\\n"
     << "     $droptl" << id << " using 1:2 with points pt 6 ps 0.6 lc rgb '#ff7f0e' title 'dropped'\n";
@@ -241,6 +241,8 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
         << "set view 62, 28, 1.35; set view equal xyz; set xyplane 0; set grid\n"
         << "set key at screen " << 0.5 * k + 0.49 << ", screen " << 1.0 - (i + 0.93) / nrows * 0.93
         << " right bottom vertical font ',9' samplen 2\n"
+        << "unset label; set label 10 'attacker tip' at " << tt.x() << "," << tt.y() << "," << tt.z()
+        << " offset 1,1 font ',9' textcolor rgb '#b22222' front\n"
         << "splot $def" << id << " with lines lw 4 lc rgb 'black' title 'defender sword', \\\n"
         << "      $box" << id << " with lines lw 1.5 lc rgb '#c9a0e8' title 'box b_min..b_max', \\\n"
         << "      $tr" << id << " with linespoints lw 7 pt 7 ps 1.0 lc rgb '#f08080' title 'attacker (true)', \\\n"

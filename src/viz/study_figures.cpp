@@ -117,7 +117,7 @@ Figure error_boxes(const StudySpec& spec, const std::vector<VariantSamples>& vs)
     << quote("Estimation error per variant: " + spec.name + " (" + std::to_string(samples) +
              " estimator cycles; box = quartiles, bar = median, whiskers = 1.5 IQR, circles = outliers)")
     << " font ',13'\n"
-    << "set grid ytics lc rgb '#eeeeee'; set key top left font ',10'; set style fill solid 0.25\n";
+    << "set grid ytics lc rgb '#eeeeee'; set key top left font ',10'; set style fill solid 0.25; set format y '%g'\n";
   bool log_scale = false;
   b << "set title \"attacker's joint angles\" font ',12'; set xrange [0.4:5.6]\n"
     << "set xtics ('theta_1' 1, 'theta_2' 2, 'theta_3' 3, 'theta_4' 4, 'theta_5' 5)\n"
@@ -223,7 +223,7 @@ Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, 
       for (double& t : s) t = std::max(t, 1e-3);
   std::ostringstream b;
   bool log_scale = false;
-  b << "set title " << quote("Solve time per cycle against the T_int budget: " + spec.name + "\\n" + over)
+  b << "set title " << quote("Solve time per cycle against the T_int budget: " + spec.name + "\n" + over)
     << " font ',12'\n"
     << "set ylabel 'wall time per cycle (ms, log scale)'; set xlabel 'stage'; set grid ytics lc rgb '#eeeeee'\n"
     << "set xrange [0.4:3.6]; set xtics ('estimator (RHE)' 1, 'controller (RHC)' 2, 'whole cycle' 3)\n"
@@ -231,7 +231,7 @@ Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, 
     << "set arrow 1 from graph 0, first " << budget_ms << " to graph 1, first " << budget_ms
     << " nohead lw 2 dt 2 lc rgb '#d62728'\n"
     << "set label 1 " << quote("budget T_int = " + num(budget_ms) + " ms") << " at graph 0.99, first "
-    << budget_ms * 1.15 << " right textcolor rgb '#d62728'\n";
+    << budget_ms * 1.5 << " right textcolor rgb '#d62728'\n";
   std::string panel = box_panel(&fig, "t", spec, groups, &log_scale);
   // box_panel sets and clears its own log scale; this figure keeps one throughout.
   const std::string unset = "unset logscale y\n";
