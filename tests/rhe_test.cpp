@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 
+#include "../src/estimation/observation.hpp"
 #include "estimation_support.hpp"
 
 namespace engarde {
@@ -38,6 +39,26 @@ std::unique_ptr<RheEstimator> make_rhe(const Scenario& s, const std::vector<Fram
   auto est = std::make_unique<RheEstimator>(s.scene, o);
   for (const Frame& f : frames) EXPECT_TRUE(est->add_frame(f));
   return est;
+}
+
+TEST(Rhe, FastKinematicsMatchesTheArmModel) {
+  // The estimators' own FK (observation.hpp) against model/arm.cpp at seeded random angles.
+  const Scenario s = example(1);
+  const estimation_detail::SwordKinematics kin(s.scene.attacker);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> U(-3.0, 3.0);
+  for (int trial = 0; trial < 50; ++trial) {
+    Vec6 q;
+    for (int i = 0; i < 6; ++i) q[i] = U(rng);
+    const SwordPoints ref = sword_points(s.scene.attacker, q);
+    Vec3 tip, base;
+    Mat36 dt, db;
+    kin(q, &tip, &base, &dt, &db);
+    EXPECT_LT((tip - ref.tip).norm(), 1e-12);
+    EXPECT_LT((base - ref.base).norm(), 1e-12);
+    EXPECT_LT((dt - ref.d_tip).norm(), 1e-12);
+    EXPECT_LT((db - ref.d_base).norm(), 1e-12);
+  }
 }
 
 TEST(Rhe, WindowMakesJoints1To5Observable) {
@@ -73,7 +94,7 @@ TEST(Rhe, NoiselessColdSolveRecoversTheAttack) {
   EXPECT_LT((e.base - tr.base).norm(), 1e-6);
   EXPECT_LT(sum.residual_rms_px, 1e-4);
   // theta_6 is not estimated: held at the prior, u_6 pulled to zero by alpha1.
-  EXPECT_DOUBLE_EQ(e.q[5], s.estimator.prior_q[5]);
+  EXPECT_NEAR(e.q[5], s.estimator.prior_q[5], 1e-12);
   EXPECT_NEAR(e.qdot[5], 0.0, 1e-12);
   EXPECT_EQ(e.time, kT);
 }

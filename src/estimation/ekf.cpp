@@ -46,6 +46,7 @@ struct EkfEstimator::Impl {
 
   Scene scene;
   EkfOptions opt;
+  estimation_detail::SwordKinematics kin;
   Vec6 q_max, u_max;
 
   // Frames added but not yet fused, oldest at `head`.
@@ -59,7 +60,7 @@ struct EkfEstimator::Impl {
   double tx = 0.0;  // time of x, s
   AttackerEstimate est;
 
-  Impl(const Scene& sc, const EkfOptions& o) : scene(sc), opt(o) {
+  Impl(const Scene& sc, const EkfOptions& o) : scene(sc), opt(o), kin(sc.attacker) {
     q_max = scene.attacker.model.q_max;
     u_max = scene.attacker.model.qdot_max;
     ring.resize(opt.capacity);
@@ -117,7 +118,8 @@ struct EkfEstimator::Impl {
     bool use_tip = false, use_base = false;
     for (int it = 0; it < opt.iterations; ++it) {
       FrameModel m;
-      estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
+      estimation_detail::model_frame(scene, kin, f, x.head<6>(), 0.5 * scene.camera.eps_min, true,
+                                     &m);
       if (it == 0) {
         // A point predicted too close to (or behind) the camera cannot be linearised: skip it.
         use_tip = f.pixels.tip_seen && m.tip_cam.z() >= scene.camera.eps_min;
@@ -153,7 +155,8 @@ struct EkfEstimator::Impl {
     const Matrix12 IKH = Matrix12::Identity() - K * H;
     P = IKH * P * IKH.transpose() + r2 * K * K.transpose();
     FrameModel m;
-    estimation_detail::model_frame(scene, f, x.head<6>(), 0.5 * scene.camera.eps_min, &m);
+    estimation_detail::model_frame(scene, kin, f, x.head<6>(), 0.5 * scene.camera.eps_min, false,
+                                   &m);
     if (use_tip) *resid2 += (f.pixels.tip - m.tip_px).squaredNorm();
     if (use_base) *resid2 += (f.pixels.base - m.base_px).squaredNorm();
     return n / 2;

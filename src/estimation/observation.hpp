@@ -61,15 +61,75 @@ inline void project_point(const PinholeCamera& cam, const Vec3& p, const Mat36& 
   *J = cam.project_jacobian(q) * dq;
 }
 
-inline void model_frame(const Scene& scene, const StoredFrame& f, const Vec6& qa, double z_floor,
-                        FrameModel* m) {
-  ArmFrames af;
-  forward_kinematics(scene.attacker, qa, &af);
-  const SwordPoints sw = sword_points(scene.attacker, af);
-  m->tip_cam = f.R_cw * (sw.tip - f.c);
-  m->base_cam = f.R_cw * (sw.base - f.c);
-  const Mat36 dtip = f.R_cw * sw.d_tip;
-  const Mat36 dbase = f.R_cw * sw.d_base;
+/// The attacker's forward kinematics as the estimators need it, many times per solve: the
+/// same modified-DH chain as model/arm.cpp (g_i = Rx(alpha) Tx(a) Rz(theta + offset) Tz(d)),
+/// with the twists' sines and cosines computed once and 3x3 products instead of 4x4 ones.
+/// Checked against sword_points() in rhe_test (FastKinematicsMatchesTheArmModel).
+class SwordKinematics {
+ public:
+  explicit SwordKinematics(const Arm& arm) : base_(arm.base), l_(arm.model.sword_length) {
+    for (int i = 0; i < kJoints; ++i) {
+      const DhRow& r = arm.model.dh[i];
+      ca_[i] = std::cos(r.alpha);
+      sa_[i] = std::sin(r.alpha);
+      a_[i] = r.a;
+      d_[i] = r.d;
+      off_[i] = r.theta_offset;
+    }
+  }
+  /// World tip and base at q; their 3x6 Jacobians when d_tip and d_base are not null.
+  void operator()(const Vec6& q, Vec3* tip, Vec3* base, Mat36* d_tip, Mat36* d_base) const {
+    Mat3 R = base_.linear();
+    Vec3 p = base_.translation();
+    Vec3 z[kJoints], o[kJoints];
+    for (int i = 0; i < kJoints; ++i) {
+      const double ct = std::cos(q[i] + off_[i]), st = std::sin(q[i] + off_[i]);
+      Mat3 g;
+      g << ct, -st, 0.0,                       //
+          st * ca_[i], ct * ca_[i], -sa_[i],  //
+          st * sa_[i], ct * sa_[i], ca_[i];
+      const Vec3 t(a_[i], -sa_[i] * d_[i], ca_[i] * d_[i]);
+      p += R * t;
+      R = R * g;
+      z[i] = R.col(2);
+      o[i] = p;
+    }
+    *base = p;
+    *tip = p + l_ * R.col(2);
+    if (d_tip && d_base) {
+      for (int i = 0; i < kJoints; ++i) {
+        d_tip->col(i) = z[i].cross(*tip - o[i]);
+        d_base->col(i) = z[i].cross(*base - o[i]);
+      }
+    }
+  }
+
+ private:
+  Pose base_;
+  double l_;
+  double ca_[kJoints], sa_[kJoints], a_[kJoints], d_[kJoints], off_[kJoints];
+};
+
+/// Model of frame f at attacker angles qa. With jacobians = false only the camera-frame points
+/// and pixels are computed (what a trust-region step test needs).
+inline void model_frame(const Scene& scene, const SwordKinematics& kin, const StoredFrame& f,
+                        const Vec6& qa, double z_floor, bool jacobians, FrameModel* m) {
+  Vec3 tip, base;
+  Mat36 dtip_w, dbase_w;
+  kin(qa, &tip, &base, jacobians ? &dtip_w : nullptr, jacobians ? &dbase_w : nullptr);
+  m->tip_cam = f.R_cw * (tip - f.c);
+  m->base_cam = f.R_cw * (base - f.c);
+  if (!jacobians) {
+    auto proj = [&](Vec3 p) {
+      p.z() = std::max(p.z(), z_floor);
+      return scene.camera.project(p);
+    };
+    m->tip_px = proj(m->tip_cam);
+    m->base_px = proj(m->base_cam);
+    return;
+  }
+  const Mat36 dtip = f.R_cw * dtip_w;
+  const Mat36 dbase = f.R_cw * dbase_w;
   m->tip_dz = dtip.row(2);
   m->base_dz = dbase.row(2);
   project_point(scene.camera, m->tip_cam, dtip, z_floor, &m->tip_px, &m->tip_J);

@@ -32,6 +32,7 @@ struct Slot {
 // What every cost function needs, fixed at construction.
 struct Shared {
   const Scene* scene = nullptr;
+  const estimation_detail::SwordKinematics* kin = nullptr;
   double sqrt_penalty = 0.0;  // sqrt(penalty_weight)
   double eps_min = 0.05;      // m
   double z_floor = 0.025;     // m, projection floor (observation.hpp)
@@ -51,7 +52,9 @@ class FrameCost final : public ceres::SizedCostFunction<6, 6, 6> {
     if (slot_->active) {
       const Vec6 qa = Vec6CMap(p[0]) + slot_->dt * Vec6CMap(p[1]);
       FrameModel m;
-      estimation_detail::model_frame(*sh_->scene, *slot_->frame, qa, sh_->z_floor, &m);
+      const bool want_j = jacobians && (jacobians[0] || jacobians[1]);
+      estimation_detail::model_frame(*sh_->scene, *sh_->kin, *slot_->frame, qa, sh_->z_floor,
+                                     want_j, &m);
       const SwordPixels& obs = slot_->frame->pixels;
       const double w = slot_->sqrt_w, mu = sh_->sqrt_penalty;
       if (obs.tip_seen) {
@@ -186,6 +189,7 @@ RheOptions RheOptions::FromScenario(const Scenario& s) {
 struct RheEstimator::Impl {
   Scene scene;
   RheOptions opt;
+  estimation_detail::SwordKinematics kin;
   Shared shared;
 
   // Frame ring buffer, oldest at `head`.
@@ -214,8 +218,9 @@ struct RheEstimator::Impl {
   int window_frames_used = 0, window_both = 0;
   double window_t0 = 0.0;
 
-  Impl(const Scene& sc, const RheOptions& o) : scene(sc), opt(o) {
+  Impl(const Scene& sc, const RheOptions& o) : scene(sc), opt(o), kin(sc.attacker) {
     shared.scene = &scene;
+    shared.kin = &kin;
     shared.sqrt_penalty = std::sqrt(opt.penalty_weight);
     shared.eps_min = scene.camera.eps_min;
     shared.z_floor = 0.5 * scene.camera.eps_min;
@@ -232,7 +237,7 @@ struct RheEstimator::Impl {
     problem.AddResidualBlock(bounds_cost, nullptr, xi, u);
     grow_slots(static_cast<int>(std::floor(opt.t_obs / opt.frame_period + 1e-9)) + 2);
 
-    solver_options.linear_solver_type = ceres::DENSE_QR;
+    solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
     solver_options.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
     solver_options.max_num_iterations = opt.max_iterations;
     solver_options.function_tolerance = opt.function_tolerance;
@@ -332,7 +337,7 @@ struct RheEstimator::Impl {
     for (const Slot& s : slots) {
       if (!s.active) continue;
       FrameModel m;
-      estimation_detail::model_frame(scene, *s.frame, x + s.dt * v, shared.z_floor, &m);
+      estimation_detail::model_frame(scene, kin, *s.frame, x + s.dt * v, shared.z_floor, false, &m);
       if (s.frame->pixels.tip_seen) sum += (m.tip_px - s.frame->pixels.tip).squaredNorm(), ++n;
       if (s.frame->pixels.base_seen) sum += (m.base_px - s.frame->pixels.base).squaredNorm(), ++n;
     }
@@ -344,13 +349,16 @@ struct RheEstimator::Impl {
   // included), for window_cost and window_jacobian. f(kind, frame, n, r, J_xi, J_u) with kind
   // 0 = frame (frame null when the slot is inactive), 1 = bounds, 2 = velocity.
   template <typename F>
-  void for_each_block(const RheEstimator::Vector12& x, F&& f) const {
+  void for_each_block(const RheEstimator::Vector12& x, bool want_jacobians, F&& f) const {
     double xv[6], uv[6];
     Vec6Map{xv} = x.head<6>();
     Vec6Map{uv} = x.tail<6>();
     const double* params[2] = {xv, uv};
     double r[18], j0[108], j1[108];
-    double* jac2[2] = {j0, j1};
+    double* jac2_buf[2] = {j0, j1};
+    double** jac2 = want_jacobians ? jac2_buf : nullptr;
+    std::fill(j0, j0 + 108, 0.0);
+    std::fill(j1, j1 + 108, 0.0);
     for (size_t i = 0; i < frame_costs.size(); ++i) {
       frame_costs[i]->Evaluate(params, r, jac2);
       f(0, slots[i].active ? slots[i].frame : nullptr, 6, r, j0, j1);
@@ -358,8 +366,8 @@ struct RheEstimator::Impl {
     bounds_cost->Evaluate(params, r, jac2);
     f(1, nullptr, 18, r, j0, j1);
     const double* pu[1] = {uv};
-    double* ju[1] = {j1};
-    velocity_cost->Evaluate(pu, r, ju);
+    double* ju_buf[1] = {j1};
+    velocity_cost->Evaluate(pu, r, want_jacobians ? ju_buf : nullptr);
     std::fill(j0, j0 + 36, 0.0);
     f(2, nullptr, 6, r, j0, j1);
   }
@@ -486,7 +494,8 @@ double RheEstimator::window_cost(const Vector12& x, Vector12* gradient) const {
   using MatX6R = Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor>;
   double cost = 0.0;
   if (gradient) gradient->setZero();
-  impl_->for_each_block(x, [&](int, const StoredFrame*, int n, const double* r, const double* j0,
+  // Without a gradient the residual-only path is taken, as in Ceres' step evaluations.
+  impl_->for_each_block(x, gradient != nullptr, [&](int, const StoredFrame*, int n, const double* r, const double* j0,
                                const double* j1) {
     const Eigen::Map<const Eigen::VectorXd> rv(r, n);
     cost += rv.squaredNorm();
@@ -500,7 +509,7 @@ double RheEstimator::window_cost(const Vector12& x, Vector12* gradient) const {
 
 Eigen::MatrixXd RheEstimator::window_jacobian(const Vector12& x) const {
   std::vector<Eigen::Matrix<double, 1, 12>> rows;
-  impl_->for_each_block(x, [&](int kind, const StoredFrame* f, int, const double*,
+  impl_->for_each_block(x, true, [&](int kind, const StoredFrame* f, int, const double*,
                                const double* j0, const double* j1) {
     if (kind != 0 || f == nullptr) return;
     const Eigen::Map<const Mat66R> J0(j0), J1(j1);
