@@ -269,8 +269,11 @@ TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
   EXPECT_EQ(files.size(), 8u);
   for (const auto& f : files) {
     ASSERT_TRUE(fs::exists(f)) << f;
-    if (f.ends_with(".svg")) EXPECT_TRUE(well_formed(slurp(f))) << f;
-    if (f.ends_with(".png")) EXPECT_TRUE(is_png(f)) << f;
+    if (f.ends_with(".svg")) {
+      EXPECT_TRUE(well_formed(slurp(f))) << f;
+    } else {
+      EXPECT_TRUE(is_png(f)) << f;
+    }
   }
   const std::string svg = slurp((dir / "error_boxes.svg").string());
   // Left-hand y tick marks (x < half the 1400 px width) with their labels.
