@@ -8,6 +8,7 @@
 #include <fstream>
 #include <regex>
 #include <sstream>
+#include <unistd.h>
 
 #include "engarde/io/scenario.hpp"
 #include "engarde/viz/figures.hpp"
@@ -110,7 +111,8 @@ RunResult synthetic_run(const Scenario& s, double contact_s) {
 }
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("engarde_figures_test_" + name);
+  // Per process: ctest runs tests in parallel, and other builds may run them at the same time.
+  const fs::path d = fs::temp_directory_path() / ("engarde_figures_test_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
