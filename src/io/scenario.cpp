@@ -404,6 +404,25 @@ std::string arr(const V& v, double scale) {
   for (int i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i] * scale);
   return s + "]";
 }
+// A TOML basic string: quotes, backslashes and control characters escaped, so any name
+// (a study names runs after its variants) survives the round trip.
+std::string quoted(const std::string& v) {
+  std::string s = "\"";
+  for (const char ch : v) {
+    const unsigned char c = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      s += '\\';
+      s += ch;
+    } else if (c < 0x20 || c == 0x7f) {
+      char b[8];
+      std::snprintf(b, sizeof b, "\\u%04x", c);
+      s += b;
+    } else {
+      s += ch;
+    }
+  }
+  return s + "\"";
+}
 std::string pose_toml(const Pose& g) {
   return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(rpy(g), kRadToDeg) + " }";
 }
@@ -414,7 +433,7 @@ std::string to_toml(const Scenario& s) {
   std::ostringstream os;
   const ArmModel& m = s.scene.defender.model;
   os << "# Resolved scenario written by engarde (every key explicit).\n";
-  os << "name = \"" << s.name << "\"\n\n[robot]\nname = \"" << m.name << "\"\n";
+  os << "name = " << quoted(s.name) << "\n\n[robot]\nname = " << quoted(m.name) << "\n";
   os << "sword_length_mm = " << num(m.sword_length * 1e3) << "\n";
   os << "q_max_deg = " << arr(m.q_max, kRadToDeg) << "\n";
   os << "qdot_max_deg_s = " << arr(m.qdot_max, kRadToDeg) << "\n";
