@@ -76,3 +76,7 @@ if(ENGARDE_BUILD_BENCHMARKS)
     target_link_libraries(${name} PRIVATE engarde::engarde benchmark::benchmark_main PkgConfig::IPOPT)
   endforeach()
 endif()
+
+if(ENGARDE_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

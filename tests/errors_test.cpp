@@ -267,3 +267,21 @@ TEST(CliErrors, BadStudyFileCreatesNoOutput) {
 
 }  // namespace
 }  // namespace engarde
+
+namespace engarde {
+namespace {
+
+// Found by fuzz/scenario_fuzzer: to_toml wrote names unescaped, so a name with a quote (a
+// study names its runs after its variants) gave a resolved scenario.toml that did not load.
+TEST(ScenarioRoundTrip, NamesWithQuotesBackslashesAndControlCharacters) {
+  std::string text = read_text(kExamples / "example1.toml");
+  text = replace_once(text, "name = \"example1\"", "name = \"gamma3 = \\\"0\\\" \\\\ tab\\there\"");
+  const Scenario a = load_scenario_text(text, (kExamples / "quoted.toml").string());
+  EXPECT_EQ(a.name, "gamma3 = \"0\" \\ tab\there");
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(b.name, a.name);
+  EXPECT_EQ(to_toml(b), to_toml(a));
+}
+
+}  // namespace
+}  // namespace engarde

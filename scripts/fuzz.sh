@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets (fuzz/) with clang, ASan and UBSan into build-fuzz/ and runs each
+# for SECONDS (default 30) on a copy of its seed corpus (fuzz/corpus/<target>/; the copy, with
+# what the run adds, stays in build-fuzz/corpus/). A crash leaves its input in build-fuzz/ and
+# makes the script fail. Needs clang and libclang-rt-14-dev (Debian 12).
+#   scripts/fuzz.sh [SECONDS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-30}
+build=build-fuzz
+
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" -DENGARDE_SANITIZE=ON \
+  -DENGARDE_BUILD_FUZZERS=ON -DENGARDE_BUILD_TESTS=OFF -DENGARDE_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)" --target scenario_fuzzer frames_fuzzer
+
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+status=0
+for target in scenario frames; do
+  corpus="$build/corpus/$target"
+  mkdir -p "$corpus"
+  cp -n fuzz/corpus/"$target"/* "$corpus"/ 2>/dev/null || true
+  echo "fuzz: ${target}_fuzzer for ${seconds} s"
+  log="$build/${target}_fuzzer.log"
+  if ! (cd "$build" && "./${target}_fuzzer" -max_total_time="$seconds" -print_final_stats=1 \
+        -artifact_prefix="./${target}_" "corpus/$target" >"${target}_fuzzer.log" 2>&1); then
+    status=1
+    echo "fuzz: ${target}_fuzzer FAILED; see $log and $build/${target}_crash-*"
+    tail -40 "$log"
+  fi
+  # libFuzzer's final statistics: executions, rate, corpus size.
+  grep -E "stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added" "$log" |
+    sed "s/^/fuzz: ${target}: /" || true
+  grep -E "^#[0-9]+ +DONE" "$log" | tail -1 | sed "s/^/fuzz: ${target}: /" || true
+done
+exit $status
