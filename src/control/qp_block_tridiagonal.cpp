@@ -4,6 +4,47 @@
 #include <cmath>
 
 namespace engarde {
+namespace {
+
+// 6x6 Cholesky and triangular solves written out: Eigen's generic triangular solvers take a
+// blocked path that costs several times more than these loops at this size.
+bool chol6(const Mat6& M, Mat6* Lp) {
+  Mat6& L = *Lp;
+  for (int j = 0; j < 6; ++j) {
+    double d = M(j, j);
+    for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    if (!(d > 0.0)) return false;
+    const double ljj = std::sqrt(d), inv = 1.0 / ljj;
+    L(j, j) = ljj;
+    for (int i = j + 1; i < 6; ++i) {
+      double v = M(i, j);
+      for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
+      L(i, j) = v * inv;
+    }
+    for (int i = 0; i < j; ++i) L(i, j) = 0.0;
+  }
+  return true;
+}
+
+// v <- L^{-1} v
+inline void fwd6(const Mat6& L, double* v) {
+  for (int i = 0; i < 6; ++i) {
+    double x = v[i];
+    for (int k = 0; k < i; ++k) x -= L(i, k) * v[k];
+    v[i] = x / L(i, i);
+  }
+}
+
+// v <- L^{-T} v
+inline void bwd6(const Mat6& L, double* v) {
+  for (int i = 5; i >= 0; --i) {
+    double x = v[i];
+    for (int k = i + 1; k < 6; ++k) x -= L(k, i) * v[k];
+    v[i] = x / L(i, i);
+  }
+}
+
+}  // namespace
 
 const char* to_string(QpStatus s) {
   switch (s) {
@@ -48,7 +89,8 @@ BlockTridiagonalQp::BlockTridiagonalQp(int blocks, int rows_) : N_(std::max(1, b
   M_diag_.assign(N_, Mat6::Zero());
   M_sub_.assign(N_ - 1, Mat6::Zero());
   L_sub_.assign(N_ - 1, Mat6::Zero());
-  chol_.resize(N_);
+  L_diag_.assign(N_, Mat6::Zero());
+  sparse_j_.assign(rows_, -1);
   m_border_.assign(N_, Vec6::Zero());
   z_border_.assign(N_, Vec6::Zero());
   rhs_.assign(N_, Vec6::Zero());
@@ -64,13 +106,27 @@ double BlockTridiagonalQp::quadratic_objective() const {
   return f;
 }
 
+double BlockTridiagonalQp::row_value(int r) const {
+  const Row& R = rows[r];
+  double v = R.a.dot(x[R.block]) + R.c * s;
+  if (R.next) v += R.b.dot(x[R.block + 1]);
+  return v;
+}
+
 void BlockTridiagonalQp::row_values(const std::vector<Vec6>& xx, double ss,
                                     std::vector<double>* v) const {
   const int m = num_rows();
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
-    double val = R.a.dot(xx[R.block]) + R.c * ss;
-    if (R.next) val += R.b.dot(xx[R.block + 1]);
+    const int j = sparse_j_[r];
+    double val;
+    if (j >= 0) {
+      val = R.a[j] * xx[R.block][j];
+      if (R.next) val += R.b[j] * xx[R.block + 1][j];
+    } else {
+      val = R.a.dot(xx[R.block]) + R.c * ss;
+      if (R.next) val += R.b.dot(xx[R.block + 1]);
+    }
     (*v)[r] = val;
   }
 }
@@ -110,6 +166,12 @@ void BlockTridiagonalQp::residuals(const QpOptions&) {
                       (rs_[2 * r + 1].on ? rs_[2 * r + 1].lam : 0.0);
     y[r] = yr;
     if (yr == 0.0) continue;
+    const int j = sparse_j_[r];
+    if (j >= 0) {
+      rd_[R.block][j] -= yr * R.a[j];
+      if (R.next) rd_[R.block + 1][j] -= yr * R.b[j];
+      continue;
+    }
     rd_[R.block] -= yr * R.a;
     if (R.next) rd_[R.block + 1] -= yr * R.b;
     rd_s_ -= yr * R.c;
@@ -162,6 +224,15 @@ void BlockTridiagonalQp::build_matrix() {
     if (hi.on) w += 1.0 / hi.D;
     if (w == 0.0) continue;
     const int k = R.block;
+    const int j = sparse_j_[r];
+    if (j >= 0) {  // a row on one joint (speed rows): three scalars
+      M_diag_[k](j, j) += w * R.a[j] * R.a[j];
+      if (R.next) {
+        M_diag_[k + 1](j, j) += w * R.b[j] * R.b[j];
+        M_sub_[k](j, j) += w * R.b[j] * R.a[j];
+      }
+      continue;
+    }
     M_diag_[k].noalias() += (w * R.a) * R.a.transpose();
     if (R.next) {
       M_diag_[k + 1].noalias() += (w * R.b) * R.b.transpose();
@@ -198,6 +269,12 @@ void BlockTridiagonalQp::build_rhs() {
     if (lo.on) q += lo.rho / lo.D;
     if (hi.on) q -= hi.rho / hi.D;
     if (q == 0.0) continue;
+    const int j = sparse_j_[r];
+    if (j >= 0) {
+      rhs_[R.block][j] += q * R.a[j];
+      if (R.next) rhs_[R.block + 1][j] += q * R.b[j];
+      continue;
+    }
     rhs_[R.block] += q * R.a;
     if (R.next) rhs_[R.block + 1] += q * R.b;
     rhs_s_ += q * R.c;
@@ -219,12 +296,11 @@ void BlockTridiagonalQp::build_rhs() {
 bool BlockTridiagonalQp::factor() {
   for (int k = 0; k < N_; ++k) {
     if (k > 0) M_diag_[k].noalias() -= L_sub_[k - 1] * L_sub_[k - 1].transpose();
-    chol_[k].compute(M_diag_[k]);
-    if (chol_[k].info() != Eigen::Success) return false;
+    if (!chol6(M_diag_[k], &L_diag_[k])) return false;
     if (k + 1 < N_) {
-      // L_sub = M_sub L_k^{-T}:  L_k L_sub^T = M_sub^T.
+      // L_sub = M_sub L_k^{-T}: row i of L_sub solves L_k l = (row i of M_sub)^T.
       Mat6 t = M_sub_[k].transpose();
-      chol_[k].matrixL().solveInPlace(t);
+      for (int i = 0; i < 6; ++i) fwd6(L_diag_[k], t.col(i).data());
       L_sub_[k] = t.transpose();
     }
   }
@@ -240,11 +316,11 @@ void BlockTridiagonalQp::solve_tridiagonal(std::vector<Vec6>* v) const {
   std::vector<Vec6>& r = *v;
   for (int k = 0; k < N_; ++k) {
     if (k > 0) r[k].noalias() -= L_sub_[k - 1] * r[k - 1];
-    chol_[k].matrixL().solveInPlace(r[k]);
+    fwd6(L_diag_[k], r[k].data());
   }
   for (int k = N_ - 1; k >= 0; --k) {
     if (k + 1 < N_) r[k].noalias() -= L_sub_[k].transpose() * r[k + 1];
-    chol_[k].matrixU().solveInPlace(r[k]);
+    bwd6(L_diag_[k], r[k].data());
   }
 }
 
@@ -323,6 +399,15 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
   const double inf = o.infinity;
   for (int k = 0; k < N_; ++k) x[k] = Vec6::Zero().cwiseMax(x_lo[k]).cwiseMin(x_hi[k]);
   s = std::min(std::max(0.0, s_lo), s_hi);
+  const int m = num_rows();
+  for (int r = 0; r < m; ++r) {
+    // A row on a single joint index j in its block(s) and not on s takes a scalar path.
+    const Row& R = rows[r];
+    int j = -1, count = 0;
+    for (int i = 0; i < kB; ++i)
+      if (R.a[i] != 0.0 || (R.next && R.b[i] != 0.0)) j = i, ++count;
+    sparse_j_[r] = count == 1 && R.c == 0.0 ? j : -1;
+  }
   row_values(x, s, &rv_);
   auto start = [&](Side& S, double e, double weight) {
     S.t = std::max(e, o.init_slack);
@@ -336,7 +421,7 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
       S.sig = std::max(o.init_slack - e, o.init_dual / S.mu);
     }
   };
-  const int m = num_rows();
+
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
     Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];

@@ -10,6 +10,7 @@
 #include <cstdio>
 
 #include "engarde/control/rhc_problem.hpp"
+#include "engarde/control/sqp_rhc.hpp"
 
 namespace engarde {
 
@@ -148,8 +149,14 @@ const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
 
 struct Rhc::Impl {
   Impl(const Scene& scene, const ControllerSettings& s, double t_int_, const RhcOptions& o)
-      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units) {
+      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units), sqp(&problem, o.sqp) {
     const int n = problem.num_variables(), N = problem.steps();
+    const int m = problem.num_constraints();
+    lambda.assign(m, 0.0);
+    lambda_prev.assign(m, 0.0);
+    lambda_try.assign(m, 0.0);
+    zero.assign(N, Vec6::Zero());
+    message.reserve(256);
     x0.assign(n, 0.0);
     xf.assign(n, 0.0);
     warm.assign(N, Vec6::Zero());
@@ -193,6 +200,36 @@ struct Rhc::Impl {
     problem.set_slack(false);
     if (!static_cast<RhcTnlp*>(Ipopt::GetRawPtr(tnlp))->finalized_) sol.x.clear();
     return st;
+  }
+
+  // The previous cycle's multipliers moved to the new time: node k of this solve is node
+  // k + shift of the last one; nodes past its end take the last node's multipliers.
+  void shift_multipliers(double t) {
+    const int N = problem.steps(), m = problem.num_constraints();
+    if (!have_lambda) {
+      std::fill(lambda.begin(), lambda.end(), 0.0);
+      return;
+    }
+    const int shift = std::max(0, static_cast<int>(std::lround((t - plan.t0) / settings.t_disc)));
+    const int per_node = (m - 6 * N - 2) / N;
+    for (int k = 0; k < N; ++k) {
+      const int from = std::min(k + shift, N - 1);
+      for (int j = 0; j < 6; ++j) lambda[6 * k + j] = lambda_prev[6 * from + j];
+      for (int r = 0; r < per_node; ++r)
+        lambda[6 * N + k * per_node + r] = lambda_prev[6 * N + from * per_node + r];
+    }
+    lambda[m - 2] = lambda_prev[m - 2];
+    lambda[m - 1] = lambda_prev[m - 1];
+  }
+
+  // One SQP run from the commands `u` (and the multipliers in `lambda`); true when it produced
+  // a point (converged, or stopped at a limit), with its summary in `ss`.
+  bool run_sqp(const std::vector<Vec6>& u, SqpSummary* ss) {
+    problem.set_slack(false);
+    problem.x_from_commands(u, x0.data());
+    *ss = sqp.solve(x0.data(), lambda.data());
+    return ss->status == SqpStatus::kConverged || ss->status == SqpStatus::kMaxIterations ||
+           ss->status == SqpStatus::kLineSearchFailed;
   }
 
   // The previous plan shifted to start at `t`; zero past its end.
@@ -240,9 +277,67 @@ struct Rhc::Impl {
       } else {
         std::fill(warm.begin(), warm.end(), Vec6::Zero());
       }
-      std::string message;
+      message.clear();
       bool done = false;
-      if (init_status != Ipopt::Solve_Succeeded) {
+      if (settings.solver == RhcSolver::kSqp) {
+        // Real-time SQP: one elastic run covers rungs 1 and 2 of the ladder (an infeasible
+        // NLP converges to the L1 slack problem's minimiser with the same price).
+        if (mode == Mode::kWarm)
+          shift_multipliers(in.time);
+        else
+          std::fill(lambda.begin(), lambda.end(), 0.0);
+        SqpSummary ss;
+        bool got = run_sqp(warm, &ss);
+        s.iterations = ss.iterations;
+        s.qp_iterations = ss.qp_iterations;
+        if (mode == Mode::kWarm && (!got || ss.max_violation > kAcceptViolation)) {
+          // The warm start led to an infeasible stationary point of the L1 merit (the
+          // constraints are not convex) or failed: start again from standing still, as the
+          // reference does, and keep the better of the two.
+          std::copy(x0.begin(), x0.end(), xf.begin());
+          lambda_try.swap(lambda);
+          std::fill(lambda.begin(), lambda.end(), 0.0);
+          std::fill(zero.begin(), zero.end(), Vec6::Zero());
+          SqpSummary sc;
+          const bool got_cold = run_sqp(zero, &sc);
+          s.iterations += sc.iterations;
+          s.qp_iterations += sc.qp_iterations;
+          if (got_cold && (!got || sc.merit < ss.merit)) {
+            ss = sc;
+            got = true;
+          } else {
+            std::copy(xf.begin(), xf.end(), x0.begin());
+            lambda.swap(lambda_try);
+          }
+        }
+        message = to_string(ss.status);
+        if (got) {
+          problem.commands_from_x(x0.data(), &cmd);
+          const ArmModel& m = problem.scene().defender.model;
+          bool speeds_ok = true;
+          for (const Vec6& uk : cmd)
+            speeds_ok = speeds_ok && uk.allFinite() &&
+                        ((uk.cwiseAbs() - m.qdot_max).array() <= kAcceptViolation).all();
+          if (mode == Mode::kSlack && speeds_ok) {
+            status = RhcStatus::kSlack;
+            done = true;
+          } else if (ss.max_violation <= kAcceptViolation) {
+            status = ss.status == SqpStatus::kConverged ? RhcStatus::kOptimal
+                                                        : RhcStatus::kSuboptimal;
+            done = true;
+          } else if ((opt.fallback || mode == Mode::kSlack) && speeds_ok) {
+            status = RhcStatus::kSlack;
+            done = true;
+          }
+          if (done) {
+            lambda_prev = lambda;
+            have_lambda = true;
+            sol.x.assign(x0.begin(), x0.end());
+            sol.lambda.assign(lambda.begin(), lambda.end());
+            sol.objective = ss.cost;
+          }
+        }
+      } else if (init_status != Ipopt::Solve_Succeeded) {
         message = "IPOPT_Initialize_Failed";
       } else if (mode != Mode::kSlack) {
         // The problem as posed, eq. (rhc).
@@ -257,7 +352,8 @@ struct Rhc::Impl {
           }
         }
       }
-      if (!done && (opt.fallback || mode == Mode::kSlack) && init_status == Ipopt::Solve_Succeeded) {
+      if (!done && (opt.fallback || mode == Mode::kSlack) && init_status == Ipopt::Solve_Succeeded &&
+          settings.solver == RhcSolver::kIpopt) {
         // Recovery: the blocking-plane and box rows softened with L1 slacks (SPEC 3.7).
         const auto st = run(warm, true, &s.iterations);
         message += message.empty() ? "" : "; ";
@@ -307,6 +403,7 @@ struct Rhc::Impl {
     plan.dt = settings.t_disc;
     plan.u = cmd;
     have_plan = status != RhcStatus::kStopped;
+    if (status == RhcStatus::kShifted || status == RhcStatus::kStopped) have_lambda = false;
     s.status = status;
     s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
     if (summary) *summary = s;
@@ -317,6 +414,11 @@ struct Rhc::Impl {
   double t_int;
   RhcOptions opt;
   RhcProblem problem;
+  RhcSqp sqp;
+  std::vector<double> lambda, lambda_prev, lambda_try;  // SQP multipliers (IPOPT's signs)
+  std::vector<Vec6> zero;
+  bool have_lambda = false;
+  std::string message;
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
   Ipopt::SmartPtr<Ipopt::TNLP> tnlp;
   Ipopt::ApplicationReturnStatus init_status = Ipopt::Internal_Error;
@@ -342,7 +444,10 @@ const Plan& Rhc::solve_slack(const RhcInput& in, RhcSummary* summary) {
   return impl_->solve(in, summary, Impl::Mode::kSlack);
 }
 const Plan& Rhc::plan() const { return impl_->plan; }
-void Rhc::reset() { impl_->have_plan = false; }
+void Rhc::reset() {
+  impl_->have_plan = false;
+  impl_->have_lambda = false;
+}
 RhcProblem& Rhc::problem() { return impl_->problem; }
 const RhcSolution& Rhc::last_solution() const { return impl_->sol; }
 

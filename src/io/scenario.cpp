@@ -190,6 +190,10 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
   k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
+  k.solver = choice(c, ks, "controller", "solver", k.solver == RhcSolver::kSqp ? "sqp" : "ipopt",
+                    {"sqp", "ipopt"}) == "sqp"
+                 ? RhcSolver::kSqp
+                 : RhcSolver::kIpopt;
 
   // Defender loop.
   const toml::table* dt = subtable(c, root, "", "defender");
@@ -470,7 +474,8 @@ std::string to_toml(const Scenario& s) {
      << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
      << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
-     << "\nslack_weight = " << num(k.slack_weight) << "\n";
+     << "\nslack_weight = " << num(k.slack_weight)
+     << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\"\n";
   const char* modes[] = {"rhc", "static", "oracle"};
   os << "\n[defender]\nmode = \"" << modes[static_cast<int>(s.defender.mode)]
      << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\n";

@@ -23,8 +23,6 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Cholesky>
-
 #include "engarde/model/types.hpp"
 
 namespace engarde {
@@ -100,6 +98,8 @@ class BlockTridiagonalQp {
   /// @brief Solve from x = 0 (clipped into the bounds). Allocates nothing.
   QpSummary solve(const QpOptions& options);
 
+  /// @brief a_r^T x of row r at the stored solution.
+  double row_value(int r) const;
   /// @brief 1/2 x^T H x + g^T x at the stored x, s (without the elastic term).
   double quadratic_objective() const;
 
@@ -135,8 +135,8 @@ class BlockTridiagonalQp {
   std::vector<Vec6> rd_;      // dual residual blocks
   double rd_s_ = 0;
   // Normal matrix (overwritten by its factor), border, right-hand side, step.
-  std::vector<Mat6> M_diag_, M_sub_, L_sub_;
-  std::vector<Eigen::LLT<Mat6>> chol_;
+  std::vector<Mat6> M_diag_, M_sub_, L_diag_, L_sub_;
+  std::vector<int> sparse_j_;  // per row: the one joint index it touches, or -1
   std::vector<Vec6> m_border_, z_border_, rhs_, dx_;
   double m_ss_ = 0, schur_ = 0, rhs_s_ = 0, ds_ = 0;
 };

@@ -1,6 +1,7 @@
 #pragma once
 /// @file rhc.hpp
-/// @brief The receding-horizon controller of paper eq. (rhc), solved with IPOPT.
+/// @brief The receding-horizon controller of paper eq. (rhc), solved by the real-time SQP
+/// (sqp_rhc.hpp) or by IPOPT, as `ControllerSettings::solver` says.
 /// Options come from ControllerSettings; each solve fills an RhcSummary; a failed solve is a
 /// status in the summary (slack recovery, then the shifted previous plan, then stopping), never
 /// an exception. The transcription, the unit system of the gammas and the recovery ladder are
@@ -9,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "engarde/control/sqp_rhc.hpp"
 #include "engarde/io/scenario.hpp"
 
 namespace engarde {
@@ -52,6 +54,8 @@ struct RhcOptions {
   bool exact_hessian = true;
   std::string mu_strategy = "adaptive";  ///< IPOPT mu_strategy ("adaptive" or "monotone")
   bool timing_statistics = false;        ///< IPOPT print_timing_statistics (with print_level > 0)
+  /// @brief The real-time SQP's options (used when the settings' solver is RhcSolver::kSqp).
+  SqpOptions sqp;
 };
 
 /// @brief What the controller is given each cycle.
@@ -73,8 +77,9 @@ const char* to_string(RhcStatus s);
 
 struct RhcSummary {
   RhcStatus status = RhcStatus::kStopped;
-  std::string solver_message;  ///< IPOPT's return status
-  int iterations = 0;
+  std::string solver_message;  ///< IPOPT's return status, or the SQP's (short: no allocation)
+  int iterations = 0;          ///< IPOPT or SQP iterations (both runs of the ladder)
+  int qp_iterations = 0;       ///< SQP only: interior-point iterations of its QPs, summed
   double cost = 0.0;
   double phi1 = 0.0, phi2 = 0.0, phi3 = 0.0, effort = 0.0;  ///< unweighted terms
   double max_violation = 0.0;  ///< largest constraint violation of the plan, in its units

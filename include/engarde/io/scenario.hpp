@@ -42,6 +42,10 @@ struct EstimatorSettings {
   double ekf_q_noise = 50.0;  ///< EKF process noise on u_a, rad/s^2 (white acceleration)
 };
 
+/// @brief Which solver the controller uses (docs/performance.md): the real-time SQP with the
+/// structured interior-point QP, or IPOPT (the reference).
+enum class RhcSolver { kIpopt, kSqp };
+
 struct ControllerSettings {
   double t_con = 100e-3;  ///< T_con, s
   double t_disc = 5e-3;   ///< T_disc, s
@@ -51,6 +55,7 @@ struct ControllerSettings {
   int max_iterations = 100;
   double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
+  RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
 

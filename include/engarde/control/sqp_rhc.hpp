@@ -1,0 +1,101 @@
+#pragma once
+/// @file sqp_rhc.hpp
+/// @brief Real-time SQP for the controller's NLP (rhc_problem.hpp): from a warm start (the
+/// previous plan shifted by T_int, and its multipliers), a few SQP iterations on the
+/// RhcProblem's exact first and second derivatives, each QP solved by the structured
+/// interior-point method of qp_block_tridiagonal.hpp.
+///
+///  - Hessian: the exact Lagrangian Hessian; each node's 6x6 block without the effort term is
+///    made positive definite by clipping its eigenvalues (the effort term itself is a positive
+///    definite block-tridiagonal form, since node 0 is fixed), so every QP is convex.
+///  - Constraints: speed rows and joint bounds (linear) are hard and stay satisfied at every
+///    iterate; the blocking-plane and box rows are elastic in the QP with the controller's L1
+///    price `slack_weight` (Fletcher's Sl1QP), so the QP is always feasible. If the NLP is
+///    infeasible the iteration converges to the minimiser of the same L1-penalised problem that
+///    the IPOPT path solves as its "slack" recovery.
+///  - Globalisation: a backtracking (Armijo) line search on the exact L1 merit
+///    f + slack_weight * (violation of the plane, box and epigraph rows), plus a trust region as
+///    bounds on the joint-angle step of each node.
+/// The solver allocates all storage in its constructor; solve() allocates nothing.
+#include <string>
+#include <vector>
+
+#include "engarde/control/qp_block_tridiagonal.hpp"
+
+namespace engarde {
+
+class RhcProblem;
+
+struct SqpOptions {
+  int max_iterations = 20;  ///< SQP iterations per solve (measured: 10 lose Example 1, docs/performance.md)
+  /// Converged when the accepted step is below this in every joint angle (rad) and the plan
+  /// violates no hard row by more than `feasibility_tol`.
+  double step_tol = 1e-4;
+  double feasibility_tol = 1e-6;  ///< mm, rad/s
+  /// Also converged when the QP predicts a merit decrease below this (relative to 1 + |f|).
+  double predicted_decrease_tol = 1e-7;
+  double trust_radius = 0.5;    ///< largest bound on each joint angle's step, rad
+  double min_trust_radius = 1e-3;  ///< the trust region never shrinks below this, rad
+  double trust_grow = 4.0;    ///< after a full step: radius >= trust_grow * |step|
+  double trust_shrink = 0.25; ///< after a cut step: radius = max(alpha, trust_shrink) * |step|
+  double min_curvature = 1e-4;  ///< eigenvalue floor of each node's Hessian block
+  double armijo = 1e-4;         ///< sufficient-decrease fraction of the predicted decrease
+  int max_backtracks = 8;
+  /// When the full step is refused, re-solve the QP once with the rows shifted by their
+  /// second-order error at the trial point, and try that step.
+  bool second_order_correction = true;
+  QpOptions qp;
+  bool verbose = false;  ///< print one line per iteration (debugging)
+  bool IsValid(std::string* error) const;
+};
+
+enum class SqpStatus {
+  kConverged,         ///< step and predicted decrease below their tolerances
+  kMaxIterations,     ///< iteration limit; the last accepted iterate is returned
+  kLineSearchFailed,  ///< no step decreased the merit; the last accepted iterate is returned
+  kQpFailed,          ///< a QP failed numerically
+  kEvaluationFailed,  ///< the NLP is undefined at the starting point
+};
+const char* to_string(SqpStatus s);
+
+struct SqpSummary {
+  SqpStatus status = SqpStatus::kEvaluationFailed;
+  int iterations = 0;     ///< SQP iterations (QPs solved)
+  int qp_iterations = 0;  ///< interior-point iterations, summed
+  int evaluations = 0;    ///< merit evaluations in line searches
+  double cost = 0.0;      ///< f at the returned point
+  double merit = 0.0;     ///< f + slack_weight * violation
+  double violation = 0.0; ///< summed violation of the plane, box and epigraph rows, mm
+  double max_violation = 0.0;  ///< largest violation of any hard-problem row or bound
+};
+
+/// @brief The SQP solver for one RhcProblem (whose state is set by the caller).
+class RhcSqp {
+ public:
+  RhcSqp(RhcProblem* problem, const SqpOptions& options = {});
+  /// @param x the NLP's variables (RhcProblem layout, slacks zero): start in, solution out.
+  /// Must satisfy the speed rows and joint bounds (x_from_commands ensures it).
+  /// @param lambda row multipliers in IPOPT's sign convention (L = f + lambda^T g), size
+  /// num_constraints(): warm start in, estimate at the solution out.
+  SqpSummary solve(double* x, double* lambda);
+  const SqpOptions& options() const { return opt_; }
+  SqpOptions& options() { return opt_; }
+
+ private:
+  double merit(const double* x, bool* ok, double* f, double* viol);
+  void build_qp(const double* x);
+  void regularise(Mat6* B, double floor) const;
+
+  RhcProblem* p_;
+  SqpOptions opt_;
+  int N_, n_, m_;
+  BlockTridiagonalQp qp_;
+  // Where each Jacobian nonzero goes in the QP rows: kind 0 = a, 1 = b, 2 = c, 3 = ignored.
+  std::vector<int> jac_row_, jac_kind_, jac_j_;
+  std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
+  std::vector<bool> elastic_row_, merit_row_;
+  double weight_;
+  double radius_ = 0.5;  // current trust radius, rad
+};
+
+}  // namespace engarde

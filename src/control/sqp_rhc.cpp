@@ -1,0 +1,309 @@
+#include "engarde/control/sqp_rhc.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "engarde/control/rhc_problem.hpp"
+
+namespace engarde {
+
+const char* to_string(SqpStatus s) {
+  switch (s) {
+    case SqpStatus::kConverged: return "sqp_converged";
+    // Short names: they fit std::string's small buffer, so reporting them allocates nothing.
+    case SqpStatus::kMaxIterations: return "sqp_max_iter";
+    case SqpStatus::kLineSearchFailed: return "sqp_linesearch";
+    case SqpStatus::kQpFailed: return "sqp_qp_failed";
+    case SqpStatus::kEvaluationFailed: return "sqp_eval_fail";
+  }
+  return "unknown";
+}
+
+bool SqpOptions::IsValid(std::string* error) const {
+  auto fail = [&](const char* m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(trust_radius > 0)) return fail("trust_radius must be > 0");
+  if (!(min_curvature > 0)) return fail("min_curvature must be > 0");
+  if (!(armijo > 0 && armijo < 0.5)) return fail("armijo must be in (0, 0.5)");
+  if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
+  return qp.IsValid(error);
+}
+
+namespace {
+constexpr double kInf = 1e19;
+}
+
+RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
+    : p_(problem),
+      opt_(options),
+      N_(problem->steps()),
+      n_(problem->num_variables()),
+      m_(problem->num_constraints()),
+      qp_(problem->steps(), problem->num_constraints()),
+      weight_(problem->settings().slack_weight) {
+  const int nnz = p_->nnz_jacobian();
+  std::vector<int> rows(nnz), cols(nnz);
+  p_->jacobian_structure(rows.data(), cols.data());
+  // A row's first block is the lowest node it touches; rows touch at most two neighbours.
+  std::vector<int> first(m_, N_);
+  for (int e = 0; e < nnz; ++e)
+    if (cols[e] < 6 * N_) first[rows[e]] = std::min(first[rows[e]], cols[e] / 6);
+  jac_row_ = rows;
+  jac_kind_.assign(nnz, 3);
+  jac_j_.assign(nnz, 0);
+  for (int r = 0; r < m_; ++r) {
+    qp_.rows[r] = {};
+    qp_.rows[r].block = first[r] < N_ ? first[r] : N_ - 1;
+  }
+  for (int e = 0; e < nnz; ++e) {
+    const int c = cols[e], r = rows[e];
+    if (c < 6 * N_) {
+      jac_j_[e] = c % 6;
+      jac_kind_[e] = c / 6 == qp_.rows[r].block ? 0 : 1;
+      if (jac_kind_[e] == 1) qp_.rows[r].next = true;
+    } else if (c == p_->s_index()) {
+      jac_kind_[e] = 2;
+    }
+  }
+  elastic_row_.assign(m_, false);
+  merit_row_.assign(m_, false);
+  for (int r = 0; r < m_; ++r) {
+    const RhcRow k = p_->row_kind(r);
+    elastic_row_[r] = k == RhcRow::kPlaneSword || k == RhcRow::kPlaneTarget || k == RhcRow::kBox;
+    merit_row_[r] = elastic_row_[r] || k == RhcRow::kEpigraph;
+  }
+  jac_.assign(nnz, 0.0);
+  hes_.assign(p_->nnz_hessian(), 0.0);
+  grad_.assign(n_, 0.0);
+  g_.assign(m_, 0.0);
+  gl_.assign(m_, 0.0);
+  gu_.assign(m_, 0.0);
+  xl_.assign(n_, 0.0);
+  xu_.assign(n_, 0.0);
+  xt_.assign(n_, 0.0);
+  lam_qp_.assign(m_, 0.0);
+  d_.assign(n_, 0.0);
+  g0_.assign(m_, 0.0);
+  jd_.assign(m_, 0.0);
+}
+
+// Exact L1 merit: f + w * (violation of the plane, box and epigraph rows). The speed rows and
+// joint bounds are linear and hold at every iterate, so they need no term.
+double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
+  *ok = p_->cost(x, f);
+  if (!*ok) return kInf;
+  p_->constraints(x, g_.data());
+  double v = 0.0;
+  for (int r = 0; r < m_; ++r)
+    if (merit_row_[r]) v += std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
+  *viol = v;
+  return *f + weight_ * v;
+}
+
+// Clip the eigenvalues of a symmetric 6x6 block from below. Cheap test first: most blocks are
+// already positive definite with margin.
+void RhcSqp::regularise(Mat6* B, double floor) const {
+  Mat6 shifted = *B - floor * Mat6::Identity();
+  Eigen::LLT<Mat6> llt(shifted);
+  if (llt.info() == Eigen::Success) return;
+  Eigen::SelfAdjointEigenSolver<Mat6> es(*B);
+  const Vec6 ev = es.eigenvalues().cwiseMax(floor);
+  *B = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+}
+
+// The QP at x: min 1/2 d^T H d + grad^T d, rows lo - g(x) <= J d <= hi - g(x), bounds on d from
+// the joint limits and the trust region.
+void RhcSqp::build_qp(const double* x) {
+  p_->cost_gradient(x, grad_.data());
+  p_->constraints(x, g_.data());
+  p_->jacobian_values(x, jac_.data());
+  for (int r = 0; r < m_; ++r) {
+    auto& R = qp_.rows[r];
+    R.a.setZero();
+    R.b.setZero();
+    R.c = 0.0;
+    R.lo = gl_[r] <= -kInf ? -kInf : gl_[r] - g_[r];
+    R.hi = gu_[r] >= kInf ? kInf : gu_[r] - g_[r];
+    R.weight = elastic_row_[r] ? weight_ : 0.0;
+  }
+  const int nnz = static_cast<int>(jac_.size());
+  for (int e = 0; e < nnz; ++e) {
+    auto& R = qp_.rows[jac_row_[e]];
+    switch (jac_kind_[e]) {
+      case 0: R.a[jac_j_[e]] = jac_[e]; break;
+      case 1: R.b[jac_j_[e]] = jac_[e]; break;
+      case 2: R.c = jac_[e]; break;
+      default: break;
+    }
+  }
+  // Hessian blocks (lower triangle per node, then the effort coupling of k+1 and k).
+  int e = 0;
+  double e2 = 0.0;
+  for (int k = 0; k < N_; ++k) {
+    Mat6& B = qp_.H_diag[k];
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c <= r; ++c) B(r, c) = B(c, r) = hes_[e++];
+    if (k + 1 < N_) {
+      qp_.H_sub[k].setZero();
+      for (int j = 0; j < 6; ++j) qp_.H_sub[k](j, j) = hes_[e++];
+      e2 = -qp_.H_sub[k](0, 0);
+    }
+  }
+  // Convexify each node block without the effort term's diagonal (2 e2, e2 at node N), which
+  // with the coupling forms a positive definite block-tridiagonal matrix of its own.
+  for (int k = 0; k < N_; ++k) {
+    const double eff = (k + 1 < N_ ? 2.0 : 1.0) * e2;
+    Mat6 B = qp_.H_diag[k] - eff * Mat6::Identity();
+    regularise(&B, opt_.min_curvature);
+    qp_.H_diag[k] = B + eff * Mat6::Identity();
+    qp_.g[k] = Eigen::Map<const Vec6>(&grad_[6 * k]);
+    for (int j = 0; j < 6; ++j) {
+      const int i = 6 * k + j;
+      qp_.x_lo[k][j] = std::max(xl_[i] - x[i], -radius_);
+      qp_.x_hi[k][j] = std::min(xu_[i] - x[i], radius_);
+    }
+  }
+  const int is = p_->s_index();
+  qp_.H_ss = 0.0;
+  qp_.g_s = grad_[is];
+  qp_.s_lo = xl_[is] - x[is];
+  qp_.s_hi = kInf;
+}
+
+SqpSummary RhcSqp::solve(double* x, double* lambda) {
+  SqpSummary sum;
+  p_->set_slack(false);
+  p_->bounds(xl_.data(), xu_.data(), gl_.data(), gu_.data());
+  bool ok = false;
+  double f = 0.0, viol = 0.0;
+  double phi = merit(x, &ok, &f, &viol);
+  if (!ok) {
+    sum.status = SqpStatus::kEvaluationFailed;
+    return sum;
+  }
+  if (opt_.verbose) {
+    std::printf("  start violation by row:");
+    for (int r = 0; r < m_; ++r) {
+      const double v = std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
+      if (merit_row_[r] && v > 1e-3) std::printf(" %d:%.3g", r, v);
+    }
+    std::printf("\n");
+  }
+  sum.status = SqpStatus::kMaxIterations;
+  radius_ = opt_.trust_radius;
+  for (int it = 0; it < opt_.max_iterations; ++it) {
+    // Hessian of the Lagrangian at the current multipliers, then the QP.
+    if (!p_->lagrangian_hessian(x, 1.0, lambda, hes_.data())) {
+      sum.status = SqpStatus::kEvaluationFailed;
+      break;
+    }
+    build_qp(x);
+    const QpSummary qs = qp_.solve(opt_.qp);
+    ++sum.iterations;
+    sum.qp_iterations += qs.iterations;
+    if (qs.status == QpStatus::kNumericalFailure) {
+      sum.status = SqpStatus::kQpFailed;
+      break;
+    }
+    std::copy(g_.begin(), g_.end(), g0_.begin());
+    for (int r = 0; r < m_; ++r) jd_[r] = merit_row_[r] ? qp_.row_value(r) : 0.0;
+    // Predicted decrease of the merit by the QP model (>= 0: d = 0 is feasible for the QP).
+    const double quad = qp_.quadratic_objective();
+    double lin_viol = qs.elastic_sum;
+    const double pred = -quad + weight_ * (viol - lin_viol);
+    for (int r = 0; r < m_; ++r) lam_qp_[r] = -qp_.y[r];  // IPOPT's sign convention
+    double dmax = 0.0;
+    for (int k = 0; k < N_; ++k) dmax = std::max(dmax, qp_.x[k].lpNorm<Eigen::Infinity>());
+    if (pred <= opt_.predicted_decrease_tol * (1.0 + std::abs(f)) ||
+        (dmax <= opt_.step_tol && viol <= opt_.feasibility_tol)) {
+      for (int r = 0; r < m_; ++r) lambda[r] = lam_qp_[r];
+      sum.status = SqpStatus::kConverged;
+      break;
+    }
+    // Backtracking line search on the L1 merit, with one second-order correction when the
+    // full step is refused (the Maratos effect of the curved plane and box rows).
+    std::copy(x, x + n_, xt_.begin());
+    for (int k = 0; k < N_; ++k)
+      for (int j = 0; j < 6; ++j) d_[6 * k + j] = qp_.x[k][j];
+    d_[p_->s_index()] = qp_.s;
+    double alpha = 1.0;
+    bool accepted = false, corrected = false;
+    double f_t = 0.0, viol_t = 0.0, phi_t = 0.0;
+    for (int bt = 0; bt <= opt_.max_backtracks; ++bt) {
+      for (int i = 0; i < n_; ++i) xt_[i] = x[i] + alpha * d_[i];
+      bool ok_t = false;
+      phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
+      ++sum.evaluations;
+      if (ok_t && phi - phi_t >= opt_.armijo * alpha * pred) {
+        accepted = true;
+        break;
+      }
+      if (opt_.verbose && bt == 0)
+        std::printf("    full step: f %.6g viol %.4g (ok %d)\n", f_t, viol_t, ok_t);
+      if (bt == 0 && ok_t && opt_.second_order_correction) {
+        // Rows shifted by their second-order error at x + d: g(x + d) - g(x) - J d.
+        for (int r = 0; r < m_; ++r) {
+          if (!merit_row_[r]) continue;
+          auto& R = qp_.rows[r];
+          const double err = g_[r] - g0_[r] - jd_[r];
+          if (R.lo > -kInf) R.lo -= err;
+          if (R.hi < kInf) R.hi -= err;
+        }
+        const QpSummary qc = qp_.solve(opt_.qp);
+        sum.qp_iterations += qc.iterations;
+        if (qc.status != QpStatus::kNumericalFailure) {
+          for (int k = 0; k < N_; ++k)
+            for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] + qp_.x[k][j];
+          xt_[p_->s_index()] = x[p_->s_index()] + qp_.s;
+          phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
+          ++sum.evaluations;
+          if (opt_.verbose) std::printf("    corrected: f %.6g viol %.4g\n", f_t, viol_t);
+          if (ok_t && phi - phi_t >= opt_.armijo * pred) {
+            accepted = corrected = true;
+            break;
+          }
+        }
+      }
+      alpha *= 0.5;
+    }
+    if (opt_.verbose)
+      std::printf("  sqp %d: f %.6g viol %.3g pred %.3g |d| %.3g qp %d it (%s, elastic %.3g) "
+                  "alpha %.3g -> f %.6g viol %.3g\n",
+                  it, f, viol, pred, dmax, qs.iterations, to_string(qs.status), qs.elastic_sum,
+                  accepted ? alpha : 0.0, f_t, viol_t);
+    if (opt_.verbose && corrected) std::printf("    (second-order correction)\n");
+    if (!accepted) {
+      sum.status = SqpStatus::kLineSearchFailed;
+      break;
+    }
+    std::copy(xt_.begin(), xt_.end(), x);
+    if (corrected) alpha = 1.0;
+    // Trust region: a step the linearisation predicted well may grow; a cut one shrinks the
+    // region to what the line search found acceptable, so the next QP stays where its model
+    // of the curved rows holds.
+    if (alpha == 1.0)
+      radius_ = std::min(opt_.trust_radius, std::max(radius_, opt_.trust_grow * dmax));
+    else
+      radius_ = std::max(opt_.min_trust_radius, std::max(alpha, opt_.trust_shrink) * dmax);
+    for (int r = 0; r < m_; ++r) lambda[r] += alpha * (lam_qp_[r] - lambda[r]);
+    phi = phi_t;
+    f = f_t;
+    viol = viol_t;
+    if (alpha * dmax <= opt_.step_tol && viol <= opt_.feasibility_tol) {
+      sum.status = SqpStatus::kConverged;
+      break;
+    }
+  }
+  sum.cost = f;
+  sum.merit = phi;
+  sum.violation = viol;
+  sum.max_violation = p_->max_violation(x);
+  return sum;
+}
+
+}  // namespace engarde
