@@ -20,4 +20,16 @@ int run_figures(const Scenario& s, const RunResult& r, const std::string& out_di
 /// @brief After `study --out DIR`: DIR/figures/*.
 void study_figures(const StudySpec& spec, const std::vector<RunRecord>& records, const std::string& out_dir);
 
+/// @brief `engarde bench`: replay and time every cycle of a scenario or a study variant
+/// (bench_command.cpp, docs/performance.md).
+struct BenchOptions {
+  std::string variant = "rhe";  ///< the study variant to replay
+  int attacks = 0;              ///< the first N attacks only (0: all)
+  std::string solver;           ///< "sqp" or "ipopt" overrides controller.solver; empty keeps it
+  int ipopt_every = 1;          ///< IPOPT cold reference on every K-th cycle (0: none)
+  bool measured_delay = true;   ///< also run each attack with sim.compute_delay = "measured"
+  bool progress = true;
+};
+int bench_command(const std::string& path, const std::vector<Override>& sets, const BenchOptions& o);
+
 }  // namespace engarde::cli

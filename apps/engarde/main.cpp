@@ -56,16 +56,28 @@ int main(int argc, char** argv) {
   study->add_option("--jobs", jobs, "worker processes")->check(CLI::Range(1, 256));
   study->add_flag("--resume", resume, "keep the runs already in OUT/runs.jsonl and run the rest");
 
+  CLI::App* bench = app.add_subcommand("bench", "replay and time every estimate-and-plan cycle (docs/performance.md)");
+  std::string bench_path;
+  engarde::cli::BenchOptions bench_opt;
+  bench->add_option("path", bench_path, "scenario or study file (TOML)")->required();
+  bench->add_option("--set", sets, "override a key, KEY=VALUE (repeatable)");
+  bench->add_option("--variant", bench_opt.variant, "study variant to replay (default rhe)");
+  bench->add_option("--attacks", bench_opt.attacks, "first N attacks of a study only (default all)");
+  bench->add_option("--solver", bench_opt.solver, "controller.solver for the replay")->check(CLI::IsMember({"sqp", "ipopt"}));
+  bench->add_option("--ipopt-every", bench_opt.ipopt_every, "IPOPT cold reference every K-th cycle (0: none)");
+  bench->add_flag("!--no-measured-delay", bench_opt.measured_delay, "skip the run with sim.compute_delay = measured");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     // A command line the parser refuses is bad input (2); --help and --version are not (0).
     return app.exit(e) == 0 ? 0 : 2;
   }
-  if (*study) {
+  if (*bench || *study) {
     try {
       std::vector<engarde::Override> overrides;
       for (const auto& s : sets) overrides.push_back(engarde::parse_override(s));
+      if (*bench) return engarde::cli::bench_command(bench_path, overrides, bench_opt);
       return engarde::cli::study_command(study_path, overrides, study_out, jobs, resume);
     } catch (const engarde::ScenarioError& e) {
       std::cerr << "error: " << e.what() << "\n";

@@ -1,0 +1,273 @@
+// engarde bench: replay every estimate-and-plan cycle of a scenario or a study variant and time
+// it (docs/performance.md). Each run is simulated in closed loop first (the cycles' states are
+// recorded: the defender's joint angles and the camera frames each cycle received); then every
+// cycle is re-solved in order by a fresh estimator and controller, timed one by one, with the
+// heap allocations counted, and the same RhcInput is also solved by IPOPT from a cold start as
+// the reference (cost within 1 %, constraints, and the time ratio, all in the same run).
+#include <malloc.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "engarde/control/rhc.hpp"
+#include "engarde/estimation/estimator.hpp"
+#include "engarde/io/study.hpp"
+#include "engarde/simulation/metrics.hpp"
+#include "engarde/simulation/simulator.hpp"
+
+// Heap allocations of this process, counted by interposing malloc (operator new, Eigen and
+// Ceres all end there). Costs one increment per allocation in the whole CLI; only bench reads it.
+namespace {
+unsigned long long g_allocations = 0;
+}
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* malloc(size_t n) {
+  ++g_allocations;
+  return __libc_malloc(n);
+}
+void* calloc(size_t n, size_t s) {
+  ++g_allocations;
+  return __libc_calloc(n, s);
+}
+void* realloc(void* p, size_t n) {
+  ++g_allocations;
+  return __libc_realloc(p, n);
+}
+}
+
+namespace engarde::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+struct Sample {
+  std::vector<double> v;
+  void add(double x) { v.push_back(x); }
+  Distribution d() const { return distribution(v); }
+};
+
+std::string row(const char* name, const Sample& s, double scale, const char* unit) {
+  const Distribution d = s.d();
+  char buf[200];
+  std::snprintf(buf, sizeof(buf), "  %-34s %9.3f %9.3f %9.3f  %s  (n = %d)\n", name, d.median * scale,
+                d.p99 * scale, d.max * scale, unit, d.count);
+  return buf;
+}
+
+// Frames each cycle received, rebuilt from the recorded trajectory: a frame exposed at step k
+// reaches the estimator at step k + latency; a cycle at step c takes the frames delivered at
+// steps in (previous cycle, c]. Dropped frames are recorded with nothing seen and skipped
+// (a kept frame with nothing seen is skipped too: it carries no observation).
+std::vector<std::vector<Frame>> frames_per_cycle(const Scenario& s, const RunResult& r) {
+  const double dt = s.sim.dt;
+  const long cycle_every = std::max(1L, std::lround(s.defender.t_int / dt));
+  const long latency = std::lround(s.camera.latency / dt);
+  std::vector<std::vector<Frame>> out(r.cycles.size());
+  for (size_t k = 0; k < r.trajectory.size(); ++k) {
+    const TrajectoryRow& row = r.trajectory[k];
+    if (!row.frame || (!row.pixels.tip_seen && !row.pixels.base_seen)) continue;
+    const long deliver = static_cast<long>(k) + latency;
+    const long cycle = (deliver + cycle_every - 1) / cycle_every;  // first cycle at or after it
+    if (cycle >= static_cast<long>(out.size())) continue;
+    Frame f;
+    f.time = row.t;
+    f.q_defender = row.qd;
+    f.pixels = row.pixels;
+    out[cycle].push_back(f);
+  }
+  return out;
+}
+
+}  // namespace
+
+int bench_command(const std::string& path, const std::vector<Override>& sets, const BenchOptions& o) {
+  // A study (with [attacks]) or a single scenario.
+  std::vector<Scenario> runs;
+  std::string label;
+  bool is_study = false;
+  try {
+    const StudySpec spec = load_study(path, sets);
+    is_study = true;
+    int variant = -1;
+    for (size_t i = 0; i < spec.variants.size(); ++i)
+      if (spec.variants[i].name == o.variant) variant = static_cast<int>(i);
+    if (variant < 0) {
+      std::cerr << "error: " << path << ": no variant named \"" << o.variant << "\"\n";
+      return 2;
+    }
+    for (StudyRun& r : expand_study(spec))
+      if (r.variant == variant && (o.attacks <= 0 || r.attack < o.attacks)) runs.push_back(r.scenario);
+    label = spec.name + " (variant " + o.variant + ")";
+  } catch (const ScenarioError&) {
+    if (is_study) throw;
+  }
+  if (!is_study) {
+    runs.push_back(load_scenario(path, sets));
+    label = runs.back().name;
+  }
+  for (Scenario& s : runs) {
+    if (o.solver == "sqp") s.controller.solver = RhcSolver::kSqp;
+    if (o.solver == "ipopt") s.controller.solver = RhcSolver::kIpopt;
+  }
+  const bool sqp = runs.front().controller.solver == RhcSolver::kSqp;
+  const int every = o.ipopt_every > 0 ? o.ipopt_every : 0;
+
+  Sample rhe, rhc, cycle, ipopt, ratio, iters, qp_iters, ipopt_iters, allocs_rhe, allocs_rhc;
+  Sample sim_ms, undefended_ms, loop_cycle_ms;
+  int cycles = 0, compared = 0, within = 0, blocked = 0, blocked_measured = 0, hits = 0;
+  int optimal = 0, suboptimal = 0, slack = 0, shifted = 0, stopped = 0;
+  double worst_violation = 0.0, replay_mismatch = 0.0;
+  const auto t_all = Clock::now();
+  for (size_t ri = 0; ri < runs.size(); ++ri) {
+    const Scenario& s = runs[ri];
+    // 1. The closed loop as a study runs it, timed whole; the undefended replay alone.
+    SimOptions so;
+    so.record_trajectory = true;
+    auto t0 = Clock::now();
+    const RunResult r = simulate(s, so);
+    const double t_sim = since(t0);
+    t0 = Clock::now();
+    (void)undefended_hit_time(s);
+    undefended_ms.add(since(t0) * 1e3);
+    double t_cycles = 0.0;
+    for (const CycleRecord& c : r.cycles) t_cycles += c.cycle_time, loop_cycle_ms.add(c.cycle_time * 1e3);
+    sim_ms.add((t_sim - t_cycles) * 1e3);  // the simulator's own cost, with the replay
+    blocked += r.outcome == Outcome::kBlocked;
+    hits += r.outcome == Outcome::kHit;
+    if (o.measured_delay) {
+      Scenario sm = s;
+      sm.sim.compute_delay = ComputeDelay::kMeasured;
+      SimOptions sq;
+      sq.record_trajectory = false;
+      sq.replay_undefended = false;
+      blocked_measured += simulate(sm, sq).outcome == Outcome::kBlocked;
+    }
+
+    // 2. Replay every cycle in order with a fresh estimator and controller.
+    if (s.defender.mode != DefenderMode::kRhc) continue;
+    const auto frames = frames_per_cycle(s, r);
+    std::unique_ptr<Estimator> est = make_estimator(s);
+    Rhc controller(s.scene, s.controller, s.defender.t_int);
+    ControllerSettings ref = s.controller;
+    ref.solver = RhcSolver::kIpopt;
+    ref.max_iterations = 1000;
+    ref.max_cpu_time = 10.0;
+    Rhc reference(s.scene, ref, s.defender.t_int);
+    const long cycle_every = std::max(1L, std::lround(s.defender.t_int / s.sim.dt));
+    EstimatorSummary es;
+    RhcSummary cs, rs;
+    for (size_t c = 0; c < r.cycles.size(); ++c) {
+      const double t = r.cycles[c].step.time;
+      const size_t k = std::min(r.trajectory.size() - 1, static_cast<size_t>(c * cycle_every));
+      for (const Frame& f : frames[c]) est->add_frame(f);
+      unsigned long long a0 = g_allocations;
+      auto t1 = Clock::now();
+      const AttackerEstimate e = est->update(t, &es);
+      const double t_rhe = since(t1);
+      allocs_rhe.add(static_cast<double>(g_allocations - a0));
+      replay_mismatch = std::max(replay_mismatch, (e.q - r.cycles[c].step.estimate.q).cwiseAbs().maxCoeff());
+      RhcInput in;
+      in.time = t;
+      in.q_defender = r.trajectory[k].qd;
+      in.q_attacker = e.q;
+      in.qdot_attacker = e.qdot;
+      a0 = g_allocations;
+      t1 = Clock::now();
+      controller.solve(in, &cs);
+      const double t_rhc = since(t1);
+      allocs_rhc.add(static_cast<double>(g_allocations - a0));
+      rhe.add(t_rhe * 1e3);
+      rhc.add(t_rhc * 1e3);
+      cycle.add((t_rhe + t_rhc) * 1e3);
+      iters.add(cs.iterations);
+      qp_iters.add(cs.qp_iterations);
+      optimal += cs.status == RhcStatus::kOptimal;
+      suboptimal += cs.status == RhcStatus::kSuboptimal;
+      slack += cs.status == RhcStatus::kSlack;
+      shifted += cs.status == RhcStatus::kShifted;
+      stopped += cs.status == RhcStatus::kStopped;
+      ++cycles;
+      if (every > 0 && c % every == 0) {
+        t1 = Clock::now();
+        reference.solve_cold(in, &rs);
+        const double t_ref = since(t1);
+        ipopt.add(t_ref * 1e3);
+        ratio.add(t_ref / std::max(1e-9, t_rhc));
+        ipopt_iters.add(rs.iterations);
+        if (rs.status == RhcStatus::kOptimal) {
+          ++compared;
+          const double rel = (cs.cost - rs.cost) / std::max(1e-9, std::abs(rs.cost));
+          within += rel <= 0.01 && cs.max_violation <= 1e-6 + rs.max_violation;
+          worst_violation = std::max(worst_violation, cs.max_violation);
+        }
+      }
+    }
+    if (o.progress && (ri + 1) % 10 == 0)
+      std::fprintf(stderr, "bench: %zu/%zu runs, %.0f s\n", ri + 1, runs.size(), since(t_all));
+  }
+
+  std::string out;
+  char buf[400];
+  std::snprintf(buf, sizeof(buf), "bench %s: %zu runs, %d cycles replayed, controller %s\n",
+                label.c_str(), runs.size(), cycles, sqp ? "sqp" : "ipopt");
+  out += buf;
+  out += "                                        median       p99       max\n";
+  out += row("RHE (estimator update)", rhe, 1.0, "ms");
+  out += row(sqp ? "RHC (sqp)" : "RHC (ipopt, warm)", rhc, 1.0, "ms");
+  out += row("cycle (RHE + RHC)", cycle, 1.0, "ms");
+  if (every > 0) {
+    std::snprintf(buf, sizeof(buf), "  IPOPT cold from the same states (every %d%s cycle):\n", every,
+                  every == 1 ? "st" : "th");
+    out += buf;
+    out += row("RHC (ipopt, cold)", ipopt, 1.0, "ms");
+    out += row("ratio ipopt cold / controller", ratio, 1.0, "x");
+    out += row("ipopt iterations", ipopt_iters, 1.0, "");
+  }
+  out += row("controller iterations per solve", iters, 1.0, "");
+  if (sqp) out += row("QP interior-point iterations", qp_iters, 1.0, "");
+  out += row("allocations per RHE update", allocs_rhe, 1.0, "");
+  out += row("allocations per RHC solve", allocs_rhc, 1.0, "");
+  out += row("cycle in the closed loop (Defender::step)", loop_cycle_ms, 1.0, "ms");
+  out += row("simulator per run (without cycles)", sim_ms, 1.0, "ms");
+  out += row("undefended replay per run", undefended_ms, 1.0, "ms");
+  std::snprintf(buf, sizeof(buf),
+                "  controller status: %d optimal, %d suboptimal, %d slack, %d shifted, %d stopped\n",
+                optimal, suboptimal, slack, shifted, stopped);
+  out += buf;
+  if (compared > 0) {
+    std::snprintf(buf, sizeof(buf),
+                  "  cost within 1 %% of IPOPT's converged optimum, constraints as tight: %d of %d "
+                  "cycles (%.1f %%); largest violation %.2g\n",
+                  within, compared, 100.0 * within / compared, worst_violation);
+    out += buf;
+  }
+  std::snprintf(buf, sizeof(buf), "  closed loop: %d of %zu blocked (%.1f %%), %d hit", blocked, runs.size(),
+                100.0 * blocked / runs.size(), hits);
+  out += buf;
+  if (o.measured_delay) {
+    std::snprintf(buf, sizeof(buf), "; with sim.compute_delay = \"measured\": %d of %zu blocked (%.1f %%)",
+                  blocked_measured, runs.size(), 100.0 * blocked_measured / runs.size());
+    out += buf;
+  }
+  out += "\n";
+  std::snprintf(buf, sizeof(buf), "  replay check: largest estimate difference from the closed loop %.2g rad\n",
+                replay_mismatch);
+  out += buf;
+  std::snprintf(buf, sizeof(buf), "  total %.1f s\n", since(t_all));
+  out += buf;
+  std::cout << out;
+  return 0;
+}
+
+}  // namespace engarde::cli
