@@ -69,8 +69,11 @@ TEST(RhcSummary, NamesAndReport) {
   const RhcStatus all[] = {RhcStatus::kOptimal, RhcStatus::kSuboptimal, RhcStatus::kSlack,
                            RhcStatus::kShifted, RhcStatus::kStopped};
   for (RhcStatus a : all)
-    for (RhcStatus b : all)
-      if (a != b) EXPECT_STRNE(to_string(a), to_string(b));
+    for (RhcStatus b : all) {
+      if (a != b) {
+        EXPECT_STRNE(to_string(a), to_string(b));
+      }
+    }
   RhcSummary s;
   s.status = RhcStatus::kSlack;
   s.iterations = 17;

@@ -153,7 +153,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
   std::ostringstream os;
   os << "variant,attack,outcome,contact_time_ms,hit_time_ms,undefended_hit_time_ms,visible_fraction,"
         "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
-        "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
+        "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
         "estimator_failed,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   for (const RunRecord& r : records) {
@@ -166,7 +166,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << o(m.hit_time_ms) << "," << o(m.undefended_hit_time_ms) << "," << m.visible_fraction << ","
        << m.joints_error_deg.median << "," << m.joints_error_deg.max << "," << m.tip_error_mm.median
        << "," << m.base_error_mm.median << "," << m.cycle_ms.median << "," << m.cycle_ms.p99 << ","
-       << m.rhc_ok << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
+       << m.rhc_ok << "," << m.rhc_suboptimal << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
        << m.est_predicted << "," << m.est_failed << "," << err << "\n";
   }
   return os.str();
