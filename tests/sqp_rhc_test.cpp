@@ -47,6 +47,10 @@ RhcOptions options_from_env() {
   if (const char* e = std::getenv("SQP_MIN_CURVATURE")) o.sqp.min_curvature = std::atof(e);
   if (const char* e = std::getenv("SQP_TRUST")) o.sqp.trust_radius = std::atof(e);
   if (const char* e = std::getenv("SQP_GROW")) o.sqp.trust_grow = std::atof(e);
+  if (const char* e = std::getenv("SQP_QP_WARM")) {
+    o.sqp.qp.warm_start = true;
+    o.sqp.qp.warm_floor = std::atof(e);
+  }
   if (const char* e = std::getenv("SQP_SHRINK")) o.sqp.trust_shrink = std::atof(e);
   return o;
 }

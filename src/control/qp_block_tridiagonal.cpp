@@ -79,6 +79,8 @@ BlockTridiagonalQp::BlockTridiagonalQp(int blocks, int rows_) : N_(std::max(1, b
   y.assign(rows_, 0.0);
   elastic.assign(rows_, 0.0);
   rs_.assign(2 * rows_, Side{});
+  act_r_.reserve(2 * rows_);
+  act_b_.reserve(2 * (kB * N_ + 1));
   bs_.assign(2 * (kB * N_ + 1), Side{});
   rv_.assign(rows_, 0.0);
   dv_.assign(rows_, 0.0);
@@ -190,21 +192,27 @@ void BlockTridiagonalQp::residuals(const QpOptions&) {
 // rho = -r_p + (sig/mu) r_sig + r_mu/mu - r_t/lam, with r_t = t lam - tau (+ dt_aff dlam_aff in
 // the corrector) and r_mu likewise.
 void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
+  // The predictor sets D and the reciprocals; the corrector (same iterate) reuses them.
   auto one = [&](Side& S, double rp, double rsig) {
+    if (!corrector) {
+      S.ilam = 1.0 / S.lam;
+      S.D = S.t * S.ilam;
+      if (S.elastic) {
+        S.imu = 1.0 / S.mu;
+        S.D += S.sig * S.imu;
+      }
+      S.iD = 1.0 / S.D;
+    }
     S.rt = S.t * S.lam - tau + (corrector ? S.dt * S.dlam : 0.0);
-    S.D = S.t / S.lam;
-    S.rho = -rp - S.rt / S.lam;
+    S.rho = -rp - S.rt * S.ilam;
     if (S.elastic) {
       S.rmu = S.sig * S.mu - tau + (corrector ? S.dsig * S.dmu : 0.0);
       S.rsig = rsig;
-      S.D += S.sig / S.mu;
-      S.rho += (S.sig / S.mu) * rsig + S.rmu / S.mu;
+      S.rho += S.sig * S.imu * rsig + S.rmu * S.imu;
     }
   };
-  for (size_t i = 0; i < rs_.size(); ++i)
-    if (rs_[i].on) one(rs_[i], rp_[i], rsig_[i]);
-  for (size_t i = 0; i < bs_.size(); ++i)
-    if (bs_[i].on) one(bs_[i], bp_[i], 0.0);
+  for (int i : act_r_) one(rs_[i], rp_[i], rsig_[i]);
+  for (int i : act_b_) one(bs_[i], bp_[i], 0.0);
 }
 
 // Normal matrix M = H + sum_sides a a^T / D, assembled in M_* (factor() overwrites it).
@@ -220,8 +228,8 @@ void BlockTridiagonalQp::build_matrix() {
     const Row& R = rows[r];
     const Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
     double w = 0.0;
-    if (lo.on) w += 1.0 / lo.D;
-    if (hi.on) w += 1.0 / hi.D;
+    if (lo.on) w += lo.iD;
+    if (hi.on) w += hi.iD;
     if (w == 0.0) continue;
     const int k = R.block;
     const int j = sparse_j_[r];
@@ -248,8 +256,8 @@ void BlockTridiagonalQp::build_matrix() {
   for (int i = 0; i < nv; ++i) {
     const Side &lo = bs_[2 * i], &hi = bs_[2 * i + 1];
     double w = 0.0;
-    if (lo.on) w += 1.0 / lo.D;
-    if (hi.on) w += 1.0 / hi.D;
+    if (lo.on) w += lo.iD;
+    if (hi.on) w += hi.iD;
     if (i < kB * N_)
       M_diag_[i / kB](i % kB, i % kB) += w;
     else
@@ -266,8 +274,8 @@ void BlockTridiagonalQp::build_rhs() {
     const Row& R = rows[r];
     const Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
     double q = 0.0;
-    if (lo.on) q += lo.rho / lo.D;
-    if (hi.on) q -= hi.rho / hi.D;
+    if (lo.on) q += lo.rho * lo.iD;
+    if (hi.on) q -= hi.rho * hi.iD;
     if (q == 0.0) continue;
     const int j = sparse_j_[r];
     if (j >= 0) {
@@ -283,8 +291,8 @@ void BlockTridiagonalQp::build_rhs() {
   for (int i = 0; i < nv; ++i) {
     const Side &lo = bs_[2 * i], &hi = bs_[2 * i + 1];
     double q = 0.0;
-    if (lo.on) q += lo.rho / lo.D;
-    if (hi.on) q -= hi.rho / hi.D;
+    if (lo.on) q += lo.rho * lo.iD;
+    if (hi.on) q -= hi.rho * hi.iD;
     if (i < kB * N_)
       rhs_[i / kB][i % kB] += q;
     else
@@ -338,10 +346,10 @@ void BlockTridiagonalQp::solve_normal() {
 void BlockTridiagonalQp::recover() {
   row_values(dx_, ds_, &dv_);
   auto one = [](Side& S, double sgn_adx) {
-    S.dlam = (S.rho - sgn_adx) / S.D;
-    S.dt = (-S.rt - S.t * S.dlam) / S.lam;
+    S.dlam = (S.rho - sgn_adx) * S.iD;
+    S.dt = (-S.rt - S.t * S.dlam) * S.ilam;
     if (S.elastic) {
-      S.dsig = (S.sig / S.mu) * (S.dlam - S.rsig) - S.rmu / S.mu;
+      S.dsig = S.sig * S.imu * (S.dlam - S.rsig) - S.rmu * S.imu;
       S.dmu = (-S.rmu - S.mu * S.dsig) / S.sig;
     }
   };
@@ -373,8 +381,8 @@ double BlockTridiagonalQp::max_step(double frac) const {
       lim(S.mu, S.dmu);
     }
   };
-  for (const Side& S : rs_) one(S);
-  for (const Side& S : bs_) one(S);
+  for (int i : act_r_) one(rs_[i]);
+  for (int i : act_b_) one(bs_[i]);
   return a;
 }
 
@@ -390,8 +398,8 @@ double BlockTridiagonalQp::mean_complementarity(double alpha) const {
       ++n;
     }
   };
-  for (const Side& S : rs_) one(S);
-  for (const Side& S : bs_) one(S);
+  for (int i : act_r_) one(rs_[i]);
+  for (int i : act_b_) one(bs_[i]);
   return n ? sum / n : 0.0;
 }
 
@@ -409,7 +417,20 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
     sparse_j_[r] = count == 1 && R.c == 0.0 ? j : -1;
   }
   row_values(x, s, &rv_);
+  const bool warm = o.warm_start && warm_valid_;
   auto start = [&](Side& S, double e, double weight) {
+    if (warm && S.on) {
+      // From the last solve's multipliers, kept away from zero so the method can re-centre.
+      S.t = std::max(e, o.warm_floor);
+      S.lam = std::max(S.lam, o.warm_floor);
+      S.dt = S.dlam = S.dsig = S.dmu = 0.0;
+      if (S.elastic) {
+        S.lam = std::min(S.lam, 0.5 * weight);
+        S.mu = weight - S.lam;
+        S.sig = std::max(o.warm_floor - e, std::max(S.sig, o.warm_floor));
+      }
+      return;
+    }
     S.t = std::max(e, o.init_slack);
     S.lam = o.init_dual / S.t;
     S.dt = S.dlam = S.dsig = S.dmu = 0.0;
@@ -425,8 +446,10 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
     Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
+    const bool was_lo = lo.on, was_hi = hi.on;
     lo.on = R.lo > -inf;
     hi.on = R.hi < inf;
+    if (lo.on != was_lo || hi.on != was_hi) lo.lam = hi.lam = 0.0;  // no usable warm value
     lo.elastic = hi.elastic = R.weight > 0.0;
     if (lo.on) start(lo, rv_[r] - R.lo, R.weight);
     if (hi.on) start(hi, R.hi - rv_[r], R.weight);
@@ -443,6 +466,12 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
     if (L.on) start(L, xi - lo, 0.0);
     if (U.on) start(U, hi - xi, 0.0);
   }
+  act_r_.clear();
+  act_b_.clear();
+  for (int r = 0; r < 2 * m; ++r)
+    if (rs_[r].on) act_r_.push_back(r);
+  for (int b = 0; b < 2 * nv; ++b)
+    if (bs_[b].on) act_b_.push_back(b);
 }
 
 QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
@@ -457,13 +486,11 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     residuals(o);
     // Convergence test on the current iterate.
     double rp = 0.0, rdual = 0.0;
-    for (size_t i = 0; i < rs_.size(); ++i)
-      if (rs_[i].on) {
-        rp = std::max(rp, std::abs(rp_[i]));
-        if (rs_[i].elastic) rdual = std::max(rdual, std::abs(rsig_[i]) / (1.0 + wmax));
-      }
-    for (size_t i = 0; i < bs_.size(); ++i)
-      if (bs_[i].on) rp = std::max(rp, std::abs(bp_[i]));
+    for (int i : act_r_) {
+      rp = std::max(rp, std::abs(rp_[i]));
+      if (rs_[i].elastic) rdual = std::max(rdual, std::abs(rsig_[i]) / (1.0 + wmax));
+    }
+    for (int i : act_b_) rp = std::max(rp, std::abs(bp_[i]));
     for (int k = 0; k < N_; ++k) rdual = std::max(rdual, rd_[k].lpNorm<Eigen::Infinity>() / (1.0 + gnorm));
     rdual = std::max(rdual, std::abs(rd_s_) / (1.0 + gnorm));
     const double mu = mean_complementarity(0.0);
@@ -511,8 +538,8 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
         S.mu += a * S.dmu;
       }
     };
-    for (Side& S : rs_) step(S);
-    for (Side& S : bs_) step(S);
+    for (int i : act_r_) step(rs_[i]);
+    for (int i : act_b_) step(bs_[i]);
   }
   const int m = num_rows();
   sum.elastic_sum = 0.0;
@@ -523,6 +550,7 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     sum.objective += rows[r].weight * elastic[r];
   }
   sum.objective += quadratic_objective();
+  warm_valid_ = sum.status != QpStatus::kNumericalFailure;
   return sum;
 }
 

@@ -48,6 +48,10 @@ struct QpOptions {
   /// init_dual / slack.
   double init_slack = 1.0;
   double init_dual = 1.0;
+  /// @brief Start from the previous solve's multipliers (sequences of similar QPs, as the SQP
+  /// solves), each slack and multiplier at least warm_floor.
+  bool warm_start = false;
+  double warm_floor = 1e-2;
   bool IsValid(std::string* error) const;
 };
 
@@ -111,6 +115,7 @@ class BlockTridiagonalQp {
     double t = 0, lam = 0, sig = 0, mu = 0;
     double dt = 0, dlam = 0, dsig = 0, dmu = 0;
     double D = 1, rho = 0, rt = 0, rmu = 0, rsig = 0;  // reduced-system quantities
+    double iD = 1, ilam = 1, imu = 1;                  // reciprocals, once per iteration
   };
   void initialise(const QpOptions& o);
   void row_values(const std::vector<Vec6>& xx, double ss, std::vector<double>* v) const;
@@ -126,8 +131,10 @@ class BlockTridiagonalQp {
   double mean_complementarity(double alpha) const;
 
   int N_;
+  bool warm_valid_ = false;
   std::vector<Side> rs_;  // 2 per row: lower, upper
   std::vector<Side> bs_;  // 2 per variable (6N + 1): lower, upper
+  std::vector<int> act_r_, act_b_;  // the sides that exist (finite bound), by index
   std::vector<double> rv_, dv_;  // row values of x and of the step
   std::vector<double> rp_;    // per row side: e + sigma - t
   std::vector<double> rsig_;  // per elastic side: w - lam - mu
