@@ -97,8 +97,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   std::string label;
   bool is_study = false;
   try {
-    const StudySpec spec = load_study(path, sets);
+    StudySpec spec = load_study(path);
     is_study = true;
+    // --set applies to every run's scenario, after the study's and the variant's own keys.
+    for (StudyVariant& v : spec.variants) v.set.insert(v.set.end(), sets.begin(), sets.end());
     int variant = -1;
     for (size_t i = 0; i < spec.variants.size(); ++i)
       if (spec.variants[i].name == o.variant) variant = static_cast<int>(i);
