@@ -140,6 +140,22 @@ TEST(RhcSqp, MatchesIpoptAlongExample2) {
   EXPECT_LT(c.worst_violation, 1e-3);
 }
 
+// controller.solver: read, written back by to_toml, and a bad value named in the error.
+TEST(ControllerSolverKey, ReadWrittenAndChecked) {
+  const Scenario base = load_scenario("examples/example1.toml");
+  EXPECT_EQ(base.controller.solver, RhcSolver::kIpopt);  // the default until the targets are met
+  const Scenario sqp = load_scenario("examples/example1.toml", {{"controller.solver", "\"sqp\""}});
+  EXPECT_EQ(sqp.controller.solver, RhcSolver::kSqp);
+  const Scenario again = load_scenario_text(to_toml(sqp), "roundtrip.toml");
+  EXPECT_EQ(again.controller.solver, RhcSolver::kSqp);
+  try {
+    load_scenario("examples/example1.toml", {{"controller.solver", "\"osqp\""}});
+    FAIL() << "no error for controller.solver = osqp";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("controller.solver"), std::string::npos) << e.what();
+  }
+}
+
 TEST(SqpOptions, IsValid) {
   std::string err;
   EXPECT_TRUE(SqpOptions{}.IsValid(&err)) << err;
