@@ -27,6 +27,12 @@
 namespace {
 unsigned long long g_allocations = 0;
 }
+// ASan replaces malloc itself: interposing it too would hand ASan memory it did not allocate.
+// In a sanitizer build the counts stay at zero (the report says so).
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kCountsAllocations = false;
+#else
+constexpr bool kCountsAllocations = true;
 extern "C" {
 void* __libc_malloc(size_t);
 void* __libc_calloc(size_t, size_t);
@@ -44,6 +50,7 @@ void* realloc(void* p, size_t n) {
   return __libc_realloc(p, n);
 }
 }
+#endif
 
 namespace engarde::cli {
 namespace {
@@ -238,8 +245,12 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   }
   out += row("controller iterations per solve", iters, 1.0, "");
   if (sqp) out += row("QP interior-point iterations", qp_iters, 1.0, "");
-  out += row("allocations per RHE update", allocs_rhe, 1.0, "");
-  out += row("allocations per RHC solve", allocs_rhc, 1.0, "");
+  if (kCountsAllocations) {
+    out += row("allocations per RHE update", allocs_rhe, 1.0, "");
+    out += row("allocations per RHC solve", allocs_rhc, 1.0, "");
+  } else {
+    out += "  allocations: not counted in a sanitizer build\n";
+  }
   out += row("cycle in the closed loop (Defender::step)", loop_cycle_ms, 1.0, "ms");
   out += row("simulator per run (without cycles)", sim_ms, 1.0, "ms");
   out += row("undefended replay per run", undefended_ms, 1.0, "ms");
