@@ -15,6 +15,12 @@
 namespace {
 unsigned long long g_allocations = 0;
 }
+// ASan (the sanitizer CI build) replaces malloc itself; interposing it here as well would hand
+// ASan memory it did not allocate. There the counting is skipped; the Release build counts.
+#if defined(__SANITIZE_ADDRESS__)
+#define ENGARDE_SKIP_UNDER_ASAN() GTEST_SKIP() << "allocation counting needs the real malloc"
+#else
+#define ENGARDE_SKIP_UNDER_ASAN() (void)0
 extern "C" {
 void* __libc_malloc(size_t);
 void* __libc_calloc(size_t, size_t);
@@ -32,11 +38,13 @@ void* realloc(void* p, size_t n) {
   return __libc_realloc(p, n);
 }
 }
+#endif
 
 namespace engarde::test {
 namespace {
 
 TEST(Allocation, CounterSeesAllocations) {
+  ENGARDE_SKIP_UNDER_ASAN();
   const unsigned long long a0 = g_allocations;
   std::vector<double>* v = new std::vector<double>(100);
   delete v;
@@ -44,6 +52,7 @@ TEST(Allocation, CounterSeesAllocations) {
 }
 
 TEST(Allocation, QpSolveAllocatesNothing) {
+  ENGARDE_SKIP_UNDER_ASAN();
   const int N = 20;
   BlockTridiagonalQp qp(N, 9 * N);
   std::mt19937 rng(7);
@@ -74,6 +83,7 @@ TEST(Allocation, QpSolveAllocatesNothing) {
 // Rhc::solve with the SQP along Example 1's oracle loop, the controller built and warmed up
 // beforehand as the Defender does: zero allocations per cycle.
 TEST(Allocation, SqpCycleAllocatesNothing) {
+  ENGARDE_SKIP_UNDER_ASAN();
   const Scenario sc = load_scenario("examples/example1.toml");
   ControllerSettings c = sc.controller;
   c.max_cpu_time = 10.0;
