@@ -73,21 +73,14 @@ int main(int argc, char** argv) {
     // A command line the parser refuses is bad input (2); --help and --version are not (0).
     return app.exit(e) == 0 ? 0 : 2;
   }
-  if (*bench || *study) {
-    try {
+  // Bad input exits 2, any other failure 1 (the same for every subcommand).
+  try {
+    if (*bench || *study) {
       std::vector<engarde::Override> overrides;
       for (const auto& s : sets) overrides.push_back(engarde::parse_override(s));
       if (*bench) return engarde::cli::bench_command(bench_path, overrides, bench_opt);
       return engarde::cli::study_command(study_path, overrides, study_out, jobs, resume);
-    } catch (const engarde::ScenarioError& e) {
-      std::cerr << "error: " << e.what() << "\n";
-      return 2;
-    } catch (const std::exception& e) {
-      std::cerr << "error: " << e.what() << "\n";
-      return 1;
     }
-  }
-  try {
     const engarde::Scenario s = load(scenario_path, sets);
     if (*check) {
       std::cout << engarde::describe(s) << "ok: " << scenario_path << " is valid\n";
