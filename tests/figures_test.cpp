@@ -224,6 +224,20 @@ TEST(RunFigures, EveryFigureIsWrittenAndWellFormed) {
   EXPECT_NE(slurp((dir / "estimate.svg").string()).find("tip error 10 mm"), std::string::npos);
 }
 
+// An oracle or static defender estimates nothing: every figure is still drawn, and the
+// estimation panel says why it is empty (gnuplot refuses a plot of undefined points).
+TEST(RunFigures, RunWithoutEstimateStillDrawsEveryFigure) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const Scenario s = load_scenario(example("example1.toml"), {{"defender.mode", "\"oracle\""}});
+  RunResult r = synthetic_run(s, 0.145);
+  for (auto& row : r.trajectory) row.has_estimate = false;
+  const fs::path dir = fresh_dir("noestimate");
+  EXPECT_EQ(write_run_figures(s, r, dir.string()).size(), 12u);
+  const std::string margins = slurp((dir / "margins.svg").string());
+  EXPECT_TRUE(well_formed(margins));
+  EXPECT_NE(margins.find("no estimate"), std::string::npos);
+}
+
 TEST(RunFigures, ComparisonDrawsBothRunsSideBySide) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
   const Scenario s = load_scenario(example("example2.toml"));

@@ -133,6 +133,35 @@ TEST(Rhc, OptimumSatisfiesConstraintsAndKkt) {
   }
 }
 
+// controller.target_margin moves the targets' rows from h_bp <= 0 to h_bp <= -margin: at the
+// optimum every target is at least that far behind the blocking plane at every node, and the
+// plane is further from the targets than without the margin.
+TEST(Rhc, TargetMarginKeepsEveryTargetThatFarBehindThePlane) {
+  const Scenario& sc = example1();
+  const double margin = 0.03;  // m
+  double closest[2] = {0, 0};
+  for (int with : {0, 1}) {
+    ControllerSettings c = generous(sc.controller);
+    c.target_margin = with ? margin : 0.0;
+    RhcOptions o;
+    o.fallback = false;
+    Rhc rhc(sc.scene, c, 15e-3, o);
+    RhcSummary s;
+    rhc.solve_cold(oracle_input(sc, 0.09, example1_states()[6]), &s);
+    ASSERT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+    RhcProblem& p = rhc.problem();
+    std::vector<double> g(p.num_constraints());
+    ASSERT_TRUE(p.constraints(rhc.last_solution().x.data(), g.data()));
+    double worst = -1e300;  // largest h_bp(target), mm
+    for (int r = 0; r < p.num_constraints(); ++r)
+      if (p.row_kind(r) == RhcRow::kPlaneTarget) worst = std::max(worst, g[r]);
+    EXPECT_LE(worst, -c.target_margin * 1e3 + 1e-4);  // IPOPT's default tolerances, mm
+    closest[with] = -worst;
+  }
+  EXPECT_LT(closest[0], margin * 1e3 - 1e-3) << "the margin is active at this state";
+  EXPECT_GE(closest[1], margin * 1e3 - 1e-4);
+}
+
 // An attacker out of reach (3 m away) makes the box constraint infeasible at every node: the
 // solve must report it, recover with the slack problem, and still command within bounds.
 TEST(Rhc, InfeasibleProblemRecoversWithSlacks) {

@@ -8,6 +8,9 @@
 #include <unistd.h>
 
 #include "engarde/io/study_output.hpp"
+#include "cli_support.hpp"
+#include "engarde/io/scenario.hpp"
+#include "engarde/simulation/simulator.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
@@ -124,6 +127,50 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
   EXPECT_NE(summary.find("\"interrupted\": true"), std::string::npos);
+}
+
+// `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives
+// the run the study made.
+TEST(Study, ExportedRunReplaysTheStudysRun) {
+  const std::string text = R"(
+name = "small"
+scenario = "example1.toml"
+set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"]
+[attacks]
+kind = "generated"
+count = 2
+seed = 3
+[[variant]]
+name = "static"
+set = ["defender.mode=static"]
+[[variant]]
+name = "rhc"
+set = []
+)";
+  const std::string path = write_temp("engarde_export_test_" + std::to_string(::getpid()) + ".toml", text);
+  const StudySpec spec = load_study(path);
+  const auto runs = expand_study(spec);
+  test::ScratchDir dir("export");
+  const int index = 3;  // attack 1, variant rhc
+  const test::CliResult r =
+      test::run_cli({"study", path, "--out", dir.path().string(), "--export", std::to_string(index)}, dir.path());
+  const test::CliResult bad =
+      test::run_cli({"study", path, "--out", dir.path().string(), "--export", "99"}, dir.path());
+  std::filesystem::remove(path);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string file = (dir / ("run-" + std::to_string(index) + ".toml")).string();
+  ASSERT_TRUE(std::filesystem::exists(file)) << r.out;
+  const Scenario exported = load_scenario(file);
+  ASSERT_EQ(exported.attack.size(), runs[index].scenario.attack.size());
+  EXPECT_TRUE(exported.attack[0].qdot.isApprox(runs[index].scenario.attack[0].qdot, 1e-12));
+  const RunMetrics a = run_one(runs[index], index).metrics;
+  const RunMetrics b = compute_metrics(simulate(exported));
+  EXPECT_EQ(a.outcome, b.outcome);
+  EXPECT_EQ(a.frames_both_seen, b.frames_both_seen);
+  EXPECT_EQ(a.rhc_ok, b.rhc_ok);
+  // A run the study does not have is refused as bad input, with the valid range.
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("the study has runs 0..3"), std::string::npos) << bad.err;
 }
 
 TEST(StudyOutput, WilsonInterval) {

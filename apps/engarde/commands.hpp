@@ -11,6 +11,10 @@ namespace engarde::cli {
 
 int study_command(const std::string& path, const std::vector<Override>& sets, const std::string& out_dir,
                   int jobs, bool resume);
+/// @brief `engarde study --export INDEX`: OUT/run-INDEX.toml, the resolved scenario of one run
+/// (its index as in runs.jsonl and runs.csv), for `engarde run`.
+int study_export(const std::string& path, const std::vector<Override>& sets, const std::string& out_dir,
+                 int index);
 
 /// @brief After `run --out DIR`: DIR/figures/*, with `compare` (KEY=VALUE overrides) a second run
 /// drawn beside the first, with `html` DIR/replay.html. Returns the exit code (figures_command.cpp).

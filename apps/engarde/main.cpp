@@ -55,6 +55,10 @@ int main(int argc, char** argv) {
   study->add_option("--out", study_out, "output folder");
   study->add_option("--jobs", jobs, "worker processes")->check(CLI::Range(1, 256));
   study->add_flag("--resume", resume, "keep the runs already in OUT/runs.jsonl and run the rest");
+  int export_index = -1;
+  study->add_option("--export", export_index,
+                    "write run INDEX's resolved scenario to OUT/run-INDEX.toml and stop (replay it "
+                    "with engarde run)")->check(CLI::NonNegativeNumber);
 
   CLI::App* bench = app.add_subcommand("bench", "replay and time every estimate-and-plan cycle (docs/performance.md)");
   std::string bench_path;
@@ -79,6 +83,7 @@ int main(int argc, char** argv) {
       std::vector<engarde::Override> overrides;
       for (const auto& s : sets) overrides.push_back(engarde::parse_override(s));
       if (*bench) return engarde::cli::bench_command(bench_path, overrides, bench_opt);
+      if (export_index >= 0) return engarde::cli::study_export(study_path, overrides, study_out, export_index);
       return engarde::cli::study_command(study_path, overrides, study_out, jobs, resume);
     }
     const engarde::Scenario s = load(scenario_path, sets);

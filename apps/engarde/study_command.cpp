@@ -96,4 +96,21 @@ int study_command(const std::string& path, const std::vector<Override>& sets, co
   return 0;
 }
 
+int study_export(const std::string& path, const std::vector<Override>& sets, const std::string& out_dir,
+                 int index) {
+  const StudySpec spec = load_study(path, sets);
+  const std::vector<StudyRun> runs = expand_study(spec);
+  if (index >= static_cast<int>(runs.size()))
+    throw ScenarioError(path + ": --export " + std::to_string(index) + ": the study has runs 0.." +
+                        std::to_string(runs.size() - 1));
+  const StudyRun& r = runs[index];
+  std::filesystem::create_directories(out_dir);
+  const std::string file = out_dir + "/run-" + std::to_string(index) + ".toml";
+  write_file_atomic(file, "# Run " + std::to_string(index) + " of study " + spec.name + " (attack " +
+                              std::to_string(r.attack) + ", variant " + spec.variants[r.variant].name +
+                              "), resolved: engarde run " + file + "\n" + to_toml(r.scenario));
+  std::cout << "wrote " << file << "\n";
+  return 0;
+}
+
 }  // namespace engarde::cli

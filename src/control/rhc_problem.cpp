@@ -126,12 +126,12 @@ void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) cons
   for (int k = 1; k <= N_; ++k) {
     const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
     // eq. (hbp_cons): the attacker's tip and base on the positive side, every target on the
-    // non-positive side.
+    // non-positive side, at least target_margin from the plane.
     g_l[r0] = g_l[r0 + 1] = 0.0;
     g_u[r0] = g_u[r0 + 1] = kInf;
     for (int i = 0; i < nt; ++i) {
       g_l[r0 + 2 + i] = -kInf;
-      g_u[r0 + 2 + i] = 0.0;
+      g_u[r0 + 2 + i] = -settings_.target_margin * L;
     }
     // eq. (hbox_cons) as decided in docs/controller.md: [G_d^{-1} G_a p_j]_{y,z} in the box.
     for (int j = 0; j < 2; ++j)

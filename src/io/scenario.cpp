@@ -187,6 +187,7 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.gamma4 = number(c, ks, "controller", "gamma4", k.gamma4, 1.0, kNonNegative);
   k.b_min = vec<2>(c, ks, "controller", "b_min_mm", k.b_min, 1e-3);
   k.b_max = vec<2>(c, ks, "controller", "b_max_mm", k.b_max, 1e-3);
+  k.target_margin = number(c, ks, "controller", "target_margin_mm", k.target_margin, 1e-3, kNonNegative);
   k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
   k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
@@ -375,7 +376,7 @@ std::string describe(const Scenario& s) {
   os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << k.gamma1 << " " << k.gamma2 << " " << k.gamma3 << " "
      << k.gamma4 << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
-     << k.b_max.transpose() * 1e3 << "] mm\n";
+     << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm\n";
   const char* modes[] = {"rhc", "static", "oracle"};
   os << "defender   mode " << modes[static_cast<int>(s.defender.mode)] << ", T_int "
      << s.defender.t_int * 1e3 << " ms\n";
@@ -473,6 +474,7 @@ std::string to_toml(const Scenario& s) {
      << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)
      << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
      << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
+     << "\ntarget_margin_mm = " << num(k.target_margin * 1e3)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\"\n";

@@ -387,17 +387,30 @@ Figure margins_figure(const Scenario& s, const RunResult& r, const std::string& 
   b << "set title 'blocking plane h_bp, eq. (hbp_cons): margin >= 0 holds' font ',11'; set ylabel 'margin (mm)'\n"
     << "plot $ts using 1:" << C::plane_tip() << " with lines lw 2 lc rgb '#1f4fd6' title 'h_bp(attacker tip)', \\\n"
     << "     $ts using 1:" << C::plane_base() << " with lines lw 2 dt 2 lc rgb '#1f4fd6' title 'h_bp(attacker base)', \\\n"
-    << "     $ts using 1:" << C::plane_target() << " with lines lw 2 lc rgb '#9b30d9' title '-h_bp(target), smallest', \\\n"
-    << "     0 with lines lc rgb 'black' notitle\n";
+    << "     $ts using 1:" << C::plane_target() << " with lines lw 2 lc rgb '#9b30d9' title '-h_bp(target), smallest', \\\n";
+  if (s.controller.target_margin > 0)
+    b << "     " << 1e3 * s.controller.target_margin
+      << " with lines dt 2 lc rgb '#9b30d9' title 'controller.target\\_margin', \\\n";
+  b << "     0 with lines lc rgb 'black' notitle\n";
   b << "set title 'box h_box, eq. (hbox_cons): distance to the nearer bound, >= 0 holds' font ',11'\n"
     << "plot $ts using 1:" << C::box(0) << " with lines lw 2 lc rgb '#2ca02c' title 'tip, y_d', \\\n"
     << "     $ts using 1:" << C::box(1) << " with lines lw 2 lc rgb '#ff7f0e' title 'tip, z_d', \\\n"
     << "     $ts using 1:" << C::box(2) << " with lines lw 2 dt 2 lc rgb '#2ca02c' title 'base, y_d', \\\n"
     << "     $ts using 1:" << C::box(3) << " with lines lw 2 dt 2 lc rgb '#ff7f0e' title 'base, z_d', \\\n"
     << "     0 with lines lc rgb 'black' notitle\n";
-  b << "set title 'estimation error of the attacker sword' font ',11'; set ylabel 'error (mm)'\n"
-    << "plot $ts using 1:" << C::tip_err() << " with lines lw 2 lc rgb '#1f4fd6' title 'tip', \\\n"
-    << "     $ts using 1:" << C::base_err() << " with lines lw 2 dt 2 lc rgb '#1f4fd6' title 'base'\n";
+  b << "set title 'estimation error of the attacker sword' font ',11'; set ylabel 'error (mm)'\n";
+  const bool estimated = std::any_of(r.trajectory.begin(), r.trajectory.end(),
+                                     [](const auto& row) { return row.has_estimate; });
+  if (estimated) {
+    b << "plot $ts using 1:" << C::tip_err() << " with lines lw 2 lc rgb '#1f4fd6' title 'tip', \\\n"
+      << "     $ts using 1:" << C::base_err() << " with lines lw 2 dt 2 lc rgb '#1f4fd6' title 'base'\n";
+  } else {
+    // An oracle or static defender has no estimate: an empty panel that says so (gnuplot
+    // refuses a plot whose every point is undefined).
+    b << "set label 1 'no estimate: the defender does not estimate in this mode' at graph 0.5, graph 0.5 center\n"
+      << "set xrange [0:" << 1e3 * (r.trajectory.empty() ? 1.0 : r.trajectory.back().t)
+      << "]; set yrange [0:1]; plot 1/0 notitle\nunset label 1\n";
+  }
   b << "unset multiplot\n";
   fig.body = b.str();
   return fig;

@@ -52,6 +52,9 @@ struct ControllerSettings {
   double gamma1 = 1e-2, gamma2 = 1.0, gamma3 = 1e-4, gamma4 = 1e-4;  ///< docs/controller.md
   Vec2 b_min = Vec2(-0.5, 0.01);  ///< box constraint lower bound (y_d, z_d), m
   Vec2 b_max = Vec2(0.5, 0.6);    ///< box constraint upper bound (y_d, z_d), m
+  /// Every target at least this far on the far side of the blocking plane: h_bp(s) <= -margin
+  /// (the paper's eq. hbp_cons has 0; docs/controller.md), m.
+  double target_margin = 0.0;
   int max_iterations = 100;
   double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
