@@ -73,6 +73,41 @@ TEST(Ekf, NoiselessFromThePriorConvergesButNotTo1e6) {
   EXPECT_NEAR(e.q[5], s.estimator.prior_q[5], 1e-12);
 }
 
+// Where the data make the state observable, the EKF recovers it to 1e-6 too: it needs many
+// frames, not Example 1's ten. The attack is Example 1's u_a at 5 % of its speed, so the camera
+// (defender still at Theta_0) sees tip and base in every frame of the first second (checked:
+// observability here is "both points in >= 190 of the 201 frames, and the sword moves 0.05 rad
+// per joint"). The filter is tuned to the truth it is given: a constant velocity (acceleration
+// noise 1e-4 rad/s^2), noiseless pixels (1e-2 px assumed) and 5 Gauss-Newton relinearisations
+// per frame (the iterated EKF). From the default prior (Theta_0, zero velocity) it reaches
+// 1.7e-8 rad and 3.5e-7 rad/s at 0.99 s (measured); with the defaults tuned for noisy, fast
+// attacks (50 rad/s^2, 0.5 px, one iteration) it stays at ~5e-2 (docs/estimator.md).
+TEST(Ekf, NoiselessLongObservableAttackRecoversTheStateTo1e6) {
+  Scenario s = example(1);
+  s.attack[0].qdot *= 0.05;
+  const std::vector<Frame> frames = record(s, 0.0, 1.0);
+  int both = 0;
+  for (const Frame& f : frames) both += f.pixels.tip_seen && f.pixels.base_seen;
+  ASSERT_GE(both, 190) << "the camera must see the whole attack";
+  EkfEstimator textbook(s.scene, EkfOptions::FromScenario(s));
+  s.estimator.ekf_q_noise = 1e-4;  // estimator.ekf_accel_noise_rad_s2
+  s.estimator.ekf_pixel_noise = 1e-2;  // estimator.ekf_pixel_noise_px
+  s.estimator.ekf_iterations = 5;  // estimator.ekf_iterations
+  const EkfOptions o = EkfOptions::FromScenario(s);
+  ASSERT_EQ(o.iterations, 5);
+  EkfEstimator ekf(s.scene, o);
+  EstimatorSummary sum;
+  const AttackerEstimate e = run(&ekf, frames, 0.015, 1.0, &sum);
+  ASSERT_EQ(sum.status, EstimatorStatus::kSolved) << sum.BriefReport();
+  const AttackerEstimate tr = truth(s, e.time);
+  EXPECT_GT(max_err5(o.prior_qdot, tr.qdot), 0.1);  // the prior is far off
+  EXPECT_LT(max_err5(e.q, tr.q), 1e-6);
+  EXPECT_LT(max_err5(e.qdot, tr.qdot), 1e-6);
+  // The textbook defaults do not get there on the same data: what the tuning buys.
+  const AttackerEstimate d = run(&textbook, frames, 0.015, 1.0, &sum);
+  EXPECT_GT(max_err5(d.q, truth(s, d.time).q), 1e-3);
+}
+
 TEST(Ekf, CovarianceStaysSymmetricPositiveDefinite) {
   const Scenario s = example(1);
   EkfEstimator ekf(s.scene, EkfOptions::FromScenario(s));

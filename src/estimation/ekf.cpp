@@ -32,7 +32,9 @@ bool EkfOptions::IsValid(std::string* error) const {
 EkfOptions EkfOptions::FromScenario(const Scenario& s) {
   EkfOptions o;
   o.accel_noise = s.estimator.ekf_q_noise;
-  o.pixel_noise = std::max(s.camera.noise_px, 0.5);
+  o.pixel_noise = s.estimator.ekf_pixel_noise > 0.0 ? s.estimator.ekf_pixel_noise
+                                                     : std::max(s.camera.noise_px, 0.5);
+  o.iterations = s.estimator.ekf_iterations;
   o.t_obs = s.estimator.t_obs;
   o.prior_q = s.estimator.prior_q;
   o.prior_qdot = s.estimator.prior_qdot;

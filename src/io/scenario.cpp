@@ -174,6 +174,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   e.max_iterations = integer(c, es, "estimator", "max_iterations", e.max_iterations, 1, 10000);
   e.min_frames = integer(c, es, "estimator", "min_frames", e.min_frames, 1, 10000);
   e.ekf_q_noise = number(c, es, "estimator", "ekf_accel_noise_rad_s2", e.ekf_q_noise, 1.0, kPositive);
+  e.ekf_pixel_noise = number(c, es, "estimator", "ekf_pixel_noise_px", e.ekf_pixel_noise, 1.0, kNonNegative);
+  e.ekf_iterations = integer(c, es, "estimator", "ekf_iterations", e.ekf_iterations, 1, 100);
 
   // Controller.
   const toml::table* kt = subtable(c, root, "", "controller");
@@ -468,7 +470,9 @@ std::string to_toml(const Scenario& s) {
      << "\nalpha2 = " << num(e.alpha2) << "\nprior_q_deg = " << arr(e.prior_q, kRadToDeg)
      << "\nprior_qdot_deg_s = " << arr(e.prior_qdot, kRadToDeg)
      << "\nmax_iterations = " << e.max_iterations << "\nmin_frames = " << e.min_frames
-     << "\nekf_accel_noise_rad_s2 = " << num(e.ekf_q_noise) << "\n";
+     << "\nekf_accel_noise_rad_s2 = " << num(e.ekf_q_noise)
+     << "\nekf_pixel_noise_px = " << num(e.ekf_pixel_noise) << "\nekf_iterations = " << e.ekf_iterations
+     << "\n";
   const ControllerSettings& k = s.controller;
   os << "\n[controller]\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
      << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)

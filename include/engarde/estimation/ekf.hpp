@@ -35,8 +35,9 @@ struct EkfOptions {
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;
-  /// @brief The options a scenario asks for. The filter's pixel noise is the scenario's
-  /// camera.noise_px, floored at 0.5 px so a noiseless scenario does not make R singular.
+  /// @brief The options a scenario asks for. The filter's pixel noise is
+  /// estimator.ekf_pixel_noise_px, or when that is 0 (the default) the scenario's
+  /// camera.noise_px floored at 0.5 px, so a noiseless scenario does not make R singular.
   static EkfOptions FromScenario(const Scenario& s);
 };
 

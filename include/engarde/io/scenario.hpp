@@ -40,6 +40,9 @@ struct EstimatorSettings {
   int max_iterations = 50;
   int min_frames = 3;     ///< fewer frames with both points seen in the window: predict only
   double ekf_q_noise = 50.0;  ///< EKF process noise on u_a, rad/s^2 (white acceleration)
+  /// EKF measurement noise assumed, px; 0 (default): camera.noise_px floored at 0.5 px.
+  double ekf_pixel_noise = 0.0;
+  int ekf_iterations = 1;  ///< relinearisations per frame: 1 textbook EKF, more the iterated EKF
 };
 
 /// @brief Which solver the controller uses (docs/performance.md): the real-time SQP with the
