@@ -110,11 +110,24 @@ RunResult synthetic_run(const Scenario& s, double contact_s) {
   return r;
 }
 
+// The folders made by fresh_dir, removed when the test program ends (set
+// ENGARDE_KEEP_TEST_FILES=1 to keep them and look at the figures).
+struct MadeDirs {
+  std::vector<fs::path> dirs;
+  ~MadeDirs() {
+    if (std::getenv("ENGARDE_KEEP_TEST_FILES")) return;
+    std::error_code ec;
+    for (const fs::path& d : dirs) fs::remove_all(d, ec);
+  }
+};
+MadeDirs made_dirs;
+
 fs::path fresh_dir(const std::string& name) {
   // Per process: ctest runs tests in parallel, and other builds may run them at the same time.
   const fs::path d = fs::temp_directory_path() / ("engarde_figures_test_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
+  made_dirs.dirs.push_back(d);
   return d;
 }
 

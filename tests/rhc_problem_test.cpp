@@ -88,6 +88,11 @@ TEST(RhcProblem, Phi1GradientMatchesFiniteDifferences) {
 TEST(RhcProblem, Phi2GradientMatchesFiniteDifferences) {
   check_cost_gradient(weights(0, 1, 0, 0), "phi2", false);
 }
+TEST(RhcProblem, RunningPhi2GradientMatchesFiniteDifferences) {
+  ControllerSettings s = weights(0, 1, 0, 0);
+  s.phi2_running = true;
+  check_cost_gradient(s, "phi2 at every node", false);
+}
 TEST(RhcProblem, Phi3GradientMatchesFiniteDifferences) {
   check_cost_gradient(weights(0, 0, 1, 0), "phi3", false);
 }
@@ -140,9 +145,9 @@ TEST(RhcProblem, ConstraintJacobianMatchesFiniteDifferences) {
 }
 
 // Exact Hessian of the Lagrangian against differences of its gradient, with random multipliers.
-TEST(RhcProblem, LagrangianHessianMatchesFiniteDifferences) {
+void check_lagrangian_hessian(const ControllerSettings& settings) {
   std::mt19937 rng(test_seed() + 7);
-  RhcProblem p(example1().scene, example1().controller);
+  RhcProblem p(example1().scene, settings);
   const int n = p.num_variables(), m = p.num_constraints(), nnz = p.nnz_jacobian();
   const int nh = p.nnz_hessian();
   std::vector<int> jr(nnz), jc(nnz), hr(nh), hc(nh);
@@ -184,6 +189,15 @@ TEST(RhcProblem, LagrangianHessianMatchesFiniteDifferences) {
       EXPECT_LT(rel(a, b, 1e-2), 1e-6) << "column " << i << " trial " << trial;
     }
   }
+}
+
+TEST(RhcProblem, LagrangianHessianMatchesFiniteDifferences) {
+  check_lagrangian_hessian(example1().controller);
+}
+TEST(RhcProblem, LagrangianHessianWithRunningPhi2MatchesFiniteDifferences) {
+  ControllerSettings s = example1().controller;
+  s.phi2_running = true;
+  check_lagrangian_hessian(s);
 }
 
 // The transcription: u[k] = (Theta[k+1] - Theta[k]) / T_disc reproduces the commands it was

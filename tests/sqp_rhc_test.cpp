@@ -21,6 +21,7 @@ ControllerSettings with_solver(ControllerSettings c, RhcSolver s) {
   c.solver = s;
   c.max_cpu_time = 10.0;  // the reference must converge, whatever the load
   c.max_iterations = 1000;
+  if (const char* e = std::getenv("SQP_MAX_ITERATIONS")) c.sqp_iterations = std::atoi(e);
   return c;
 }
 
@@ -36,7 +37,6 @@ RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
 // SQP options, with overrides from the environment for experiments (SQP_MAX_ITERATIONS, ...).
 RhcOptions options_from_env() {
   RhcOptions o;
-  if (const char* e = std::getenv("SQP_MAX_ITERATIONS")) o.sqp.max_iterations = std::atoi(e);
   o.sqp.verbose = std::getenv("SQP_VERBOSE") != nullptr;
   if (const char* e = std::getenv("SQP_QP_TOL")) {
     o.sqp.qp.complementarity_tol = std::atof(e);
@@ -158,6 +158,36 @@ TEST(ControllerSolverKey, ReadWrittenAndChecked) {
     FAIL() << "no error for controller.solver = osqp";
   } catch (const ScenarioError& e) {
     EXPECT_NE(std::string(e.what()).find("controller.solver"), std::string::npos) << e.what();
+  }
+}
+
+// controller.sqp_iterations caps every SQP run of a solve (the warm run and its cold retry), and
+// a capped solve still returns a plan within bounds (a suboptimal one).
+TEST(ControllerSqpIterations, CapsTheSqpRuns) {
+  const Scenario sc = load_scenario("examples/example1.toml",
+                                    {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "2"}});
+  EXPECT_EQ(sc.controller.sqp_iterations, 2);
+  EXPECT_EQ(load_scenario_text(to_toml(sc), "roundtrip.toml").controller.sqp_iterations, 2);
+  const RhcInput in = oracle_input(sc, 0.0, sc.defender_q0);
+  Rhc capped(sc.scene, sc.controller, sc.defender.t_int);
+  ControllerSettings full = sc.controller;
+  full.sqp_iterations = 20;
+  Rhc converged(sc.scene, full, sc.defender.t_int);
+  RhcSummary a, b;
+  const Plan& plan = capped.solve(in, &a);
+  converged.solve(in, &b);
+  EXPECT_LE(a.iterations, 2 * 2) << a.BriefReport();
+  EXPECT_GT(b.iterations, 2) << b.BriefReport();
+  EXPECT_EQ(b.status, RhcStatus::kOptimal) << b.BriefReport();
+  EXPECT_NE(a.status, RhcStatus::kStopped) << a.BriefReport();
+  ASSERT_FALSE(plan.u.empty());
+  for (const Vec6& u : plan.u)
+    EXPECT_TRUE(((u.cwiseAbs() - sc.scene.defender.model.qdot_max).array() <= 1e-9).all());
+  try {
+    load_scenario("examples/example1.toml", {{"controller.sqp_iterations", "0"}});
+    FAIL() << "no error for controller.sqp_iterations = 0";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("controller.sqp_iterations"), std::string::npos) << e.what();
   }
 }
 

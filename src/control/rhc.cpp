@@ -147,9 +147,16 @@ const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
 
 }  // namespace
 
+// The scenario's controller.sqp_iterations decides the SQP's iteration limit.
+SqpOptions with_iterations(SqpOptions o, int iterations) {
+  o.max_iterations = iterations;
+  return o;
+}
+
 struct Rhc::Impl {
   Impl(const Scene& scene, const ControllerSettings& s, double t_int_, const RhcOptions& o)
-      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units), sqp(&problem, o.sqp) {
+      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units),
+        sqp(&problem, with_iterations(o.sqp, s.sqp_iterations)) {
     const int n = problem.num_variables(), N = problem.steps();
     const int m = problem.num_constraints();
     lambda.assign(m, 0.0);

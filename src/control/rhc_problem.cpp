@@ -195,8 +195,12 @@ RhcCostTerms RhcProblem::terms(const double* x) {
   const Vec3 zd = fN.frames[kJoints].linear().col(2);
   t.phi1 = units_.per_m * std::abs(zd.dot(att_tip_[N_] - att_base_[N_]));
   t.epigraph = x[s_index()];
-  // phi2, eq. (phi2), absolute values dropped: h_bp >= 0 at both ends (eq. hbp_cons).
-  t.phi2 = axis_row(fN, 0, att_tip_[N_], nullptr) + axis_row(fN, 0, att_base_[N_], nullptr);
+  // phi2, eq. (phi2), absolute values dropped: h_bp >= 0 at both ends (eq. hbp_cons). At t_f
+  // (the paper), or averaged over nodes 1..N with controller.phi2_running.
+  for (int k = 1; k <= N_; ++k)
+    if (const double w = phi2_weight(k); w != 0.0)
+      t.phi2 += w * (axis_row(nodes_[k].frames, 0, att_tip_[k], nullptr) +
+                     axis_row(nodes_[k].frames, 0, att_base_[k], nullptr));
   const double dtu = dt_ * units_.per_s;
   if (std::isfinite(t.phi3)) {
     // Running cost, right Riemann sum over nodes 1..N (node 0 is fixed by the measurement).
@@ -224,11 +228,15 @@ bool RhcProblem::cost_gradient(const double* x, double* grad) {
     g += s.gamma3 * dtu * 2.0 * (nodes_[k].pix.transpose() * nodes_[k].dpix).transpose();
     Eigen::Map<Vec6>(grad + q_index(k, 0)) += g;
   }
-  // gamma2 phi2 at t_f.
-  Vec6 gt, gb;
-  axis_row(nodes_[N_].frames, 0, att_tip_[N_], &gt);
-  axis_row(nodes_[N_].frames, 0, att_base_[N_], &gb);
-  Eigen::Map<Vec6>(grad + q_index(N_, 0)) += s.gamma2 * (gt + gb);
+  // gamma2 phi2 at t_f (or at every node, phi2_running).
+  for (int k = 1; k <= N_; ++k) {
+    const double w = phi2_weight(k);
+    if (w == 0.0) continue;
+    Vec6 gt, gb;
+    axis_row(nodes_[k].frames, 0, att_tip_[k], &gt);
+    axis_row(nodes_[k].frames, 0, att_base_[k], &gb);
+    Eigen::Map<Vec6>(grad + q_index(k, 0)) += s.gamma2 * w * (gt + gb);
+  }
   // gamma1 phi1 through its epigraph variable.
   grad[s_index()] = s.gamma1;
   for (int i = first_slack(); i < n_; ++i) grad[i] = s.slack_weight;
@@ -452,9 +460,9 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
                                 nodes_[k].pix[0] * Hpix[0] + nodes_[k].pix[1] * Hpix[1]);
       H += obj_factor * s.gamma3 * dtu * Hphi3;
     }
-    // phi2 at t_f: gamma2 (h_bp(tip) + h_bp(base)).
-    if (k == N_ && obj_factor != 0.0 && s.gamma2 != 0.0)
-      H += obj_factor * s.gamma2 * L *
+    // phi2: gamma2 w_k (h_bp(tip) + h_bp(base)), w_k = 1 at t_f only, or 1/N everywhere.
+    if (const double w = phi2_weight(k); w != 0.0 && obj_factor != 0.0 && s.gamma2 != 0.0)
+      H += obj_factor * s.gamma2 * w * L *
            (axis_hessian(f, 6, Rd.col(0), att_tip_[k], true) +
             axis_hessian(f, 6, Rd.col(0), att_base_[k], true));
     // Constraint rows at node k (eqs. hbp_cons, hbox_cons).

@@ -193,6 +193,9 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
   k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
+  k.phi2_running = choice(c, ks, "controller", "phi2", k.phi2_running ? "running" : "terminal",
+                          {"terminal", "running"}) == "running";
+  k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
   k.solver = choice(c, ks, "controller", "solver", k.solver == RhcSolver::kSqp ? "sqp" : "ipopt",
                     {"sqp", "ipopt"}) == "sqp"
                  ? RhcSolver::kSqp
@@ -479,9 +482,11 @@ std::string to_toml(const Scenario& s) {
      << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
      << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
      << "\ntarget_margin_mm = " << num(k.target_margin * 1e3)
+     << "\nphi2 = \"" << (k.phi2_running ? "running" : "terminal") << "\""
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
-     << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\"\n";
+     << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""
+     << "\nsqp_iterations = " << k.sqp_iterations << "\n";
   const char* modes[] = {"rhc", "static", "oracle"};
   os << "\n[defender]\nmode = \"" << modes[static_cast<int>(s.defender.mode)]
      << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\n";

@@ -27,7 +27,7 @@ namespace engarde {
 /// @brief The unweighted cost terms of eq. (rhc) at one point, in RhcUnits.
 struct RhcCostTerms {
   double phi1 = 0.0;    ///< |z_d^T (tip_a - base_a)| at t_f, eq. (phi1), mm
-  double phi2 = 0.0;    ///< sum_j h_bp(p_j) at t_f, eq. (phi2) without |.|, mm
+  double phi2 = 0.0;    ///< sum_j h_bp(p_j) at t_f, eq. (phi2) without |.| (or its node mean), mm
   double phi3 = 0.0;    ///< int phi3 dtau, eq. (phi3), px^2 s
   double effort = 0.0;  ///< int ||u_d||^2 dtau, (rad/s)^2 s
   double slack = 0.0;   ///< sum of slacks (0 unless the slack problem), mm
@@ -119,6 +119,10 @@ class RhcProblem {
     double depth = 1.0;
   };
   bool update(const double* x);
+  // Weight of node k (1..N) in phi2: 1 at N only (eq. phi2), or 1/N at every node.
+  double phi2_weight(int k) const {
+    return settings_.phi2_running ? 1.0 / N_ : (k == N_ ? 1.0 : 0.0);
+  }
   Vec6 q_at(const double* x, int k) const;
   // a_c^T (p - o_d) and its gradient wrt Theta_d (eqs. hbp_cons, hbox_cons), in mm.
   double axis_row(const ArmFrames& f, int c, const Vec3& p, Vec6* grad) const;

@@ -27,7 +27,9 @@ namespace engarde {
 class RhcProblem;
 
 struct SqpOptions {
-  int max_iterations = 20;  ///< SQP iterations per solve (measured: 10 lose Example 1, docs/performance.md)
+  /// SQP iterations per solve (measured: 10 lose Example 1, docs/performance.md). `Rhc` sets
+  /// it from the scenario's controller.sqp_iterations.
+  int max_iterations = 20;
   /// Converged when the accepted step is below this in every joint angle (rad) and the plan
   /// violates no hard row by more than `feasibility_tol`.
   double step_tol = 1e-4;

@@ -58,10 +58,16 @@ struct ControllerSettings {
   /// Every target at least this far on the far side of the blocking plane: h_bp(s) <= -margin
   /// (the paper's eq. hbp_cons has 0; docs/controller.md), m.
   double target_margin = 0.0;
+  /// phi2 (the swords' distance to the blocking plane) at t_f only, as the paper (false), or
+  /// averaged over every node of the horizon (true; docs/controller.md).
+  bool phi2_running = false;
   int max_iterations = 100;
   double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
   RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
+  /// SQP iterations per solve (`controller.sqp_iterations`); 1 is a real-time iteration
+  /// scheme, one QP per cycle (docs/performance.md measures the trade-off).
+  int sqp_iterations = 20;
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
 
