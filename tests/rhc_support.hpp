@@ -1,6 +1,6 @@
 #pragma once
-// Helpers shared by the controller tests and benchmark: segment distances for contact and hit,
-// and the oracle closed loop (true attacker state fed to the RHC every T_int).
+// Helpers shared by the controller tests and benchmark: the oracle closed loop (true attacker
+// state fed to the RHC every T_int), with contact and hit from the simulator's geometry.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -9,43 +9,9 @@
 
 #include "engarde/control/rhc.hpp"
 #include "engarde/io/scenario.hpp"
+#include "engarde/simulation/contact.hpp"
 
 namespace engarde::test {
-
-/// Distance between segments [p0,p1] and [q0,q1] (closest points, clamped; Ericson 5.1.9).
-inline double segment_distance(const Vec3& p0, const Vec3& p1, const Vec3& q0, const Vec3& q1) {
-  const Vec3 d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
-  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
-  double s = 0.0, t = 0.0;
-  if (a <= 1e-15 && e <= 1e-15) return r.norm();
-  if (a <= 1e-15) {
-    t = std::clamp(f / e, 0.0, 1.0);
-  } else {
-    const double c = d1.dot(r);
-    if (e <= 1e-15) {
-      s = std::clamp(-c / a, 0.0, 1.0);
-    } else {
-      const double b = d1.dot(d2), den = a * e - b * b;
-      s = den > 1e-15 ? std::clamp((b * f - c * e) / den, 0.0, 1.0) : 0.0;
-      t = (b * s + f) / e;
-      if (t < 0.0) {
-        t = 0.0;
-        s = std::clamp(-c / a, 0.0, 1.0);
-      } else if (t > 1.0) {
-        t = 1.0;
-        s = std::clamp((b - c) / a, 0.0, 1.0);
-      }
-    }
-  }
-  return ((p0 + s * d1) - (q0 + t * d2)).norm();
-}
-
-/// Distance from point p to segment [a,b].
-inline double point_segment_distance(const Vec3& p, const Vec3& a, const Vec3& b) {
-  const Vec3 d = b - a;
-  const double t = std::clamp(d.dot(p - a) / std::max(d.squaredNorm(), 1e-15), 0.0, 1.0);
-  return (a + t * d - p).norm();
-}
 
 struct ClosedLoopResult {
   double contact_time = std::numeric_limits<double>::infinity();  ///< s, blades within 10 mm
@@ -97,14 +63,14 @@ inline ClosedLoopResult run_oracle(const Scenario& sc, const ControllerSettings&
       const double tc = t + (i + 1) * check_dt;
       const SwordPoints d = sword_points(sc.scene.defender, qd);
       const SwordPoints a = sword_points(sc.scene.attacker, sc.attacker_q(tc));
-      const double dist = segment_distance(d.base, d.tip, a.base, a.tip);
+      const double dist = segment_distance(BladeSegment{d.base, d.tip}, BladeSegment{a.base, a.tip});
       r.min_blade_distance = std::min(r.min_blade_distance, dist);
       if (dist < contact_m) {
         r.contact_time = tc;
         return r;
       }
       for (const Vec3& p : sc.scene.targets)
-        if (point_segment_distance(p, a.base, a.tip) < hit_m) {
+        if (point_segment_distance(p, BladeSegment{a.base, a.tip}) < hit_m) {
           r.hit_time = tc;
           return r;
         }
