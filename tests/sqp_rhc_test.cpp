@@ -191,6 +191,21 @@ TEST(ControllerSqpIterations, CapsTheSqpRuns) {
   }
 }
 
+// gamma1 = 0 leaves the epigraph variable s without cost or curvature; the SQP's QP must still
+// be regular (it failed numerically on every state before the H_ss floor) and match IPOPT.
+TEST(RhcSqp, Gamma1ZeroStillSolves) {
+  const Scenario sc = load_scenario("examples/example1.toml", {{"controller.gamma1", "0"}});
+  const RhcInput in = oracle_input(sc, 0.0, sc.defender_q0);
+  Rhc sqp(sc.scene, with_solver(sc.controller, RhcSolver::kSqp), sc.defender.t_int);
+  Rhc ipopt(sc.scene, with_solver(sc.controller, RhcSolver::kIpopt), sc.defender.t_int);
+  RhcSummary a, b;
+  sqp.solve(in, &a);
+  ipopt.solve_cold(in, &b);
+  ASSERT_EQ(a.status, RhcStatus::kOptimal) << a.BriefReport();
+  ASSERT_EQ(b.status, RhcStatus::kOptimal) << b.BriefReport();
+  EXPECT_LE((a.cost - b.cost) / std::abs(b.cost), 0.01) << a.cost << " vs " << b.cost;
+}
+
 TEST(SqpOptions, IsValid) {
   std::string err;
   EXPECT_TRUE(SqpOptions{}.IsValid(&err)) << err;
