@@ -13,6 +13,16 @@
 
 namespace engarde::test {
 
+/// The RHC's input at time t with the attacker's TRUE state and the defender at qd.
+inline RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
+  RhcInput in;
+  in.time = t;
+  in.q_defender = qd;
+  in.q_attacker = sc.attacker_q(t);
+  in.qdot_attacker = sc.attack_qdot(t);
+  return in;
+}
+
 struct ClosedLoopResult {
   double contact_time = std::numeric_limits<double>::infinity();  ///< s, blades within 10 mm
   double hit_time = std::numeric_limits<double>::infinity();      ///< s, attacker within 20 mm
@@ -38,11 +48,7 @@ inline ClosedLoopResult run_oracle(const Scenario& sc, const ControllerSettings&
   double t = 0.0;
   const int sub = static_cast<int>(std::lround(t_int / check_dt));
   while (t < t_end - 1e-12) {
-    RhcInput in;
-    in.time = t;
-    in.q_defender = qd;
-    in.q_attacker = sc.attacker_q(t);
-    in.qdot_attacker = sc.attack_qdot(t);
+    const RhcInput in = oracle_input(sc, t, qd);
     RhcSummary sum;
     const Plan& plan = rhc.solve(in, &sum);
     r.q_defender.push_back(qd);

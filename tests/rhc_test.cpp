@@ -14,15 +14,6 @@
 namespace engarde::test {
 namespace {
 
-RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
-  RhcInput in;
-  in.time = t;
-  in.q_defender = qd;
-  in.q_attacker = sc.attacker_q(t);
-  in.qdot_attacker = sc.attack_qdot(t);
-  return in;
-}
-
 ControllerSettings generous(ControllerSettings c) {
   c.max_iterations = 1000;
   c.max_cpu_time = 20.0;

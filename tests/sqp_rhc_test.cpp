@@ -25,15 +25,6 @@ ControllerSettings with_solver(ControllerSettings c, RhcSolver s) {
   return c;
 }
 
-RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
-  RhcInput in;
-  in.time = t;
-  in.q_defender = qd;
-  in.q_attacker = sc.attacker_q(t);
-  in.qdot_attacker = sc.attack_qdot(t);
-  return in;
-}
-
 // SQP options, with overrides from the environment for experiments (SQP_MAX_ITERATIONS, ...).
 RhcOptions options_from_env() {
   RhcOptions o;

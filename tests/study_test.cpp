@@ -26,8 +26,7 @@ std::string write_temp(const std::string& name, std::string text) {
 }
 
 // A short study: 2 generated attacks x 2 variants, 150 ms of simulation each.
-StudySpec small_study() {
-  const std::string p = write_temp("engarde_study_test_" + std::to_string(::getpid()) + ".toml", R"(
+const char* const kSmallStudy = R"(
 name = "small"
 scenario = "example1.toml"
 set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"]
@@ -41,7 +40,10 @@ set = ["defender.mode=static"]
 [[variant]]
 name = "rhc"
 set = []
-)");
+)";
+
+StudySpec small_study() {
+  const std::string p = write_temp("engarde_study_test_" + std::to_string(::getpid()) + ".toml", kSmallStudy);
   StudySpec s = load_study(p);
   std::filesystem::remove(p);
   return s;
@@ -132,22 +134,7 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
 // `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives
 // the run the study made.
 TEST(Study, ExportedRunReplaysTheStudysRun) {
-  const std::string text = R"(
-name = "small"
-scenario = "example1.toml"
-set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"]
-[attacks]
-kind = "generated"
-count = 2
-seed = 3
-[[variant]]
-name = "static"
-set = ["defender.mode=static"]
-[[variant]]
-name = "rhc"
-set = []
-)";
-  const std::string path = write_temp("engarde_export_test_" + std::to_string(::getpid()) + ".toml", text);
+  const std::string path = write_temp("engarde_export_test_" + std::to_string(::getpid()) + ".toml", kSmallStudy);
   const StudySpec spec = load_study(path);
   const auto runs = expand_study(spec);
   test::ScratchDir dir("export");
