@@ -283,5 +283,16 @@ TEST(ScenarioRoundTrip, NamesWithQuotesBackslashesAndControlCharacters) {
   EXPECT_EQ(to_toml(b), to_toml(a));
 }
 
+// Found by fuzz/scenario_fuzzer: a camera mount pitch of -82.42 deg came back from the rotation
+// matrix as -82.4200000000001 and then -82.4200000000003, so to_toml was not a fixed point.
+TEST(ScenarioRoundTrip, MountAnglesAreAFixedPoint) {
+  std::string text = read_text(kExamples / "example1.toml");
+  text = replace_once(text, "rpy_deg = [127.33, -41.42, 108.12]", "rpy_deg = [127.33, -82.42, 100.12]");
+  const Scenario a = load_scenario_text(text, (kExamples / "mount.toml").string());
+  const std::string once = to_toml(a);
+  EXPECT_NE(once.find("rpy_deg = [127.33, -82.42, 100.12]"), std::string::npos) << once;
+  EXPECT_EQ(to_toml(load_scenario_text(once, "resolved.toml")), once);
+}
+
 }  // namespace
 }  // namespace engarde

@@ -145,13 +145,13 @@ const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
   }
 }
 
-}  // namespace
-
 // The scenario's controller.sqp_iterations decides the SQP's iteration limit.
 SqpOptions with_iterations(SqpOptions o, int iterations) {
   o.max_iterations = iterations;
   return o;
 }
+
+}  // namespace
 
 struct Rhc::Impl {
   Impl(const Scene& scene, const ControllerSettings& s, double t_int_, const RhcOptions& o)

@@ -172,7 +172,7 @@ void RhcSqp::build_qp(const double* x) {
   // s enters the cost linearly (gamma1 s); with gamma1 = 0 it has neither cost nor curvature and
   // the normal matrix is singular along it: then the node blocks' floor keeps it regular. (Not
   // otherwise: on Example 2 the floor changed the iterates and one later QP failed.)
-  qp_.H_ss = grad_[p_->s_index()] == 0.0 ? opt_.min_curvature : 0.0;
+  qp_.H_ss = grad_[is] == 0.0 ? opt_.min_curvature : 0.0;
   qp_.g_s = grad_[is];
   qp_.s_lo = xl_[is] - x[is];
   qp_.s_hi = kInf;

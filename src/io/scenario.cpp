@@ -399,19 +399,24 @@ std::string describe(const Scenario& s) {
 namespace engarde {
 namespace {
 
-std::string num(double v) {
+// Roll, pitch and yaw come back from the rotation matrix with ~1e-13 deg of rounding, which 15
+// digits would print (the scenario fuzzer found -82.42 written as -82.4200000000001, then
+// ...03). 12 digits (1e-10 relative) keep what any mount needs and make to_toml a fixed point.
+constexpr int kRpyDigits = 12;
+
+std::string num(double v, int digits = 15) {
   if (v == 0.0) v = 0.0;  // no "-0.0" in files
   char b[64];
-  std::snprintf(b, sizeof b, "%.15g", v);  // 15 digits survive text -> double -> text
+  std::snprintf(b, sizeof b, "%.*g", digits, v);  // 15 digits survive text -> double -> text
   std::string s(b);
   // Keep TOML floats floats (1 -> 1.0) so types survive a round trip.
   if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
   return s;
 }
 template <class V>
-std::string arr(const V& v, double scale) {
+std::string arr(const V& v, double scale, int digits = 15) {
   std::string s = "[";
-  for (int i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i] * scale);
+  for (int i = 0; i < v.size(); ++i) s += (i ? ", " : "") + num(v[i] * scale, digits);
   return s + "]";
 }
 // A TOML basic string: quotes, backslashes and control characters escaped, so any name
@@ -434,7 +439,7 @@ std::string quoted(const std::string& v) {
   return s + "\"";
 }
 std::string pose_toml(const Pose& g) {
-  return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(rpy(g), kRadToDeg) + " }";
+  return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(rpy(g), kRadToDeg, kRpyDigits) + " }";
 }
 
 }  // namespace

@@ -65,8 +65,9 @@ struct ControllerSettings {
   double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
   RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
-  /// SQP iterations per solve (`controller.sqp_iterations`); 1 is a real-time iteration
-  /// scheme, one QP per cycle (docs/performance.md measures the trade-off).
+  /// SQP iterations per SQP run (`controller.sqp_iterations`); 1 is one QP per run, a
+  /// real-time iteration scheme (a warm run that ends infeasible adds one cold run;
+  /// docs/performance.md measures the trade-off).
   int sqp_iterations = 20;
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
