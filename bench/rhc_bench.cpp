@@ -26,12 +26,7 @@ struct Fixture {
     c.max_cpu_time = 10.0;
     const auto r = test::run_oracle(sc, c, sc.defender.t_int);
     for (size_t i = 0; i < r.q_defender.size(); ++i) {
-      RhcInput in;
-      in.time = i * sc.defender.t_int;
-      in.q_defender = r.q_defender[i];
-      in.q_attacker = sc.attacker_q(in.time);
-      in.qdot_attacker = sc.attack_qdot(in.time);
-      inputs.push_back(in);
+      inputs.push_back(test::oracle_input(sc, i * sc.defender.t_int, r.q_defender[i]));
     }
   }
 };

@@ -94,11 +94,7 @@ TEST(Allocation, SqpCycleAllocatesNothing) {
   ASSERT_GE(loop.q_defender.size(), 5u);
   unsigned long long worst = 0;
   for (size_t i = 0; i < loop.q_defender.size(); ++i) {
-    RhcInput in;
-    in.time = i * sc.defender.t_int;
-    in.q_defender = loop.q_defender[i];
-    in.q_attacker = sc.attacker_q(in.time);
-    in.qdot_attacker = sc.attack_qdot(in.time);
+    const RhcInput in = oracle_input(sc, i * sc.defender.t_int, loop.q_defender[i]);
     const unsigned long long a0 = g_allocations;
     rhc.solve(in, &s);
     if (i > 0) worst = std::max(worst, g_allocations - a0);  // the first solve may size buffers
