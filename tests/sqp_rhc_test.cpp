@@ -43,6 +43,10 @@ RhcOptions options_from_env() {
     o.sqp.qp.warm_floor = std::atof(e);
   }
   if (const char* e = std::getenv("SQP_SHRINK")) o.sqp.trust_shrink = std::atof(e);
+  if (const char* e = std::getenv("SQP_ADAPTIVE_PENALTY")) o.sqp.adaptive_penalty = std::atoi(e);
+  if (const char* e = std::getenv("SQP_GROW_RATIO")) o.sqp.trust_grow_ratio = std::atof(e);
+  if (const char* e = std::getenv("SQP_PENALTY0")) o.sqp.initial_penalty = std::atof(e);
+  if (const char* e = std::getenv("SQP_PENALTY_MARGIN")) o.sqp.penalty_margin = std::atof(e);
   return o;
 }
 

@@ -102,7 +102,7 @@ double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
   for (int r = 0; r < m_; ++r)
     if (merit_row_[r]) v += std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
   *viol = v;
-  return *f + weight_ * v;
+  return *f + nu_ * v;
 }
 
 // Clip the eigenvalues of a symmetric 6x6 block from below. Cheap test first: most blocks are
@@ -182,6 +182,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda) {
   SqpSummary sum;
   p_->set_slack(false);
   p_->bounds(xl_.data(), xu_.data(), gl_.data(), gu_.data());
+  nu_ = opt_.adaptive_penalty ? opt_.initial_penalty : weight_;
   bool ok = false;
   double f = 0.0, viol = 0.0;
   double phi = merit(x, &ok, &f, &viol);
@@ -218,8 +219,22 @@ SqpSummary RhcSqp::solve(double* x, double* lambda) {
     // Predicted decrease of the merit by the QP model (>= 0: d = 0 is feasible for the QP).
     const double quad = qp_.quadratic_objective();
     double lin_viol = qs.elastic_sum;
-    const double pred = -quad + weight_ * (viol - lin_viol);
     for (int r = 0; r < m_; ++r) lam_qp_[r] = -qp_.y[r];  // IPOPT's sign convention
+    if (opt_.adaptive_penalty) {
+      // The merit's price of violation: just above the largest multiplier of a merit row (then
+      // the QP step is a descent direction of the exact L1 merit, Nocedal & Wright 18.3), and
+      // large enough that the model predicts a decrease; never above the QP's elastic price.
+      double need = 0.0;
+      for (int r = 0; r < m_; ++r)
+        if (merit_row_[r]) need = std::max(need, std::abs(lam_qp_[r]));
+      need *= opt_.penalty_margin;
+      if (viol - lin_viol > 0.0 && quad > 0.0) need = std::max(need, 2.0 * quad / (viol - lin_viol));
+      if (need > nu_) {
+        nu_ = std::min(weight_, need);
+        phi = f + nu_ * viol;
+      }
+    }
+    const double pred = -quad + nu_ * (viol - lin_viol);
     double dmax = 0.0;
     for (int k = 0; k < N_; ++k) dmax = std::max(dmax, qp_.x[k].lpNorm<Eigen::Infinity>());
     if (pred <= opt_.predicted_decrease_tol * (1.0 + std::abs(f)) ||
@@ -289,7 +304,10 @@ SqpSummary RhcSqp::solve(double* x, double* lambda) {
     // Trust region: a step the linearisation predicted well may grow; a cut one shrinks the
     // region to what the line search found acceptable, so the next QP stays where its model
     // of the curved rows holds.
-    if (alpha == 1.0)
+    const double ratio = (phi - phi_t) / pred;  // actual over predicted merit decrease
+    if (alpha == 1.0 && ratio < opt_.trust_grow_ratio)
+      ;  // a full step the model predicted poorly: keep the radius
+    else if (alpha == 1.0)
       radius_ = std::min(opt_.trust_radius, std::max(radius_, opt_.trust_grow * dmax));
     else
       radius_ = std::max(opt_.min_trust_radius, std::max(alpha, opt_.trust_shrink) * dmax);
@@ -303,7 +321,8 @@ SqpSummary RhcSqp::solve(double* x, double* lambda) {
     }
   }
   sum.cost = f;
-  sum.merit = phi;
+  // Reported with the elastic price, so that two runs (warm and cold) compare on one scale.
+  sum.merit = f + weight_ * viol;
   sum.violation = viol;
   sum.max_violation = p_->max_violation(x);
   return sum;

@@ -39,10 +39,18 @@ struct SqpOptions {
   double trust_radius = 0.5;    ///< largest bound on each joint angle's step, rad
   double min_trust_radius = 1e-3;  ///< the trust region never shrinks below this, rad
   double trust_grow = 4.0;    ///< after a full step: radius >= trust_grow * |step|
+  /// ... but only when the step achieved at least this fraction of the predicted merit decrease
+  double trust_grow_ratio = 0.75;
   double trust_shrink = 0.25; ///< after a cut step: radius = max(alpha, trust_shrink) * |step|
   double min_curvature = 1e-4;  ///< eigenvalue floor of each node's Hessian block
   double armijo = 1e-4;         ///< sufficient-decrease fraction of the predicted decrease
   int max_backtracks = 8;
+  /// Price the merit's violation term adaptively (from `initial_penalty`, raised to
+  /// `penalty_margin` x the largest merit-row multiplier, at most the elastic price
+  /// slack_weight) instead of at slack_weight throughout.
+  bool adaptive_penalty = true;
+  double initial_penalty = 1.0;
+  double penalty_margin = 1.5;
   /// When the full step is refused, re-solve the QP once with the rows shifted by their
   /// second-order error at the trial point, and try that step.
   bool second_order_correction = true;
@@ -97,6 +105,7 @@ class RhcSqp {
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<bool> elastic_row_, merit_row_;
   double weight_;
+  double nu_ = 0.0;  // the merit's current price of violation (<= weight_)
   double radius_ = 0.5;  // current trust radius, rad
 };
 
