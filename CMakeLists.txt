@@ -5,6 +5,7 @@ option(ENGARDE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(ENGARDE_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(ENGARDE_WERROR "Treat warnings as errors" OFF)
 option(ENGARDE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(ENGARDE_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (clang only, scripts/fuzz.sh)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -13,7 +14,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# Every dependency comes from Debian 12 (see .ci/install-deps).
+# Every dependency comes from Debian 12 (scripts/setup.sh installs them).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(tomlplusplus REQUIRED)

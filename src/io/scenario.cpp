@@ -39,10 +39,14 @@ ArmModel read_robot(Ctx& c, const toml::table& t, const std::string& prefix) {
     m.dh[i].d = number(c, *row, p, "d_mm", 0.0, 1e-3);
     m.dh[i].theta_offset = number(c, *row, p, "theta_offset_deg", 0.0, kDegToRad);
   }
+  // Defaults: the paper's Table I (the DH table has none: it is the robot).
+  const Vec6 table1_q_max = (Vec6() << 180, 150, 190, 190, 220, 360).finished() * kDegToRad;
+  const Vec6 table1_qdot_max = (Vec6() << 350, 350, 400, 450, 450, 720).finished() * kDegToRad;
+  const Vec6 table1_q0 = (Vec6() << 0, 135, 95, 0, 115, -15).finished() * kDegToRad;
   m.sword_length = number(c, t, prefix, "sword_length_mm", 0.88, 1e-3, kPositive);
-  m.q_max = vec<6>(c, t, prefix, "q_max_deg", Vec6(Vec6::Constant(kPi)), kDegToRad, kPositive);
-  m.qdot_max = vec<6>(c, t, prefix, "qdot_max_deg_s", Vec6(Vec6::Constant(kPi)), kDegToRad, kPositive);
-  m.q0 = vec<6>(c, t, prefix, "q0_deg", Vec6(Vec6::Zero()), kDegToRad);
+  m.q_max = vec<6>(c, t, prefix, "q_max_deg", table1_q_max, kDegToRad, kPositive);
+  m.qdot_max = vec<6>(c, t, prefix, "qdot_max_deg_s", table1_qdot_max, kDegToRad, kPositive);
+  m.q0 = vec<6>(c, t, prefix, "q0_deg", table1_q0, kDegToRad);
   return m;
 }
 
@@ -376,11 +380,12 @@ std::string describe(const Scenario& s) {
      << s.camera.latency * 1e3 << " ms, seed " << s.camera.seed << "\n";
   const EstimatorSettings& e = s.estimator;
   os << "estimator  " << (e.kind == EstimatorKind::kRhe ? "rhe" : "ekf") << ", T_obs "
-     << e.t_obs * 1e3 << " ms, alpha1 " << e.alpha1 << ", alpha2 " << e.alpha2 << "\n";
+     << e.t_obs * 1e3 << " ms, alpha1 " << std::defaultfloat << e.alpha1 << ", alpha2 "
+     << e.alpha2 << std::fixed << "\n";
   const ControllerSettings& k = s.controller;
   os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
-     << k.steps() << " steps), gamma [" << k.gamma1 << " " << k.gamma2 << " " << k.gamma3 << " "
-     << k.gamma4 << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
+     << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
+     << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
      << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm\n";
   const char* modes[] = {"rhc", "static", "oracle"};
   os << "defender   mode " << modes[static_cast<int>(s.defender.mode)] << ", T_int "
@@ -391,6 +396,9 @@ std::string describe(const Scenario& s) {
        << "]\n";
   os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
      << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+  // Every key with its resolved value, defaults included, in the file's own units: to_toml
+  // writes them all (it is what `run --out` saves), so nothing can be left out here.
+  os << "\nresolved scenario (every key, defaults included):\n" << to_toml(s);
   return os.str();
 }
 
