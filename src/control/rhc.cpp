@@ -231,12 +231,13 @@ struct Rhc::Impl {
 
   // One SQP run from the commands `u` (and the multipliers in `lambda`); true when it produced
   // a point (converged, or stopped at a limit), with its summary in `ss`.
-  bool run_sqp(const std::vector<Vec6>& u, SqpSummary* ss) {
+  bool run_sqp(const std::vector<Vec6>& u, SqpSummary* ss,
+               std::chrono::steady_clock::time_point deadline) {
     problem.set_slack(false);
     problem.x_from_commands(u, x0.data());
-    *ss = sqp.solve(x0.data(), lambda.data());
+    *ss = sqp.solve(x0.data(), lambda.data(), deadline);
     return ss->status == SqpStatus::kConverged || ss->status == SqpStatus::kMaxIterations ||
-           ss->status == SqpStatus::kLineSearchFailed;
+           ss->status == SqpStatus::kTimeLimit || ss->status == SqpStatus::kLineSearchFailed;
   }
 
   // The previous plan shifted to start at `t`; zero past its end.
@@ -293,11 +294,16 @@ struct Rhc::Impl {
           shift_multipliers(in.time);
         else
           std::fill(lambda.begin(), lambda.end(), 0.0);
+        // One wall-clock deadline for the whole ladder (controller.max_cpu_time_ms).
+        const auto deadline =
+            t_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                          std::chrono::duration<double>(settings.max_cpu_time));
         SqpSummary ss;
-        bool got = run_sqp(warm, &ss);
+        bool got = run_sqp(warm, &ss, deadline);
         s.iterations = ss.iterations;
         s.qp_iterations = ss.qp_iterations;
-        if (mode == Mode::kWarm && (!got || ss.max_violation > kAcceptViolation)) {
+        if (mode == Mode::kWarm && (!got || ss.max_violation > kAcceptViolation) &&
+            std::chrono::steady_clock::now() < deadline) {
           // The warm start led to an infeasible stationary point of the L1 merit (the
           // constraints are not convex) or failed: start again from standing still, as the
           // reference does, and keep the better of the two.
@@ -306,7 +312,7 @@ struct Rhc::Impl {
           std::fill(lambda.begin(), lambda.end(), 0.0);
           std::fill(zero.begin(), zero.end(), Vec6::Zero());
           SqpSummary sc;
-          const bool got_cold = run_sqp(zero, &sc);
+          const bool got_cold = run_sqp(zero, &sc, deadline);
           s.iterations += sc.iterations;
           s.qp_iterations += sc.qp_iterations;
           if (got_cold && (!got || sc.merit < ss.merit)) {

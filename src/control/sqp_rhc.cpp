@@ -14,6 +14,7 @@ const char* to_string(SqpStatus s) {
     case SqpStatus::kConverged: return "sqp_converged";
     // Short names: they fit std::string's small buffer, so reporting them allocates nothing.
     case SqpStatus::kMaxIterations: return "sqp_max_iter";
+    case SqpStatus::kTimeLimit: return "sqp_time_limit";
     case SqpStatus::kLineSearchFailed: return "sqp_linesearch";
     case SqpStatus::kQpFailed: return "sqp_qp_failed";
     case SqpStatus::kEvaluationFailed: return "sqp_eval_fail";
@@ -178,7 +179,8 @@ void RhcSqp::build_qp(const double* x) {
   qp_.s_hi = kInf;
 }
 
-SqpSummary RhcSqp::solve(double* x, double* lambda) {
+SqpSummary RhcSqp::solve(double* x, double* lambda,
+                         std::chrono::steady_clock::time_point deadline) {
   SqpSummary sum;
   p_->set_slack(false);
   p_->bounds(xl_.data(), xu_.data(), gl_.data(), gu_.data());
@@ -201,6 +203,10 @@ SqpSummary RhcSqp::solve(double* x, double* lambda) {
   sum.status = SqpStatus::kMaxIterations;
   radius_ = opt_.trust_radius;
   for (int it = 0; it < opt_.max_iterations; ++it) {
+    if (it > 0 && std::chrono::steady_clock::now() >= deadline) {
+      sum.status = SqpStatus::kTimeLimit;
+      break;
+    }
     // Hessian of the Lagrangian at the current multipliers, then the QP.
     if (!p_->lagrangian_hessian(x, 1.0, lambda, hes_.data())) {
       sum.status = SqpStatus::kEvaluationFailed;

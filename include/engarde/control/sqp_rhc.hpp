@@ -17,6 +17,7 @@
 ///    f + slack_weight * (violation of the plane, box and epigraph rows), plus a trust region as
 ///    bounds on the joint-angle step of each node.
 /// The solver allocates all storage in its constructor; solve() allocates nothing.
+#include <chrono>
 #include <string>
 #include <vector>
 
@@ -62,6 +63,7 @@ struct SqpOptions {
 enum class SqpStatus {
   kConverged,         ///< step and predicted decrease below their tolerances
   kMaxIterations,     ///< iteration limit; the last accepted iterate is returned
+  kTimeLimit,         ///< the deadline passed; the last accepted iterate is returned
   kLineSearchFailed,  ///< no step decreased the merit; the last accepted iterate is returned
   kQpFailed,          ///< a QP failed numerically
   kEvaluationFailed,  ///< the NLP is undefined at the starting point
@@ -87,7 +89,11 @@ class RhcSqp {
   /// Must satisfy the speed rows and joint bounds (x_from_commands ensures it).
   /// @param lambda row multipliers in IPOPT's sign convention (L = f + lambda^T g), size
   /// num_constraints(): warm start in, estimate at the solution out.
-  SqpSummary solve(double* x, double* lambda);
+  /// @param deadline wall-clock time after which no new iteration starts (the iterate is
+  /// returned with kTimeLimit); the default is none.
+  SqpSummary solve(double* x, double* lambda,
+                   std::chrono::steady_clock::time_point deadline =
+                       std::chrono::steady_clock::time_point::max());
   const SqpOptions& options() const { return opt_; }
   SqpOptions& options() { return opt_; }
 
