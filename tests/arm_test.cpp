@@ -38,6 +38,52 @@ TEST(Arm, ZeroPoseByHand) {
   EXPECT_NEAR((f.origin(6) - f.origin(5)).norm(), 0.080, 1e-12);
 }
 
+// Every frame's rotation and origin at two poses, written out by hand from the DH table
+// (examples/robots/lrmate200ic.toml; docs/kinematics.md) with the base at the world origin:
+// q = 0, and q = (90 deg, 0, ...), where the whole arm turns by Rz(90) about the base axis.
+// Also the sword frame G (tip and base) and the camera frame G_cam = frame 3 * g_cam.
+TEST(Arm, FramesAtTwoPosesByHand) {
+  Arm arm = example1().scene.defender;
+  arm.base = Pose::Identity();
+  const double c = std::cos(76 * kDegToRad), s = std::sin(76 * kDegToRad);
+  Mat3 R[7];
+  R[0].setIdentity();
+  R[1].setIdentity();                                   // Rz(0)
+  R[2] << 1, 0, 0, 0, 0, 1, 0, -1, 0;                   // Rx(-90)
+  R[3] << 1, 0, 0, 0, 0, -1, 0, 1, 0;                   // Rx(-90) Rx(180) = Rx(90)
+  R[4].setIdentity();                                   // Rx(90) Rx(-90)
+  R[5] << 0, -1, 0, 0, 0, 1, -1, 0, 0;                  // Rx(-90) Rz(90)
+  R[6] << 0, 0, -1, s, -c, 0, -c, -s, 0;                // R5 Rx(-90) Rz(-76)
+  const Vec3 o[7] = {{0, 0, 0},         {0, 0, 0},       {0.05, 0, 0},   {0.30, 0, 0},
+                     {0.375, 0, 0.30},  {0.375, 0, 0.30}, {0.295, 0, 0.30}};
+  const Vec3 tip(0.295 - 0.88, 0, 0.30);  // the blade runs along z_6 = -x
+  Mat3 Rz90;
+  Rz90 << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  for (const double q1 : {0.0, 90.0}) {
+    Vec6 q = Vec6::Zero();
+    q[0] = q1 * kDegToRad;
+    const Mat3 turn = q1 == 0.0 ? Mat3::Identity() : Rz90;
+    ArmFrames f;
+    forward_kinematics(arm, q, &f);
+    for (int i = 0; i <= 6; ++i) {
+      const Mat3 Ti = i == 0 ? Mat3::Identity() : turn;  // the base does not turn with joint 1
+      EXPECT_LT((f.frames[i].linear() - Ti * R[i]).norm(), 1e-12) << "q1 " << q1 << " frame " << i;
+      EXPECT_LT((f.frames[i].translation() - Ti * o[i]).norm(), 1e-12) << "q1 " << q1 << " frame " << i;
+    }
+    const Pose G = sword_frame(arm, q);
+    EXPECT_LT((G.linear() - turn * R[6]).norm(), 1e-12);
+    const SwordPoints sw = sword_points(arm, q);
+    EXPECT_LT((sw.base - turn * o[6]).norm(), 1e-12) << "q1 " << q1;
+    EXPECT_LT((sw.tip - turn * tip).norm(), 1e-12) << "q1 " << q1;
+    Scene scene = example1().scene;
+    scene.defender = arm;
+    const Pose cam = scene.camera_pose(f);
+    const Pose& m = scene.camera_mount;
+    EXPECT_LT((cam.linear() - turn * R[3] * m.linear()).norm(), 1e-12);
+    EXPECT_LT((cam.translation() - turn * (o[3] + R[3] * m.translation())).norm(), 1e-12);
+  }
+}
+
 // At Theta_0 the arm must stand in guard: hand in front of the shoulder, sword pointing forward
 // (+x) and up, tip about a metre ahead (SPEC 3.3).
 TEST(Arm, GuardAtTheta0) {

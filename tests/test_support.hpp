@@ -42,10 +42,12 @@ Eigen::Matrix<double, N, 6> numeric_jacobian(
   return J;
 }
 
-/// Relative error ||A - B|| / max(1, ||B||) (absolute for small B).
+/// Relative error ||A - B|| / max(floor, ||B||). The floor (1e-3 by default) only keeps a
+/// (near) zero B from turning finite-difference rounding into a huge ratio; it is far below
+/// the Jacobians' scale (lengths of 0.05 .. 1.3 m, pixels per radian in the thousands).
 template <class A, class B>
-double rel_error(const A& a, const B& b) {
-  return (a - b).norm() / std::max(1.0, b.norm());
+double rel_error(const A& a, const B& b, double floor = 1e-3) {
+  return (a - b).norm() / std::max(floor, b.norm());
 }
 
 }  // namespace engarde::test
