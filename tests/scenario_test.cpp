@@ -107,6 +107,13 @@ TEST(ScenarioErrors, UnknownKey) {
             std::string::npos);
 }
 
+// A robot key overridden on the command line is named as the user wrote it, robot.KEY.
+TEST(ScenarioErrors, RobotOverrideNamedAsWritten) {
+  const std::string e = error_of(example_text(), {{"robot.sword_length_mm", "-3"}});
+  EXPECT_NE(e.find("command line (--set): robot.sword_length_mm: expected a number > 0"),
+            std::string::npos) << e;
+}
+
 TEST(ScenarioErrors, WrongType) {
   const std::string e = error_of(replace(example_text(), "noise_px = 0.0", "noise_px = \"low\""));
   EXPECT_NE(e.find("camera.noise_px: expected a number, got 'low'"), std::string::npos) << e;

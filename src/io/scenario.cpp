@@ -119,9 +119,12 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
       c.fail("robot", rn, "robot file does not exist: " + rpath);
     toml::table rt = parse_toml(read_file(rpath, "robot"), rpath);
     Ctx rc{rpath, {}, {}, &s};
-    for (const auto& o : robot_overrides) apply_override(rt, o, rc);
-    robot = read_robot(rc, rt, "");
-    report_unknown(rc, rt, "");
+    for (const auto& o : robot_overrides) {
+      apply_override(rt, o, rc);
+      rc.overridden.insert("robot." + o.key);  // errors name it as the user wrote it
+    }
+    robot = read_robot(rc, rt, "robot");  // keys named as --set names them
+    report_unknown(rc, rt, "robot");
   } else if (auto tb = rn->as_table()) {
     robot = read_robot(c, *tb, "robot");
   } else {
