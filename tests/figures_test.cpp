@@ -233,8 +233,30 @@ TEST(RunFigures, EveryFigureIsWrittenAndWellFormed) {
   const size_t first = a + head.size(), b = gp.find("EOD\n", first);
   EXPECT_EQ(count(gp.substr(first, b - first), "\n"), tip_seen);
   EXPECT_NE(slurp((dir / "camera_view.svg").string()).find("Camera view over time: example1"), std::string::npos);
+  // The image frame is drawn with square pixels, and its key is below the plot, not inside it.
+  EXPECT_EQ(count(gp, "set size ratio -1\n"), 1);
+  EXPECT_EQ(count(gp, "set key inside top left"), 0);
   // The estimate figure reports the 10 mm tip offset of the synthetic estimate.
   EXPECT_NE(slurp((dir / "estimate.svg").string()).find("tip error 10 mm"), std::string::npos);
+  // Its key names the projections on the blocking plane, and its ranges hold the defender's
+  // sword (0..L along z_d).
+  const std::string est = slurp((dir / "src" / "estimate.gp").string());
+  EXPECT_EQ(count(est, "title 'true, projected on x_d = 0'"), 2) << "two panels";
+  EXPECT_EQ(count(est, "title 'estimate, projected on x_d = 0'"), 2);
+  const std::regex zrange(R"(set zrange \[([-0-9.e]+):([-0-9.e]+)\])");
+  int ranges = 0;
+  for (auto it = std::sregex_iterator(est.begin(), est.end(), zrange); it != std::sregex_iterator(); ++it, ++ranges) {
+    EXPECT_LT(std::stod((*it)[1]), 0.0);
+    EXPECT_GT(std::stod((*it)[2]), 1e3 * s.scene.defender.model.sword_length);
+  }
+  EXPECT_EQ(ranges, 2);
+  // No key is opaque over the time series; each is placed at a screen position outside the plots.
+  for (const char* name : {"joints", "commands", "margins"}) {
+    const std::string ts = slurp((dir / "src" / (std::string(name) + ".gp")).string());
+    EXPECT_EQ(count(ts, " opaque"), 0) << name;
+    EXPECT_GT(count(ts, "set key at screen"), 0) << name;
+    EXPECT_EQ(count(ts, "set key top"), 0) << name;
+  }
 }
 
 // An oracle or static defender estimates nothing: every figure is still drawn, and the

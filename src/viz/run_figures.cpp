@@ -61,11 +61,26 @@ void write_text(const std::string& path, const std::string& text) {
 // The attacker's sword in the defender's sword frame G_d^{-1} p, mm.
 Vec3 in_sword_frame(const Pose& Gd, const Vec3& p) { return 1e3 * (Gd.inverse() * p); }
 
-// Margins of the multiplot column `c` of `n` columns, in screen fractions.
-struct Columns {
-  int n;
-  double left(int c, double pad) const { return (c + pad) / n; }
-  double right(int c, double pad) const { return (c + 1 - pad) / n; }
+// A grid of panels, each with room below it for its x label and, when `key_px` > 0, a key:
+// the plot boxes are placed by screen margins so every key sits outside the data.
+struct PanelGrid {
+  int rows, cols;
+  double width_px, height_px;
+  double title_px = 50;   ///< the multiplot title above the grid
+  double bottom_px = 0;   ///< below the grid (a shared key)
+  double left_px = 75, right_px = 20, top_px = 30, xlabel_px = 48, key_px = 0;
+  double cell_w() const { return width_px / cols; }
+  double cell_h() const { return (height_px - title_px - bottom_px) / rows; }
+  double box_l(int c) const { return c * cell_w() + left_px; }
+  double box_r(int c) const { return (c + 1) * cell_w() - right_px; }
+  double box_t(int r) const { return title_px + r * cell_h() + top_px; }
+  double box_b(int r) const { return title_px + (r + 1) * cell_h() - xlabel_px - key_px; }
+  std::string margins_of(int r, int c) const;
+  /// `set key at` the centre top of the key band below panel (r, c).
+  std::string key_below(int r, int c) const {
+    return "set key at screen " + std::to_string(0.5 * (box_l(c) + box_r(c)) / width_px) + ", screen " +
+           std::to_string(1.0 - (box_b(r) + xlabel_px) / height_px) + " center top";
+  }
 };
 
 std::string margins(double l, double r, double b, double t) {
@@ -73,7 +88,13 @@ std::string margins(double l, double r, double b, double t) {
          "; set bmargin at screen " + num(b) + "; set tmargin at screen " + num(t) + "\n";
 }
 
+std::string PanelGrid::margins_of(int r, int c) const {
+  return margins(box_l(c) / width_px, box_r(c) / width_px, 1.0 - box_b(r) / height_px, 1.0 - box_t(r) / height_px);
+}
+
 // ---------------------------------------------------------------- camera view
+constexpr double kCameraColumnPx = 760, kCameraHeightPx = 860;
+
 void add_camera_column(const LabelledRun& run, int c, int ncols, Figure* fig, std::ostringstream& b) {
   const Scenario& s = *run.scenario;
   const RunResult& r = *run.result;
@@ -129,13 +150,22 @@ void add_camera_column(const LabelledRun& run, int c, int ncols, Figure* fig, st
 
   const double w = 0.5 * s.scene.camera.width_px, h = 0.5 * s.scene.camera.height_px;
   const double t_end = std::max(1.0, r.end_time * 1e3);
-  const Columns cols{ncols};
-  const double L = cols.left(c, 0.11), R = cols.right(c, 0.12);
+  // Layout in pixels of one column (kCameraColumnPx wide, kCameraHeightPx high): the image plot
+  // as wide as fits beside its colour bar and as high as its range needs for square pixels
+  // (`set size ratio -1` holds it to that), its key below it, then the strip of frames.
+  const double px_w = kCameraColumnPx * ncols, px_h = kCameraHeightPx;
+  const double x0 = c * kCameraColumnPx;
+  const double plot_l = 85, plot_w = 565, plot_t = 90, plot_h = plot_w * h / w;
+  const double key_t = plot_t + plot_h + 58, strip_t = key_t + 92, strip_h = 110;
+  auto sx = [&](double px) { return (x0 + px) / px_w; };
+  auto sy = [&](double px) { return 1.0 - px / px_h; };
   const int pct = frames ? static_cast<int>(std::round(100.0 * both / frames)) : 0;
   std::string title = run.label + ": both ends seen in " + std::to_string(pct) + " % of " +
                       std::to_string(frames) + " frames, " + outcome_text(r);
   b << "unset object; unset label; unset arrow\n"
-    << margins(L, R, 0.40, 0.88) << "set title " << quote(title) << "\n"
+    << margins(sx(plot_l), sx(plot_l + plot_w), sy(plot_t + plot_h), sy(plot_t))
+    << "set size ratio -1\n"
+    << "set title " << quote(title) << "\n"
     << "set xrange [" << -1.15 * w << ":" << 1.15 * w << "]; set yrange [" << 1.15 * h << ":" << -1.15 * h
     << "]\n"
     << "set xlabel 'u (px, right)'; set ylabel 'v (px, down)'\n"
@@ -146,17 +176,26 @@ void add_camera_column(const LabelledRun& run, int c, int ncols, Figure* fig, st
     << " font ',10'\n"
     << "set cbrange [0:" << t_end << "]; set cblabel 'time (ms), light = early, dark = late'\n"
     << "set palette defined (0 '#c6dbef', 0.5 '#4292c6', 1 '#08306b')\n"
-    << "set colorbox user origin screen " << R + 0.012 / ncols << ", screen 0.40 size screen "
-    << 0.02 / ncols << ", screen 0.48\n"
-    << "set key inside top left Left reverse opaque box font ',10'\n"
-    << "plot $sword" << id << " using 1:2:3:4:5 with vectors nohead lw 0.6 lc palette title 'sword image (both ends seen)', \\\n"
-    << "     $tip" << id << " using 2:3:1 with points pt 7 ps 0.7 lc palette title 'tip seen', \\\n"
-    << "     $base" << id << " using 2:3:1 with points pt 5 ps 0.6 lc palette title 'base seen', \\\n"
-    << "     $lost" << id << " using 2:3 with points pt 2 ps 0.8 lc rgb '#d62728' title 'out of view: where it was (at the edge: further out)'\n"
-    << "unset object; unset label; unset colorbox; unset grid\n"
-    << margins(L, R, 0.08, 0.26) << "set title\n"
+    << "set colorbox user origin screen " << sx(plot_l + plot_w + 12) << ", screen " << sy(plot_t + plot_h)
+    << " size screen " << 15 / px_w << ", screen " << plot_h / px_h << "\n"
+    // Below the image plot and its axis label, outside the data.
+    << "set key at screen " << sx(plot_l + 0.5 * plot_w) << ", screen " << sy(key_t)
+    << " center top vertical Left reverse noopaque box lc rgb '#bbbbbb' font ',10'\n"
+    // The time-coloured curves go without titles: the key shows their symbols in one mid-time
+    // colour (a palette sample in the key takes the colour of one end of the scale).
+    << "plot $sword" << id << " using 1:2:3:4:5 with vectors nohead lw 0.6 lc palette notitle, \\\n"
+    << "     $tip" << id << " using 2:3:1 with points pt 7 ps 0.7 lc palette notitle, \\\n"
+    << "     $base" << id << " using 2:3:1 with points pt 5 ps 0.6 lc palette notitle, \\\n"
+    << "     $lost" << id << " using 2:3 with points pt 2 ps 0.8 lc rgb '#d62728' notitle, \\\n"
+    << "     NaN with lines lw 0.8 lc rgb '#4292c6' title 'sword image (both ends seen)', \\\n"
+    << "     NaN with points pt 7 ps 0.7 lc rgb '#4292c6' title 'tip seen', \\\n"
+    << "     NaN with points pt 5 ps 0.6 lc rgb '#4292c6' title 'base seen', \\\n"
+    << "     NaN with points pt 2 ps 0.8 lc rgb '#d62728' title 'out of view: where it was (at the edge: further out)'\n"
+    << "unset object; unset label; unset colorbox; unset grid; set size noratio\n"
+    << margins(sx(plot_l), sx(plot_l + plot_w), sy(strip_t + strip_h), sy(strip_t)) << "set title\n"
     << "set xrange [0:" << t_end << "]; set yrange [-0.6:2.3]; set xtics auto; set ytics ('base' 0, 'tip' 1)\n"
     << "set xlabel 'time (ms)'; set ylabel 'camera frames'\n"
+    // Above the two rows of marks (y = 0, 1): the range leaves that band free of data.
     << "set key inside top center horizontal font ',9' noopaque nobox\n"
     << "plot $seentl" << id << " using 1:2 with points pt 7 ps 0.4 lc rgb '#2ca02c' title 'seen', \\\n"
     << "     $losttl" << id << " using 1:2 with points pt 2 ps 0.7 lc rgb '#d62728' title 'out of view', \\\n"
@@ -167,8 +206,8 @@ Figure camera_figure(const std::vector<LabelledRun>& runs, const std::string& na
   Figure fig;
   fig.name = name;
   const int n = static_cast<int>(runs.size());
-  fig.width_px = 760 * n;
-  fig.height_px = 760;
+  fig.width_px = static_cast<int>(kCameraColumnPx) * n;
+  fig.height_px = static_cast<int>(kCameraHeightPx);
   std::ostringstream b;
   std::string title = "Camera view over time: " + runs.front().scenario->name;
   b << "set multiplot title " << quote(title) << " font ',14'\n";
@@ -191,10 +230,14 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
   Figure fig;
   fig.name = name;
   const int nrows = static_cast<int>(runs.size());
+  // One panel (520 px high) per run and instant below the title, and one key for all of them
+  // in a band at the bottom, outside the plots.
+  const double title_px = 70, panel_px = 520, key_px = 80;
   fig.width_px = 1200;
-  fig.height_px = 80 + 520 * nrows;
+  fig.height_px = static_cast<int>(title_px + panel_px * nrows + key_px);
+  const double H = fig.height_px;
   std::ostringstream b;
-  b << "set multiplot layout " << nrows << ",2 title "
+  b << "set multiplot title "
     << quote("Estimate against truth in the defender's sword frame: " + runs.front().scenario->name +
              "\ntrue attacker sword red (wide), estimate blue, their projections on the blocking plane x_d = 0 dashed")
     << " font ',13'\n";
@@ -236,19 +279,36 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
           << " " << bmin.y() << "\n";
       fig.data.push_back({"box" + id, box.str()});
       fig.data.push_back({"def" + id, "0 0 0\n0 0 " + num(L) + "\n"});
+      // Ranges around everything drawn (gnuplot's autoscale ignores part of it under
+      // `view equal xyz`, and the defender's sword ran out of the box).
+      Eigen::AlignedBox3d extent;
+      for (const Vec3& p : {Vec3(0, 0, 0), Vec3(0, 0, L), tb, tt, Vec3(0, tb.y(), tb.z()), Vec3(0, tt.y(), tt.z()),
+                            Vec3(0, bmin.x(), bmin.y()), Vec3(0, bmax.x(), bmax.y())})
+        extent.extend(p);
+      if (row.has_estimate) {
+        const Vec3 eb = in_sword_frame(Gd, row.base_est), et = in_sword_frame(Gd, row.tip_est);
+        for (const Vec3& p : {eb, et, Vec3(0, eb.y(), eb.z()), Vec3(0, et.y(), et.z())}) extent.extend(p);
+      }
+      const Vec3 pad = Vec3::Constant(0.06 * extent.sizes().maxCoeff() + 10.0);
+      const Vec3 lo = extent.min() - pad, hi = extent.max() + pad;
       b << "set title " << quote(runs[i].label + ", t = " + ms_text(row.t) + err) << " font ',11'\n"
         << "set xlabel 'x_d (mm)'; set ylabel 'y_d (mm)'; set zlabel 'z_d (mm)' rotate parallel\n"
-        << "set view 62, 28, 1.35; set view equal xyz; set xyplane 0; set grid\n"
-        << "set key at screen " << 0.5 * k + 0.49 << ", screen " << 1.0 - (i + 0.93) / nrows * 0.93
-        << " right bottom vertical font ',9' samplen 2\n"
+        << "set view 62, 28, 1.45; set view equal xyz; set xyplane 0; set grid\n"
+        << "set xrange [" << lo.x() << ":" << hi.x() << "]; set yrange [" << lo.y() << ":" << hi.y()
+        << "]; set zrange [" << lo.z() << ":" << hi.z() << "]\n"
+        << "set origin " << 0.5 * k << ", " << (key_px + (nrows - 1 - i) * panel_px) / H << "; set size 0.5, "
+        << panel_px / H << "\n"
+        << (i == 0 && k == 0 ? "set key at screen 0.5, screen " + num((key_px - 16) / H) +
+                                   " center top vertical maxrows 2 width 2 noopaque nobox font ',10' samplen 3\n"
+                             : std::string("unset key\n"))
         << "unset label; set label 10 'attacker tip' at " << tt.x() << "," << tt.y() << "," << tt.z()
         << " offset 1,1 font ',9' textcolor rgb '#b22222' front\n"
         << "splot $def" << id << " with lines lw 4 lc rgb 'black' title 'defender sword', \\\n"
         << "      $box" << id << " with lines lw 1.5 lc rgb '#c9a0e8' title 'box b_min..b_max', \\\n"
         << "      $tr" << id << " with linespoints lw 7 pt 7 ps 1.0 lc rgb '#f08080' title 'attacker (true)', \\\n"
         << "      $es" << id << " with linespoints lw 2.5 pt 7 ps 0.5 lc rgb '#1f4fd6' title 'estimate', \\\n"
-        << "      $trp" << id << " with lines lw 2 dt 2 lc rgb '#d62728' notitle, \\\n"
-        << "      $esp" << id << " with lines lw 2 dt 2 lc rgb '#1f4fd6' notitle\n";
+        << "      $trp" << id << " with lines lw 2 dt 2 lc rgb '#d62728' title 'true, projected on x_d = 0', \\\n"
+        << "      $esp" << id << " with lines lw 2 dt 2 lc rgb '#1f4fd6' title 'estimate, projected on x_d = 0'\n";
     }
   }
   b << "unset multiplot\n";
@@ -321,17 +381,25 @@ Figure joints_figure(const Scenario& s, const RunResult& r, const std::string& t
   Figure fig;
   fig.name = commands ? "commands" : "joints";
   fig.width_px = 1500;
-  fig.height_px = 860;
+  fig.height_px = 920;
   fig.data.push_back({"ts", table});
+  // One key for the six panels, in a band below them (the curves fill every panel).
+  PanelGrid grid{2, 3, 1500, 920};
+  grid.bottom_px = 40;
+  grid.top_px = 46;  // the panel title clear of the x label of the panel above
   const int a = commands ? 1 : 0;
   const Vec6 bound = commands ? s.scene.defender.model.qdot_max : s.scene.defender.model.q_max;
   std::ostringstream b;
-  b << "set multiplot layout 2,3 title "
+  b << "set multiplot title "
     << quote(std::string(commands ? "Joint velocities" : "Joint angles") + ": " + s.name + ", " +
              outcome_text(r) + "  (defender red, attacker true blue, attacker estimated dashed, limits grey)")
     << " font ',13'\n"
-    << "set grid lc rgb '#eeeeee'; set xlabel 'time (ms)'; set key top left opaque font ',9' samplen 2\n";
+    << "set grid lc rgb '#eeeeee'; set xlabel 'time (ms)'\n"
+    << "set key at screen 0.5, screen " << 0.5 * grid.bottom_px / grid.height_px
+    << " center center vertical maxrows 1 noopaque nobox font ',10' samplen 3 width 2\n";
   for (int j = 0; j < 6; ++j) {
+    if (j == 1) b << "unset key\n";
+    b << grid.margins_of(j / 3, j % 3);
     const double bd = bound[j] * kRadToDeg;
     double lo = y_range[a][j][0], hi = y_range[a][j][1];
     if (!(lo <= hi)) lo = -1, hi = 1;
@@ -359,8 +427,10 @@ Figure joints_figure(const Scenario& s, const RunResult& r, const std::string& t
       << (commands ? "attacker u_a (true)" : "attacker theta_a (true)") << "', \\\n"
       << "     $ts using 1:" << (commands ? C::uae(j) : C::qae(j))
       << " with lines lw 2 dt 2 lc rgb '#7fa8ff' title 'attacker (estimated)'";
-    if (show_upper) b << ", \\\n     " << bd << " with lines dt 3 lw 1.5 lc rgb '#777777' title 'limit'";
+    if (show_upper) b << ", \\\n     " << bd << " with lines dt 3 lw 1.5 lc rgb '#777777' notitle";
     if (show_lower) b << ", \\\n     " << -bd << " with lines dt 3 lw 1.5 lc rgb '#777777' notitle";
+    // The shared key names the limit line whether or not joint 1 draws one.
+    if (j == 0) b << ", \\\n     NaN with lines dt 3 lw 1.5 lc rgb '#777777' title 'joint limit'";
     b << "\n";
   }
   b << "unset multiplot\n";
@@ -373,18 +443,26 @@ Figure margins_figure(const Scenario& s, const RunResult& r, const std::string& 
   Figure fig;
   fig.name = "margins";
   fig.width_px = 1400;
-  fig.height_px = 900;
+  fig.height_px = 1000;
   fig.data.push_back({"ts", table});
+  // Each panel's key in a band below its x label, clear of the curves.
+  PanelGrid grid{2, 2, 1400, 1000};
+  grid.key_px = 50;
+  grid.xlabel_px = 50;
+  grid.top_px = 34;
+  const std::string key = " vertical maxrows 2 noopaque nobox font ',10' samplen 3 width 1\n";
   std::ostringstream b;
-  b << "set multiplot layout 2,2 title " << quote("Distances and constraint margins: " + s.name + ", " + outcome_text(r))
+  b << "set multiplot title " << quote("Distances and constraint margins: " + s.name + ", " + outcome_text(r))
     << " font ',13'\n"
-    << "set grid lc rgb '#eeeeee'; set xlabel 'time (ms)'; set key top right font ',9' samplen 2 opaque\n";
-  b << "set title 'blades and targets' font ',11'; set ylabel 'distance (mm)'\n"
+    << "set grid lc rgb '#eeeeee'; set xlabel 'time (ms)'\n";
+  b << grid.margins_of(0, 0) << grid.key_below(0, 0) << key
+    << "set title 'blades and targets' font ',11'; set ylabel 'distance (mm)'\n"
     << "plot $ts using 1:" << C::blade() << " with lines lw 2 lc rgb '#9467bd' title 'between the blades', \\\n"
     << "     $ts using 1:" << C::target_dist() << " with lines lw 2 lc rgb '#1f4fd6' title 'attacker blade to nearest target', \\\n"
     << "     " << 2e3 * s.sim.blade_radius << " with lines dt 2 lc rgb '#d62728' title 'contact (2 blade radii)', \\\n"
     << "     " << 1e3 * s.sim.hit_radius << " with lines dt 3 lc rgb '#1f4fd6' title 'hit radius'\n";
-  b << "set title 'blocking plane h_bp, eq. (hbp_cons): margin >= 0 holds' font ',11'; set ylabel 'margin (mm)'\n"
+  b << grid.margins_of(0, 1) << grid.key_below(0, 1) << key
+    << "set title 'blocking plane h_bp, eq. (hbp_cons): margin >= 0 holds' font ',11'; set ylabel 'margin (mm)'\n"
     << "plot $ts using 1:" << C::plane_tip() << " with lines lw 2 lc rgb '#1f4fd6' title 'h_bp(attacker tip)', \\\n"
     << "     $ts using 1:" << C::plane_base() << " with lines lw 2 dt 2 lc rgb '#1f4fd6' title 'h_bp(attacker base)', \\\n"
     << "     $ts using 1:" << C::plane_target() << " with lines lw 2 lc rgb '#9b30d9' title '-h_bp(target), smallest', \\\n";
@@ -392,13 +470,15 @@ Figure margins_figure(const Scenario& s, const RunResult& r, const std::string& 
     b << "     " << 1e3 * s.controller.target_margin
       << " with lines dt 2 lc rgb '#9b30d9' title 'controller.target\\_margin', \\\n";
   b << "     0 with lines lc rgb 'black' notitle\n";
-  b << "set title 'box h_box, eq. (hbox_cons): distance to the nearer bound, >= 0 holds' font ',11'\n"
+  b << grid.margins_of(1, 0) << grid.key_below(1, 0) << key
+    << "set title 'box h_box, eq. (hbox_cons): distance to the nearer bound, >= 0 holds' font ',11'\n"
     << "plot $ts using 1:" << C::box(0) << " with lines lw 2 lc rgb '#2ca02c' title 'tip, y_d', \\\n"
     << "     $ts using 1:" << C::box(1) << " with lines lw 2 lc rgb '#ff7f0e' title 'tip, z_d', \\\n"
     << "     $ts using 1:" << C::box(2) << " with lines lw 2 dt 2 lc rgb '#2ca02c' title 'base, y_d', \\\n"
     << "     $ts using 1:" << C::box(3) << " with lines lw 2 dt 2 lc rgb '#ff7f0e' title 'base, z_d', \\\n"
     << "     0 with lines lc rgb 'black' notitle\n";
-  b << "set title 'estimation error of the attacker sword' font ',11'; set ylabel 'error (mm)'\n";
+  b << grid.margins_of(1, 1) << grid.key_below(1, 1) << key
+    << "set title 'estimation error of the attacker sword' font ',11'; set ylabel 'error (mm)'\n";
   const bool estimated = std::any_of(r.trajectory.begin(), r.trajectory.end(),
                                      [](const auto& row) { return row.has_estimate; });
   if (estimated) {
