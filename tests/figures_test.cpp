@@ -172,6 +172,65 @@ TEST(SceneSvg, OnePanelPerSnapshotAndView) {
   EXPECT_EQ(count(svg, "200 mm"), 2);
 }
 
+// Every line of the camera's view cone lies inside its panel (nothing of it clipped), and the
+// canvas is as wide as its columns.
+TEST(SceneSvg, ViewConeIsInsideItsPanelAndTheCanvasFitsTheColumns) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  for (int cols : {1, 5}) {
+    std::vector<SceneSnapshot> snaps(cols, {s.defender_q0, s.attacker_q0, "t = 0 ms"});
+    const std::string svg = scene_svg(s, snaps, "cone");
+    const std::regex view_box("viewBox='0 0 ([0-9.]+) ([0-9.]+)'");
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(svg, m, view_box));
+    const double W = std::stod(m[1]), panel = W / cols;
+    EXPECT_TRUE(panel == 360 || panel == 480) << "canvas " << W << " px for " << cols << " columns";
+    // Panels: the frame rectangles, in order row 0 col 0.., row 1 col 0..
+    const std::regex frame("<rect x='([0-9.]+)' y='([0-9.]+)' width='([0-9.]+)' height='([0-9.]+)' fill='none'");
+    std::vector<Eigen::AlignedBox2d> panels;
+    for (auto it = std::sregex_iterator(svg.begin(), svg.end(), frame); it != std::sregex_iterator(); ++it)
+      panels.emplace_back(Vec2(std::stod((*it)[1]), std::stod((*it)[2])),
+                          Vec2(std::stod((*it)[1]) + std::stod((*it)[3]), std::stod((*it)[2]) + std::stod((*it)[4])));
+    ASSERT_EQ(panels.size(), 2u * cols);
+    const std::regex line("<line x1='([-0-9.e]+)' y1='([-0-9.e]+)' x2='([-0-9.e]+)' y2='([-0-9.e]+)'[^>]*class='cone'");
+    int cone = 0;
+    for (auto it = std::sregex_iterator(svg.begin(), svg.end(), line); it != std::sregex_iterator(); ++it, ++cone) {
+      const Vec2 a(std::stod((*it)[1]), std::stod((*it)[2])), b(std::stod((*it)[3]), std::stod((*it)[4]));
+      const Eigen::AlignedBox2d& p = panels[cone / 8];  // 8 cone lines per panel
+      EXPECT_TRUE(p.contains(a) && p.contains(b)) << "cone line " << cone << " leaves its panel: (" << a.transpose()
+                                                   << ") - (" << b.transpose() << ")";
+    }
+    EXPECT_EQ(cone, 16 * cols);
+  }
+}
+
+// The cone reaches beyond the attacker's sword, which the camera sees at Theta_0 (tip and
+// base), so both are drawn inside it; `draw` writes the PNG beside the SVG.
+TEST(SceneSvg, ViewConeReachesBeyondTheAttackerSword) {
+  const Scenario s = load_scenario(example("example1.toml"));
+  ArmFrames df;
+  forward_kinematics(s.scene.defender, s.defender_q0, &df);
+  const SwordInCamera sc = attacker_sword_in_camera(s.scene, df, [&] {
+    ArmFrames af;
+    forward_kinematics(s.scene.attacker, s.attacker_q0, &af);
+    return af;
+  }());
+  const SwordPixels px = observe_attacker(s.scene, s.defender_q0, s.attacker_q0);
+  EXPECT_TRUE(px.tip_seen && px.base_seen) << "example1's Theta_0 has the whole sword in view";
+  const double depth = view_cone_depth(s, {s.defender_q0, s.attacker_q0, ""});
+  EXPECT_GT(sc.base.z(), 1.5) << "the old fixed 1.5 m cone stopped short of the base";
+  EXPECT_NEAR(depth, std::max(sc.tip.z(), sc.base.z()) + kViewConeMargin_m, 1e-9);
+  const fs::path dir = fresh_dir("draw");
+  try {
+    const std::vector<std::string> files = write_scene_svg(s, (dir / "scene.svg").string());
+    ASSERT_EQ(files.size(), 2u);
+    EXPECT_TRUE(well_formed(slurp(files[0])));
+    EXPECT_EQ(files[1], (dir / "scene.png").string());
+    EXPECT_TRUE(is_png(files[1]));
+  } catch (const plot::FigureError& e) {
+    GTEST_SKIP() << e.what();
+  }
+}
+
 TEST(ConstraintMargins, MatchThePaperDefinitions) {
   const Scenario s = load_scenario(example("example1.toml"));
   const Vec6 qa = s.attacker_q(0.05);

@@ -9,6 +9,7 @@
 
 #include "engarde/io/run_output.hpp"
 #include "engarde/viz/gnuplot.hpp"
+#include "engarde/viz/scene_svg.hpp"
 
 namespace engarde {
 namespace {
@@ -72,7 +73,7 @@ std::string replay_json(const Scenario& s, const RunResult& r, int max_frames) {
   const int n = static_cast<int>(r.trajectory.size());
   const int stride = std::max(1, (n + max_frames - 1) / std::max(1, max_frames));
   const PinholeCamera& cam = s.scene.camera;
-  const double hx = 0.5 * cam.width_px / cam.focal_px(), hy = 0.5 * cam.height_px / cam.focal_px(), depth = 1.2;
+  const double hx = 0.5 * cam.width_px / cam.focal_px(), hy = 0.5 * cam.height_px / cam.focal_px();
   json frames = json::array();
   SwordPixels last_seen;
   for (int i = 0; i < n; ++i) {
@@ -108,6 +109,9 @@ std::string replay_json(const Scenario& s, const RunResult& r, int max_frames) {
       f["e"] = nullptr;
     }
     const Pose Gc = s.scene.camera_pose(df);
+    // As deep as the snapshots draw it: beyond the attacker's sword, so a point in view is inside.
+    const double depth =
+        view_cone_depth(s, {row.qd, row.qa, "", row.has_estimate, row.base_est, row.tip_est});
     json c = json::array();
     push(c, Gc.translation());
     const double sx[4] = {-1, 1, 1, -1}, sy[4] = {-1, -1, 1, 1};

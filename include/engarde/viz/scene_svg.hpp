@@ -26,7 +26,19 @@ struct SceneSnapshot {
 std::string scene_svg(const Scenario& s, const std::vector<SceneSnapshot>& snaps,
                       const std::string& title);
 
-/// @brief The scene at Theta_0 from the two views, written to `path`.
-void write_scene_svg(const Scenario& s, const std::string& path);
+/// @brief How far beyond the attacker's deepest sword point the view cone is drawn, m.
+inline constexpr double kViewConeMargin_m = 0.15;
+/// @brief The shortest view cone drawn (when the attacker's sword is behind the camera), m.
+inline constexpr double kViewConeMinDepth_m = 0.3;
+
+/// @brief Depth (along the camera's optical axis) of the view cone drawn for `snap`, m: the
+/// deepest point of the attacker's true and estimated sword plus kViewConeMargin_m, at least
+/// kViewConeMinDepth_m, so a sword point in view is drawn inside the cone.
+double view_cone_depth(const Scenario& s, const SceneSnapshot& snap);
+
+/// @brief The scene at Theta_0 from the two views, written to `path` (SVG) and beside it as PNG
+/// (same stem, `.png`, through rsvg-convert); returns both paths. Throws plot::FigureError
+/// after the SVG is written when the PNG cannot be made.
+std::vector<std::string> write_scene_svg(const Scenario& s, const std::string& path);
 
 }  // namespace engarde
