@@ -1,6 +1,7 @@
 // Browser test of the 3-D replay (scripts/test-web.sh): open DIR/replay.html in Debian's
 // headless Chromium, fail on any console error, page error or network request, check the page
-// names the scenario and outcome, and check that moving the time slider changes the picture.
+// names the scenario and outcome, that the bar of controls does not cover the canvas, and that
+// moving the time slider changes the picture.
 // Usage: node web/test/replay.test.mjs path/to/replay.html
 import { chromium } from 'playwright-core';
 import { mkdtempSync, rmSync, existsSync } from 'node:fs';
@@ -45,6 +46,14 @@ try {
   if (!/(blocked|hit|no contact)/.test(outcome)) fail(`no outcome shown: "${outcome}"`);
   const canvas = page.locator('canvas');
   if ((await canvas.count()) !== 1) fail('expected one WebGL canvas');
+  // The bar of controls must not cover the scene: the canvas starts below it and fills the rest.
+  const ui = await page.locator('#ui').boundingBox();
+  const cb = await canvas.boundingBox();
+  if (!ui || !cb) fail('no bounding box for #ui or the canvas');
+  else {
+    if (cb.y < ui.y + ui.height - 0.5) fail(`the bar (bottom ${ui.y + ui.height}) covers the canvas (top ${cb.y})`);
+    if (cb.height < 400) fail(`the canvas is only ${cb.height} px high in an 800 px window`);
+  }
   const first = await canvas.screenshot();
   // Move the slider as a user would: set its value and fire the input event.
   await page.$eval('#slider', (el) => {
