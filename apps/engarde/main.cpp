@@ -108,8 +108,8 @@ int main(int argc, char** argv) {
     } else if (*draw) {
       std::filesystem::create_directories(out_dir);
       const std::string file = out_dir + "/scene.svg";
-      engarde::write_scene_svg(s, file);
-      std::cout << "wrote " << file << "\n";
+      engarde::write_scene_svg(s, file);  // and scene.png beside it
+      std::cout << "wrote " << file << " and " << out_dir << "/scene.png\n";
     }
   } catch (const engarde::ScenarioError& e) {
     std::cerr << "error: " << e.what() << "\n";
