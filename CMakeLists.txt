@@ -51,10 +51,16 @@ target_link_libraries(engarde
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PkgConfig::IPOPT)
 target_compile_definitions(engarde PUBLIC ENGARDE_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
+# The heap-allocation counter (interposed malloc) for the executables that measure allocations:
+# the CLI's bench and tests/alloc_rhc_test. Never part of the library.
+add_library(engarde_alloc_counter OBJECT tools/alloc_counter/alloc_counter.cpp)
+target_include_directories(engarde_alloc_counter PUBLIC tools/alloc_counter)
+
 file(GLOB ENGARDE_CLI_SOURCES CONFIGURE_DEPENDS apps/engarde/*.cpp)
 add_executable(engarde_cli ${ENGARDE_CLI_SOURCES})
 set_target_properties(engarde_cli PROPERTIES OUTPUT_NAME engarde)
-target_link_libraries(engarde_cli PRIVATE engarde::engarde CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(engarde_cli PRIVATE engarde::engarde CLI11::CLI11 nlohmann_json::nlohmann_json
+  engarde_alloc_counter)
 
 if(ENGARDE_BUILD_TESTS)
   enable_testing()
@@ -68,6 +74,9 @@ if(ENGARDE_BUILD_TESTS)
     target_include_directories(${name} PRIVATE tests)
     target_link_libraries(${name} PRIVATE engarde::engarde GTest::gtest_main
       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus PkgConfig::IPOPT)
+    if(name STREQUAL "alloc_rhc_test")
+      target_link_libraries(${name} PRIVATE engarde_alloc_counter)
+    endif()
     gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
   endforeach()
 endif()

@@ -10,45 +10,28 @@
 #include "engarde/control/qp_block_tridiagonal.hpp"
 #include "engarde/control/rhc.hpp"
 #include "engarde/control/rhc_problem.hpp"
+#include "alloc_counter.hpp"
 #include "rhc_support.hpp"
 
-namespace {
-unsigned long long g_allocations = 0;
-}
-// ASan (the sanitizer CI build) replaces malloc itself; interposing it here as well would hand
-// ASan memory it did not allocate. There the counting is skipped; the Release build counts.
-#if defined(__SANITIZE_ADDRESS__)
-#define ENGARDE_SKIP_UNDER_ASAN() GTEST_SKIP() << "allocation counting needs the real malloc"
-#else
-#define ENGARDE_SKIP_UNDER_ASAN() (void)0
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* malloc(size_t n) {
-  ++g_allocations;
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t s) {
-  ++g_allocations;
-  return __libc_calloc(n, s);
-}
-void* realloc(void* p, size_t n) {
-  ++g_allocations;
-  return __libc_realloc(p, n);
-}
-}
-#endif
+// The allocation counter (tools/alloc_counter) does not count under ASan, which replaces malloc.
+#define ENGARDE_SKIP_UNDER_ASAN()                  \
+  if (!engarde::alloc_counter::counting())         \
+  GTEST_SKIP() << "allocation counting needs the real malloc (not under ASan)"
+
 
 namespace engarde::test {
 namespace {
 
 TEST(Allocation, CounterSeesAllocations) {
   ENGARDE_SKIP_UNDER_ASAN();
-  const unsigned long long a0 = g_allocations;
-  std::vector<double>* v = new std::vector<double>(100);
-  delete v;
-  EXPECT_GE(g_allocations - a0, 2u);
+  const unsigned long long a0 = engarde::alloc_counter::count();
+  // Through a volatile pointer, so the compiler cannot elide the allocations.
+  void* (*volatile allocate)(size_t) = &std::malloc;
+  void* p = allocate(64);
+  void* q = allocate(128);
+  std::free(p);
+  std::free(q);
+  EXPECT_GE(engarde::alloc_counter::count() - a0, 2u);
 }
 
 TEST(Allocation, QpSolveAllocatesNothing) {
@@ -74,9 +57,9 @@ TEST(Allocation, QpSolveAllocatesNothing) {
     R.weight = r % 4 == 0 ? 10.0 : 0.0;
   }
   qp.solve({});  // warm-up
-  const unsigned long long a0 = g_allocations;
+  const unsigned long long a0 = engarde::alloc_counter::count();
   const QpSummary s = qp.solve({});
-  EXPECT_EQ(g_allocations - a0, 0u);
+  EXPECT_EQ(engarde::alloc_counter::count() - a0, 0u);
   EXPECT_EQ(s.status, QpStatus::kSolved);
 }
 
@@ -95,9 +78,9 @@ TEST(Allocation, SqpCycleAllocatesNothing) {
   unsigned long long worst = 0;
   for (size_t i = 0; i < loop.q_defender.size(); ++i) {
     const RhcInput in = oracle_input(sc, i * sc.defender.t_int, loop.q_defender[i]);
-    const unsigned long long a0 = g_allocations;
+    const unsigned long long a0 = engarde::alloc_counter::count();
     rhc.solve(in, &s);
-    if (i > 0) worst = std::max(worst, g_allocations - a0);  // the first solve may size buffers
+    if (i > 0) worst = std::max(worst, engarde::alloc_counter::count() - a0);  // the first solve may size buffers
   }
   EXPECT_EQ(worst, 0u) << s.BriefReport();
 }

@@ -21,36 +21,7 @@
 #include "engarde/io/study.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/simulator.hpp"
-
-// Heap allocations of this process, counted by interposing malloc (operator new, Eigen and
-// Ceres all end there). Costs one increment per allocation in the whole CLI; only bench reads it.
-namespace {
-unsigned long long g_allocations = 0;
-}
-// ASan replaces malloc itself: interposing it too would hand ASan memory it did not allocate.
-// In a sanitizer build the counts stay at zero (the report says so).
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kCountsAllocations = false;
-#else
-constexpr bool kCountsAllocations = true;
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* malloc(size_t n) {
-  ++g_allocations;
-  return __libc_malloc(n);
-}
-void* calloc(size_t n, size_t s) {
-  ++g_allocations;
-  return __libc_calloc(n, s);
-}
-void* realloc(void* p, size_t n) {
-  ++g_allocations;
-  return __libc_realloc(p, n);
-}
-}
-#endif
+#include "alloc_counter.hpp"
 
 namespace engarde::cli {
 namespace {
@@ -180,22 +151,22 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       const double t = r.cycles[c].step.time;
       const size_t k = std::min(r.trajectory.size() - 1, static_cast<size_t>(c * cycle_every));
       for (const Frame& f : frames[c]) est->add_frame(f);
-      unsigned long long a0 = g_allocations;
+      unsigned long long a0 = alloc_counter::count();
       auto t1 = Clock::now();
       const AttackerEstimate e = est->update(t, &es);
       const double t_rhe = since(t1);
-      allocs_rhe.add(static_cast<double>(g_allocations - a0));
+      allocs_rhe.add(static_cast<double>(alloc_counter::count() - a0));
       replay_mismatch = std::max(replay_mismatch, (e.q - r.cycles[c].step.estimate.q).cwiseAbs().maxCoeff());
       RhcInput in;
       in.time = t;
       in.q_defender = r.trajectory[k].qd;
       in.q_attacker = e.q;
       in.qdot_attacker = e.qdot;
-      a0 = g_allocations;
+      a0 = alloc_counter::count();
       t1 = Clock::now();
       controller.solve(in, &cs);
       const double t_rhc = since(t1);
-      allocs_rhc.add(static_cast<double>(g_allocations - a0));
+      allocs_rhc.add(static_cast<double>(alloc_counter::count() - a0));
       rhe.add(t_rhe * 1e3);
       rhc.add(t_rhc * 1e3);
       cycle.add((t_rhe + t_rhc) * 1e3);
@@ -245,7 +216,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   }
   out += row("controller iterations per solve", iters, 1.0, "");
   if (sqp) out += row("QP interior-point iterations", qp_iters, 1.0, "");
-  if (kCountsAllocations) {
+  if (alloc_counter::counting()) {
     out += row("allocations per RHE update", allocs_rhe, 1.0, "");
     out += row("allocations per RHC solve", allocs_rhc, 1.0, "");
   } else {
