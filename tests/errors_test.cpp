@@ -76,6 +76,22 @@ const BadInput kCases[] = {
      "dropout", "camera.dropout: expected a number in [0, 1), got 1.5"},
     {"out of range", "TobsShorterThanTwoFrames", false, "[sim]", "[estimator]\nt_obs_ms = 8.0\n\n[sim]",
      "t_obs_ms", "estimator.t_obs_ms: T_obs must span at least two camera frames"},
+    // Sizes that drive allocations or run time: each is bounded, and the key given is named.
+    {"too large", "TobsSpansTooManyFrames", false, "[sim]", "[estimator]\nt_obs_ms = 1e9\n\n[sim]",
+     "t_obs_ms", "estimator.t_obs_ms: T_obs / frame period = 1e+09 ms / 5 ms = 2e+08 camera frames "
+                 "in a window, expected at most 1000"},
+    {"too large", "FramePeriodTooShortForTheWindow", false, "frame_period_ms = 5.0",
+     "frame_period_ms = 0.001", "frame_period_ms",
+     "camera.frame_period_ms: T_obs / frame period = 50 ms / 0.001 ms = 50000 camera frames in a "
+     "window, expected at most 1000"},
+    {"too large", "TooManyControllerSteps", false, "[sim]", "[controller]\nt_disc_ms = 0.05\n\n[sim]",
+     "t_disc_ms", "controller.t_disc_ms: T_con / T_disc = 2000 steps, expected at most 1000"},
+    {"too large", "TooManySimulationSteps", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 1e-5",
+     "dt_ms", "sim.dt_ms: sim.end / sim.dt = 400 ms / 1e-05 ms = 4e+07 simulation steps, expected at "
+              "most 1e+06"},
+    {"too large", "TooManyDefenderCycles", false, "end_ms = 400.0", "end_ms = 200000.0", "end_ms",
+     "sim.end_ms: sim.end / T_int = 200000 ms / 15 ms = 13333.3 defender cycles, expected at most "
+     "10000"},
     {"non-finite", "NaN", false, "noise_px = 0.0", "noise_px = nan", "noise_px",
      "camera.noise_px: expected a number >= 0, got nan"},
     {"non-finite", "Infinity", false, "end_ms = 400.0", "end_ms = inf", "end_ms",
@@ -94,7 +110,16 @@ const BadInput kCases[] = {
     {"contradictory", "TconNotMultipleOfTdisc", false, "[sim]", "[controller]\nt_disc_ms = 7.0\n\n[sim]",
      "t_disc_ms", "controller.t_disc_ms: T_con must be a whole multiple of T_disc"},
     {"contradictory", "SimStepDoesNotDivide", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 3.0",
-     "dt_ms", "sim.dt_ms: the simulation step must divide"},
+     "dt_ms", "sim.dt_ms: the simulation step must divide camera.frame_period_ms (5 ms) and "
+              "controller.t_disc_ms (5 ms) (got dt = 3 ms)"},
+    // With sim.dt_ms left at its default, the period the file gave is the one named.
+    {"contradictory", "FramePeriodOffTheSimulationGrid", false, "frame_period_ms = 5.0",
+     "frame_period_ms = 2.5", "frame_period_ms",
+     "camera.frame_period_ms: must be a whole multiple of the simulation step sim.dt_ms = 1 ms "
+     "(got 2.5 ms)"},
+    {"contradictory", "LatencyOffTheSimulationGrid", false, "seed = 1", "seed = 1\nlatency_ms = 2.5",
+     "latency_ms", "camera.latency_ms: must be a whole multiple of the simulation step sim.dt_ms = 1 ms "
+                   "(got 2.5 ms)"},
     {"contradictory", "TintLongerThanTcon", false, "[sim]", "[defender]\nt_int_ms = 150.0\n\n[sim]",
      "t_int_ms", "defender.t_int_ms: T_int (150 ms) must not exceed T_con (100 ms)"},
     {"contradictory", "AttackSegmentsOutOfOrder", false, "qdot_deg_s = [-21.0, -210.0, -400.0, 345.0, -63.0, 0.0]",
@@ -106,6 +131,8 @@ const BadInput kCases[] = {
      "", "[scene]", "scene.targets_m: missing: the scene needs at least one target point"},
     {"missing", "RobotFileDoesNotExist", false, "robots/lrmate200ic.toml", "robots/nope.toml",
      "robots/nope.toml", "robot: robot file does not exist: "},
+    {"missing", "RobotFileIsADirectory", false, "robot = \"robots/lrmate200ic.toml\"", "robot = \"robots\"",
+     "robot = \"robots\"", "robot: robot file is a directory, expected a TOML file: "},
 };
 
 std::string replace_once(std::string s, const std::string& from, const std::string& to) {
@@ -204,6 +231,30 @@ TEST(CliErrors, MissingScenarioFile) {
     EXPECT_EQ(r.exit_code, 2) << r.err;
     EXPECT_NE(r.err.find("error: scenario: no such file: " + missing), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(out));
+  }
+}
+
+TEST(CliErrors, ScenarioIsADirectory) {
+  ScratchDir dir("errors");
+  const fs::path out = dir / "out";
+  const fs::path folder = dir / "scenario.toml";  // a folder, whatever its name says
+  fs::create_directories(folder);
+  try {
+    load_scenario(folder.string());
+    FAIL() << "expected ScenarioError";
+  } catch (const ScenarioError& e) {
+    EXPECT_EQ(std::string(e.what()), "scenario: is a directory, expected a TOML file: " + folder.string());
+  }
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"check", folder.string()},
+        std::vector<std::string>{"run", folder.string(), "--out", out.string()},
+        std::vector<std::string>{"draw", folder.string(), "--out", out.string()}}) {
+    const test::CliResult r = run_cli(args, dir.path());
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
+    EXPECT_NE(r.err.find("error: scenario: is a directory, expected a TOML file: " + folder.string()),
+              std::string::npos)
+        << args[0] << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << args[0];
   }
 }
 

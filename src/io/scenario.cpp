@@ -114,9 +114,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
     fs::path rp = fs::path(str->get());
     if (rp.is_relative()) rp = fs::path(name).parent_path() / rp;
     const std::string rpath = rp.lexically_normal().string();
-    std::error_code ec;
-    if (!fs::is_regular_file(rpath, ec))
-      c.fail("robot", rn, "robot file does not exist: " + rpath);
+    if (const std::string why = not_a_file(rpath); !why.empty())
+      c.fail("robot", rn, "robot file " + why + ": " + rpath);
     toml::table rt = parse_toml(read_file(rpath, "robot"), rpath);
     Ctx rc{rpath, {}, {}, &s};
     for (const auto& o : robot_overrides) {
@@ -260,6 +259,19 @@ std::string num_ms(double t) {
   os << t * 1e3;
   return os.str();
 }
+// A quotient for messages, 6 significant digits: 1000000 as "1e+06", 1000.2 as "1000.2".
+std::string count(double n) {
+  std::ostringstream os;
+  os << n;
+  return os.str();
+}
+
+// Sizes a scenario may ask for (docs/errors.md): beyond them a run would allocate gigabytes or
+// take hours, and a typo (t_obs_ms = 1e9) must not get that far. The checks allow 1e-9 of
+// rounding, so a scenario at a limit still loads after the to_toml round trip.
+constexpr int kMaxWindowFrames = 1000;  // camera frames in one T_obs window
+constexpr double kMaxSimSteps = 1e6;    // sim.end / sim.dt
+constexpr double kMaxCycles = 1e4;      // sim.end / T_int: one NLP solve each
 }  // namespace
 
 void validate(const Scenario& s) {
@@ -288,6 +300,14 @@ void validate(const Scenario& s) {
     fail(given("estimator.t_obs_ms", "camera.frame_period_ms"),
          "T_obs must span at least two camera frames (frame period " +
              std::to_string(s.camera.frame_period * 1e3) + " ms)");
+  // The estimators size their frame buffers (and the RHE one cost function per frame) by the
+  // frames one window can hold; the RHE evaluates every one of them at every iteration.
+  const double window_frames = s.estimator.t_obs / s.camera.frame_period;
+  if (window_frames > kMaxWindowFrames * (1 + 1e-9))
+    fail(given("estimator.t_obs_ms", "camera.frame_period_ms"),
+         "T_obs / frame period = " + num_ms(s.estimator.t_obs) + " ms / " +
+             num_ms(s.camera.frame_period) + " ms = " + count(window_frames) +
+             " camera frames in a window, expected at most " + std::to_string(kMaxWindowFrames));
   const double steps = s.controller.t_con / s.controller.t_disc;
   if (steps < 1.0 - 1e-9 || std::abs(steps - std::round(steps)) > 1e-6)
     fail(given("controller.t_con_ms", "controller.t_disc_ms"),
@@ -302,22 +322,53 @@ void validate(const Scenario& s) {
   if (steps > 1000.0)
     fail(given("controller.t_disc_ms", "controller.t_con_ms"),
          "T_con / T_disc = " + std::to_string(std::lround(steps)) + " steps, expected at most 1000");
-  if (s.sim.end / s.sim.dt > 1e7)
-    fail(given("sim.dt_ms", "sim.end_ms"), "sim.end / sim.dt exceeds 1e7 simulation steps");
+  // The simulator records every step (trajectory.csv, ~1 kB each in memory) and solves one NLP
+  // every cycle: both counts bound what a run may cost.
+  const double sim_steps = s.sim.end / s.sim.dt;
+  if (sim_steps > kMaxSimSteps * (1 + 1e-9))
+    fail(given("sim.dt_ms", "sim.end_ms"),
+         "sim.end / sim.dt = " + num_ms(s.sim.end) + " ms / " + num_ms(s.sim.dt) + " ms = " +
+             count(sim_steps) + " simulation steps, expected at most " + count(kMaxSimSteps));
+  const double cycles = s.sim.end / s.defender.t_int;
+  if (cycles > kMaxCycles * (1 + 1e-9))
+    fail(given("sim.end_ms", "defender.t_int_ms"),
+         "sim.end / T_int = " + num_ms(s.sim.end) + " ms / " + num_ms(s.defender.t_int) + " ms = " +
+             count(cycles) + " defender cycles, expected at most " + count(kMaxCycles));
   for (int i = 0; i < 2; ++i)
     if (!(s.controller.b_min[i] < s.controller.b_max[i]))
       fail(given("controller.b_min_mm", "controller.b_max_mm"),
            "b_min must be below b_max in both components");
   // The simulator snaps frames, cycles and plan steps to its grid, so they must be multiples of it.
+  // The message names the key the file (or --set) gave: sim.dt_ms when it was set, else the
+  // first period that is not a multiple of the default step.
   auto multiple = [&](double period) {
     const double n = period / s.sim.dt;
     return n >= 1.0 - 1e-9 && std::abs(n - std::round(n)) < 1e-6;
   };
-  if (!multiple(s.camera.frame_period) || !multiple(s.defender.t_int) ||
-      !multiple(s.controller.t_disc) || (s.camera.latency > 0 && !multiple(s.camera.latency)))
-    fail("sim.dt_ms", "the simulation step must divide camera.frame_period_ms, defender.t_int_ms, "
-                      "controller.t_disc_ms and camera.latency_ms (got dt = " +
-                          std::to_string(s.sim.dt * 1e3) + " ms)");
+  const std::pair<const char*, double> periods[] = {
+      {"camera.frame_period_ms", s.camera.frame_period},
+      {"defender.t_int_ms", s.defender.t_int},
+      {"controller.t_disc_ms", s.controller.t_disc},
+      {"camera.latency_ms", s.camera.latency}};
+  std::vector<std::pair<std::string, double>> off_grid;
+  for (const auto& [key, period] : periods)
+    if (!(key == std::string("camera.latency_ms") && period == 0.0) && !multiple(period))
+      off_grid.emplace_back(key, period);
+  if (!off_grid.empty()) {
+    const auto set_period = std::find_if(off_grid.begin(), off_grid.end(), [&](const auto& p) {
+      return s.key_locations.count(p.first) > 0;
+    });
+    if (!s.key_locations.count("sim.dt_ms") && set_period != off_grid.end())
+      fail(set_period->first, "must be a whole multiple of the simulation step sim.dt_ms = " +
+                                  num_ms(s.sim.dt) + " ms (got " + num_ms(set_period->second) +
+                                  " ms)");
+    std::string list;
+    for (size_t i = 0; i < off_grid.size(); ++i)
+      list += (i == 0 ? "" : i + 1 == off_grid.size() ? " and " : ", ") + off_grid[i].first + " (" +
+              num_ms(off_grid[i].second) + " ms)";
+    fail("sim.dt_ms", "the simulation step must divide " + list + " (got dt = " +
+                          num_ms(s.sim.dt) + " ms)");
+  }
   // At the start the blocking plane must separate the attacker's sword (h_bp >= 0) from every
   // target (h_bp <= 0), or the controller has no feasible start (SPEC 3.4c).
   const Pose Gd = sword_frame(s.scene.defender, s.defender_q0);

@@ -39,9 +39,8 @@ std::string path_key(Ctx& c, const toml::table& t, const std::string& prefix, co
   auto s = n->as_string();
   if (!s) c.fail(join(prefix, key), n, "expected a file path, got " + show(*n));
   const std::string p = relative_to(c.file, s->get());
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(p, ec))
-    c.fail(join(prefix, key), n, "scenario file does not exist: " + p);
+  if (const std::string why = not_a_file(p); !why.empty())
+    c.fail(join(prefix, key), n, "scenario file " + why + ": " + p);
   return p;
 }
 
@@ -84,9 +83,8 @@ StudySpec load_study(const std::string& path, const std::vector<Override>& cli) 
       auto s = arr->get(i)->as_string();
       if (!s) c.fail("attacks.files", arr->get(i), "expected a file path, got " + show(*arr->get(i)));
       const std::string p = relative_to(path, s->get());
-      std::error_code ec;
-      if (!std::filesystem::is_regular_file(p, ec))
-        c.fail("attacks.files", arr->get(i), "scenario file does not exist: " + p);
+      if (const std::string why = not_a_file(p); !why.empty())
+        c.fail("attacks.files", arr->get(i), "scenario file " + why + ": " + p);
       spec.attack_scenarios.push_back(p);
     }
   }

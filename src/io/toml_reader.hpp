@@ -259,10 +259,23 @@ inline toml::table parse_toml(const std::string& text, const std::string& name) 
   }
 }
 
-inline std::string read_file(const std::string& path, const std::string& what) {
+// Why `path` cannot be read as a TOML file ("does not exist", "is a directory, expected a TOML
+// file", ...), or empty when it is a regular file.
+inline std::string not_a_file(const std::string& path) {
   std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw ScenarioError(what + ": no such file: " + path);
+  const fs::file_status st = fs::status(path, ec);
+  if (fs::is_regular_file(st)) return "";
+  if (fs::is_directory(st)) return "is a directory, expected a TOML file";
+  if (fs::exists(st)) return "is not a regular file, expected a TOML file";
+  return "does not exist";
+}
+
+inline std::string read_file(const std::string& path, const std::string& what) {
+  const std::string why = not_a_file(path);
+  if (why == "does not exist") throw ScenarioError(what + ": no such file: " + path);
+  if (!why.empty()) throw ScenarioError(what + ": " + why + ": " + path);
   std::ifstream in(path, std::ios::binary);
+  if (!in) throw ScenarioError(what + ": cannot read: " + path);
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
