@@ -169,9 +169,58 @@ TEST(Ekf, BadFramesAreRejectedAtTheBoundary) {
   EstimatorSummary sum;
   const AttackerEstimate& e = ekf.update(0.02, &sum);
   EXPECT_EQ(sum.frames_rejected, 3);
+  EXPECT_EQ(sum.frames_non_finite, 2);
+  EXPECT_EQ(sum.frames_out_of_order, 1);
+  EXPECT_EQ(sum.frames_outside_image, 0);
   EXPECT_TRUE(e.q.allFinite() && e.tip.allFinite());
   EXPECT_TRUE(ekf.update(std::nan(""), &sum).q.allFinite());
   EXPECT_EQ(sum.status, EstimatorStatus::kFailed);
+}
+
+// The reviewer's divergence: a filter told the pixels are good to 1e-4 px, fed 1 px noise.
+// Its covariance collapses and it stops listening (joint errors of tens of degrees while every
+// update "solved"). The NIS test catches it: kDiverged, the state is kept and the covariance
+// goes back to the prior's (a covariance reset).
+TEST(Ekf, DivergenceIsDetectedAndResetsTheCovarianceToThePrior) {
+  const Scenario s = example(1);
+  EkfOptions o = EkfOptions::FromScenario(s);
+  o.pixel_noise = 1e-4;
+  EkfEstimator ekf(s.scene, o);
+  const std::vector<Frame> frames = record(s, 0.0, 0.09, 1.0, 3);
+  EkfEstimator::Matrix12 P0 = EkfEstimator::Matrix12::Zero();
+  P0.diagonal() << Vec6::Constant(o.prior_q_std * o.prior_q_std),
+      Vec6::Constant(o.prior_qdot_std * o.prior_qdot_std);
+  size_t i = 0;
+  int diverged = 0;
+  for (int k = 0; k <= 6; ++k) {
+    const double t = 0.015 * k;
+    while (i < frames.size() && frames[i].time <= t + 1e-9) ekf.add_frame(frames[i++]);
+    EstimatorSummary sum;
+    const AttackerEstimate& e = ekf.update(t, &sum);
+    ASSERT_TRUE(e.q.allFinite() && e.qdot.allFinite()) << sum.BriefReport();
+    if (sum.status == EstimatorStatus::kSolved) {
+      EXPECT_LE(sum.consistency, 1.0);
+    }
+    if (sum.status == EstimatorStatus::kDiverged) {
+      ++diverged;
+      EXPECT_GT(sum.consistency, 1.0) << sum.BriefReport();
+      EXPECT_EQ(ekf.covariance(), P0);
+      EXPECT_EQ(e.q, ekf.predict(t).q);
+    }
+  }
+  EXPECT_GT(diverged, 0);
+  // The same data with the filter told the truth (1 px) never trip the test.
+  EkfEstimator honest(s.scene, EkfOptions::FromScenario(load_scenario(
+                                   "examples/example1.toml", {{"camera.noise_px", "1"}})));
+  i = 0;
+  for (int k = 0; k <= 6; ++k) {
+    const double t = 0.015 * k;
+    while (i < frames.size() && frames[i].time <= t + 1e-9) honest.add_frame(frames[i++]);
+    EstimatorSummary sum;
+    honest.update(t, &sum);
+    EXPECT_NE(sum.status, EstimatorStatus::kDiverged) << sum.BriefReport();
+    EXPECT_LT(sum.consistency, 1.0);
+  }
 }
 
 TEST(Ekf, InvalidOptionsThrow) {

@@ -31,6 +31,7 @@ TEST(Estimator, StatusNamesAndBriefReport) {
   EXPECT_STREQ(to_string(EstimatorStatus::kSolved), "solved");
   EXPECT_STREQ(to_string(EstimatorStatus::kPredicted), "predicted");
   EXPECT_STREQ(to_string(EstimatorStatus::kFailed), "failed");
+  EXPECT_STREQ(to_string(EstimatorStatus::kDiverged), "diverged");
   const Scenario s = example(1);
   auto est = make_estimator(s);
   for (const Frame& f : record(s, 0.0, 0.045)) est->add_frame(f);
@@ -42,6 +43,45 @@ TEST(Estimator, StatusNamesAndBriefReport) {
   EXPECT_GT(sum.iterations, 0);
   EXPECT_GT(sum.wall_time, 0.0);
   EXPECT_LE(sum.final_cost, sum.initial_cost);
+}
+
+// A point marked seen must lie on the sensor (1600 x 1200 px, centred), grown by a margin of
+// 1 px + 5 camera.noise_px for the noise the simulated camera adds after deciding it is seen.
+// Off it, the frame is refused and counted as outside the image, apart from the non-finite and
+// out-of-order frames.
+TEST(Estimator, FramesWithAPointOffTheSensorAreRefusedAsOutsideTheImage) {
+  for (const char* kind : {"rhe", "ekf"}) {
+    SCOPED_TRACE(kind);
+    for (const char* noise : {"0", "2"}) {
+      const Scenario s = load_scenario("examples/example1.toml",
+                                       {{"estimator.kind", kind}, {"camera.noise_px", noise}});
+      const double margin = 1.0 + 5.0 * s.camera.noise_px;
+      auto est = make_estimator(s);
+      std::vector<Frame> frames = record(s, 0.0, 0.02);
+      Frame f = frames[0];
+      f.pixels.tip_seen = true;
+      f.pixels.tip = Vec2(800.0 + margin - 0.01, 0.0);  // inside the margin: taken
+      EXPECT_TRUE(est->add_frame(f));
+      f.time = frames[1].time;
+      f.pixels.tip = Vec2(0.0, -600.0 - margin - 0.01);  // just beyond it: refused
+      EXPECT_FALSE(est->add_frame(f));
+      f.pixels.tip = Vec2(1e200, 0.0);
+      EXPECT_FALSE(est->add_frame(f));
+      f.pixels.tip_seen = false;  // the same pixels, not seen: no measurement, taken
+      EXPECT_TRUE(est->add_frame(f));
+      f.pixels.base.y() = NAN;
+      f.pixels.base_seen = true;
+      EXPECT_FALSE(est->add_frame(f));  // non-finite first
+      EXPECT_FALSE(est->add_frame(frames[0]));  // out of order
+      EstimatorSummary sum;
+      est->update(0.02, &sum);
+      EXPECT_EQ(sum.frames_outside_image, 2) << sum.BriefReport();
+      EXPECT_EQ(sum.frames_non_finite, 1);
+      EXPECT_EQ(sum.frames_out_of_order, 1);
+      EXPECT_EQ(sum.frames_rejected, 4);
+      EXPECT_NE(sum.BriefReport().find("2 outside the image"), std::string::npos) << sum.BriefReport();
+    }
+  }
 }
 
 // Per seed: RMS over the defender's updates (every 15 ms, 30..90 ms) of the joint 1-5 error

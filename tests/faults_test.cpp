@@ -1,6 +1,7 @@
 // Numerical, solver and sensor faults (issue 8): NaN or infinite pixels, frames out of time
-// order, non-finite encoder readings, wildly wrong priors, an RHC that hits its iteration or time
-// limit, dropped frames, a long occlusion, latency and a camera that sees nothing. In each the
+// order, pixels off the sensor, non-finite encoder readings, wildly wrong priors, an estimator
+// that diverges, an RHC that hits its iteration or time limit, dropped frames, a long occlusion,
+// latency and a camera that sees nothing. In each the
 // defender must keep commanding finite joint velocities within the speed bounds, keep its joints
 // within their limits, and the summary must count what happened.
 #include <gtest/gtest.h>
@@ -49,8 +50,10 @@ void expect_sane_run(const Scenario& s, const RunResult& r) {
     EXPECT_EQ(mt.rhc_ok + mt.rhc_suboptimal + mt.rhc_slack + mt.rhc_shifted + mt.rhc_stopped, mt.cycles);
   }
   if (s.defender.mode == DefenderMode::kRhc) {
-    EXPECT_EQ(mt.est_solved + mt.est_predicted + mt.est_failed, mt.cycles);
+    EXPECT_EQ(mt.est_solved + mt.est_predicted + mt.est_failed + mt.est_diverged, mt.cycles);
   }
+  EXPECT_EQ(mt.frames_non_finite + mt.frames_out_of_order + mt.frames_outside_image,
+            mt.frames_rejected);
 }
 
 // A frame as the camera would see it at time t with the defender at q0.
@@ -81,6 +84,8 @@ TEST_P(EstimatorKinds, NonFinitePixelsAreRejectedAndCounted) {
     t += 15e-3;
     const DefenderStep& r = d.step(t, s.defender_q0, frames);
     EXPECT_EQ(r.estimator.frames_rejected, 3) << r.estimator.BriefReport();
+    EXPECT_EQ(r.estimator.frames_non_finite, 3);
+    EXPECT_EQ(r.estimator.frames_out_of_order + r.estimator.frames_outside_image, 0);
     EXPECT_TRUE(command_ok(s, r.command));
     EXPECT_TRUE(r.estimate.q.allFinite() && r.estimate.qdot.allFinite());
   }
@@ -93,6 +98,8 @@ TEST_P(EstimatorKinds, FramesOutOfTimeOrderAreRejectedAndCounted) {
   for (int k = 10; k >= 0; --k) frames.push_back(true_frame(s, 5e-3 * k));  // newest first
   const DefenderStep& r = d.step(0.05, s.defender_q0, frames);
   EXPECT_EQ(r.estimator.frames_rejected, 10);  // all but the first, newest one
+  EXPECT_EQ(r.estimator.frames_out_of_order, 10);
+  EXPECT_EQ(r.estimator.frames_non_finite + r.estimator.frames_outside_image, 0);
   EXPECT_TRUE(command_ok(s, r.command));
   // A frame stamped at the same time as the newest is not older: it is taken.
   const Frame again = true_frame(s, 0.05);
@@ -101,20 +108,55 @@ TEST_P(EstimatorKinds, FramesOutOfTimeOrderAreRejectedAndCounted) {
   EXPECT_TRUE(command_ok(s, r2.command));
 }
 
-// Pixels that are finite but absurd (1e200 px) make the cost overflow: the estimator reports a
-// failure (or, for the EKF, discards the update) and keeps a finite estimate.
-TEST_P(EstimatorKinds, AbsurdPixelsGiveAFiniteEstimate) {
+// Pixels that are finite but absurd (1e200 px) lie far off the sensor: the frames are refused
+// and counted as outside the image, and the estimate stays finite.
+TEST_P(EstimatorKinds, PixelsOffTheSensorAreRejectedAndCounted) {
   const Scenario s = example({{"estimator.kind", GetParam()}});
   Defender d(s);
   std::vector<Frame> frames;
   for (int k = 0; k < 10; ++k) {
     Frame f = true_frame(s, 5e-3 * k);
+    ASSERT_TRUE(f.pixels.tip_seen);
     f.pixels.tip *= 1e200;
     frames.push_back(f);
   }
   const DefenderStep& r = d.step(0.05, s.defender_q0, frames);
+  EXPECT_EQ(r.estimator.frames_outside_image, 10) << r.estimator.BriefReport();
+  EXPECT_EQ(r.estimator.frames_rejected, 10);
   EXPECT_TRUE(r.estimate.q.allFinite() && r.estimate.qdot.allFinite()) << r.estimator.BriefReport();
   EXPECT_TRUE(command_ok(s, r.command)) << r.controller.BriefReport();
+}
+
+// Pixels on the sensor that no sword can explain: every other frame's points jump halfway to
+// the image centre (the tip by about 300 px). The
+// estimate's reprojection errors (RHE) or innovations (EKF) are far above the noise: the update
+// is counted as diverged, the last good estimate is kept, and commands stay within bounds.
+TEST_P(EstimatorKinds, InconsistentPixelsAreCountedAsDiverged) {
+  const Scenario s = example({{"estimator.kind", GetParam()}});
+  Defender d(s);
+  int diverged = 0;
+  double t = 0.0;
+  for (int cycle = 0; cycle < 4; ++cycle) {
+    std::vector<Frame> frames;
+    for (int k = 0; k < 3; ++k) {
+      Frame f = true_frame(s, t + 5e-3 * k);
+      if ((k + cycle) % 2) {
+        f.pixels.tip *= 0.5;
+        f.pixels.base *= 0.5;
+      }
+      frames.push_back(f);
+    }
+    t += 15e-3;
+    const DefenderStep& r = d.step(t, s.defender_q0, frames);
+    EXPECT_EQ(r.estimator.frames_rejected, 0);
+    if (r.estimator.status == EstimatorStatus::kDiverged) {
+      ++diverged;
+      EXPECT_GT(r.estimator.consistency, 1.0);
+    }
+    EXPECT_TRUE(command_ok(s, r.command));
+    EXPECT_TRUE(r.estimate.q.allFinite() && r.estimate.qdot.allFinite());
+  }
+  EXPECT_GT(diverged, 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Faults, EstimatorKinds, ::testing::Values("rhe", "ekf"));
@@ -145,6 +187,32 @@ TEST(Faults, WildlyWrongPriorsStayWithinBounds) {
     SCOPED_TRACE(kind);
     expect_sane_run(s, r);
   }
+}
+
+// The reviewer's case: the EKF told the pixels are good to 1e-4 px while the camera has 1 px of
+// noise. Before the divergence test it reported "14 solved, 0 failed" with joint errors up to
+// 42 deg. Now the inconsistency is detected and counted, the filter restarts, and the summary,
+// the report and summary.json say so; commands stay within bounds throughout.
+TEST(Faults, EkfTunedFarBelowItsNoiseDivergesAndIsCounted) {
+  const Scenario s = example({{"estimator.kind", "ekf"},
+                              {"estimator.ekf_pixel_noise_px", "1e-4"},
+                              {"camera.noise_px", "1"}});
+  const RunResult r = simulate(s);
+  expect_sane_run(s, r);
+  const RunMetrics m = compute_metrics(r);
+  EXPECT_GT(m.est_diverged, 0) << run_report(s, m);
+  for (const CycleRecord& c : r.cycles) {
+    EXPECT_TRUE(c.step.command.allFinite());
+    if (c.step.estimator.status == EstimatorStatus::kDiverged) {
+      EXPECT_GT(c.step.estimator.consistency, 1.0);
+    }
+  }
+  const std::string report = run_report(s, m);
+  EXPECT_NE(report.find(std::to_string(m.est_diverged) + " diverged"), std::string::npos) << report;
+  EXPECT_NE(report.find("EKF update [ms]"), std::string::npos) << report;  // labelled by kind
+  EXPECT_EQ(report.find("RHE solve"), std::string::npos) << report;
+  EXPECT_NE(summary_json(s, m).find("\"diverged\": " + std::to_string(m.est_diverged)),
+            std::string::npos);
 }
 
 // controller.max_iterations = 1: IPOPT stops after one iteration every cycle. The defender
@@ -216,6 +284,10 @@ TEST(SensorFaults, CameraThatSeesNothingPredictsEveryCycleAndSaysSo) {
     const std::string report = run_report(s, m);
     EXPECT_NE(report.find(std::to_string(m.cycles) + " predicted"), std::string::npos) << report;
     EXPECT_NE(report.find("camera blind"), std::string::npos) << report;
+    // The estimator's timing is labelled by the kind that ran.
+    EXPECT_NE(report.find(std::string(kind) == "ekf" ? "EKF update [ms]" : "RHE solve [ms]"),
+              std::string::npos)
+        << report;
   }
 }
 

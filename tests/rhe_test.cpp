@@ -317,6 +317,9 @@ TEST(Rhe, BadFramesAreRejectedAtTheBoundary) {
   EstimatorSummary sum;
   const AttackerEstimate& e = est.update(kT, &sum);
   EXPECT_EQ(sum.frames_rejected, 3);
+  EXPECT_EQ(sum.frames_non_finite, 2);
+  EXPECT_EQ(sum.frames_out_of_order, 1);
+  EXPECT_EQ(sum.frames_outside_image, 0);
   EXPECT_EQ(sum.status, EstimatorStatus::kSolved);
   EXPECT_TRUE(e.q.allFinite() && e.qdot.allFinite() && e.tip.allFinite());
   EXPECT_LT(max_err5(e.q, truth(s, kT).q), 1e-6);
@@ -326,6 +329,52 @@ TEST(Rhe, BadFramesAreRejectedAtTheBoundary) {
   const AttackerEstimate& same = est.update(std::nan(""), &sum);
   EXPECT_EQ(sum.status, EstimatorStatus::kFailed);
   EXPECT_TRUE(same.q.allFinite());
+}
+
+// Divergence (docs/estimator.md): three frames whose pixels jump by 100-300 px (on the sensor) after a
+// good window cannot lie on one constant-velocity sword with the first seven. Neither the warm
+// solve nor the cold one from the prior explains them within the 0.5 px noise: kDiverged, with
+// the candidate closest to the pixels kept and finite. When good frames fill the window again,
+// the estimator solves again (no lock-out). The attack is Example 1's at 5 % of its speed, so
+// the still camera sees both points throughout.
+TEST(Rhe, InconsistentWindowIsDivergedAndGoodFramesRecoverIt) {
+  Scenario s = example(1);
+  s.attack[0].qdot *= 0.05;
+  std::vector<Frame> frames = record(s, 0.0, kT);
+  RheEstimator est(s.scene, RheOptions::FromScenario(s));
+  EstimatorSummary sum;
+  for (const Frame& f : frames) {
+    if (f.time <= 0.03 + 1e-9) {
+      ASSERT_TRUE(est.add_frame(f));
+    }
+  }
+  const AttackerEstimate good = est.update(0.03, &sum);
+  ASSERT_EQ(sum.status, EstimatorStatus::kSolved) << sum.BriefReport();
+  EXPECT_LT(sum.consistency, 1e-3) << sum.BriefReport();  // noiseless: far inside the limit
+  const int warm_iterations = sum.iterations;
+  for (Frame f : frames) {
+    if (f.time <= 0.03 + 1e-9) continue;
+    f.pixels.tip = 0.6 * f.pixels.tip + Vec2(100.0, -100.0);  // stays on the sensor
+    f.pixels.base = 0.6 * f.pixels.base + Vec2(100.0, -100.0);
+    ASSERT_TRUE(est.add_frame(f));
+  }
+  const AttackerEstimate e = est.update(kT, &sum);
+  EXPECT_EQ(sum.status, EstimatorStatus::kDiverged) << sum.BriefReport();
+  EXPECT_GT(sum.consistency, 1.0);
+  EXPECT_GT(sum.residual_rms_px, 10.0);
+  EXPECT_NE(sum.message.find("diverged"), std::string::npos) << sum.message;
+  EXPECT_GT(sum.iterations, warm_iterations) << "the cold retry ran too";
+  EXPECT_TRUE(e.q.allFinite() && e.qdot.allFinite() && e.tip.allFinite());
+  // Once the jumped frames have left the window (T_obs = 50 ms later), the same attack seen
+  // cleanly: solved again, back on the truth.
+  for (const Frame& f : record(s, 0.05, 0.1)) ASSERT_TRUE(est.add_frame(f));
+  const AttackerEstimate& back = est.update(0.1, &sum);
+  ASSERT_EQ(sum.status, EstimatorStatus::kSolved) << sum.BriefReport();
+  EXPECT_LT(max_err5(back.q, truth(s, 0.1).q), 1e-6) << sum.BriefReport();
+  // After a diverged update the next solve also tries the prior: here the warm start (from
+  // the diverged estimate) stalls 0.14 rad off, and the cold solve wins.
+  EXPECT_NE(sum.message.find("cold from the prior"), std::string::npos) << sum.message;
+  EXPECT_LT(max_err5(good.q, truth(s, 0.03).q), 1e-4);
 }
 
 TEST(Rhe, InvalidOptionsThrow) {

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <stdexcept>
 #include <vector>
@@ -13,6 +14,15 @@ namespace engarde {
 using estimation_detail::clamp_box;
 using estimation_detail::FrameModel;
 using estimation_detail::StoredFrame;
+
+namespace {
+// One fused frame's share of the divergence test: its NIS and degrees of freedom.
+struct NisRecord {
+  double time = 0.0;  // s
+  double nis = 0.0;   // nu^T S^-1 nu
+  int dof = 0;        // pixel rows fused (2 or 4)
+};
+}  // namespace
 
 bool EkfOptions::IsValid(std::string* error) const {
   auto fail = [&](const char* what) {
@@ -26,6 +36,9 @@ bool EkfOptions::IsValid(std::string* error) const {
   if (capacity < 1) return fail("capacity must be >= 1");
   if (iterations < 1) return fail("iterations must be >= 1");
   if (!prior_q.allFinite() || !prior_qdot.allFinite()) return fail("prior must be finite");
+  if (!(image_margin_px >= 0.0)) return fail("image_margin_px must be >= 0");
+  if (!std::isfinite(divergence_z) || !(divergence_factor > 0.0))
+    return fail("divergence_z must be finite and divergence_factor > 0");
   return true;
 }
 
@@ -39,6 +52,7 @@ EkfOptions EkfOptions::FromScenario(const Scenario& s) {
   o.prior_q = s.estimator.prior_q;
   o.prior_qdot = s.estimator.prior_qdot;
   o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(s.estimator.t_obs / s.camera.frame_period)) + 8);
+  o.image_margin_px = estimation_detail::image_margin_px(s.camera.noise_px);
   return o;
 }
 
@@ -55,22 +69,50 @@ struct EkfEstimator::Impl {
   std::vector<StoredFrame> ring;
   int head = 0, count = 0;
   double newest = -std::numeric_limits<double>::infinity();
-  int rejected = 0;
+  estimation_detail::RejectCounts rejected;
 
   Vector12 x = Vector12::Zero();
   Matrix12 P = Matrix12::Zero();
+  Matrix12 P0 = Matrix12::Zero();  // the prior's covariance, restored on divergence
   double tx = 0.0;  // time of x, s
   AttackerEstimate est;
+  // NIS of the frames fused, newest last, for the divergence test over the last T_obs.
+  std::vector<NisRecord> nis_ring;
+  int nis_head = 0, nis_count = 0;
 
   Impl(const Scene& sc, const EkfOptions& o) : scene(sc), opt(o), kin(sc.attacker) {
     q_max = scene.attacker.model.q_max;
     u_max = scene.attacker.model.qdot_max;
     ring.resize(opt.capacity);
+    nis_ring.resize(opt.capacity);
     x << clamp_box(opt.prior_q, q_max), clamp_box(opt.prior_qdot, u_max);
-    P.setZero();
-    P.diagonal() << Vec6::Constant(opt.prior_q_std * opt.prior_q_std),
+    P0.diagonal() << Vec6::Constant(opt.prior_q_std * opt.prior_q_std),
         Vec6::Constant(opt.prior_qdot_std * opt.prior_qdot_std);
+    P = P0;
     est = predict(0.0);
+  }
+
+  void push_nis(double time, double nis, int dof) {
+    if (nis_count == opt.capacity) {  // full: forget the oldest (far outside any window)
+      nis_head = (nis_head + 1) % opt.capacity;
+      --nis_count;
+    }
+    nis_ring[(nis_head + nis_count) % opt.capacity] = {time, nis, dof};
+    ++nis_count;
+  }
+
+  // Sum of NIS over its chi-square bound, for the frames fused in [t - T_obs, t].
+  double consistency(double t) const {
+    double nis = 0.0;
+    int dof = 0;
+    for (int i = 0; i < nis_count; ++i) {
+      const NisRecord& r = nis_ring[(nis_head + i) % opt.capacity];
+      if (r.time < t - opt.t_obs - 1e-9 || r.time > t + 1e-9) continue;
+      nis += r.nis;
+      dof += r.dof;
+    }
+    if (dof == 0) return 0.0;
+    return nis / (opt.divergence_factor * estimation_detail::chi2_bound(dof, opt.divergence_z));
   }
 
   AttackerEstimate predict(double t) const {
@@ -105,7 +147,8 @@ struct EkfEstimator::Impl {
   // opt.iterations > 1 this is the iterated EKF: Gauss-Newton on the frame's MAP problem,
   //   x_{i+1} = x^- + K_i (z - h(x_i) - H_i (x^- - x_i)),
   // relinearising at each iterate; iterations = 1 is the textbook EKF. Returns the number of
-  // points fused and adds their squared innovations and post-update residuals (px^2).
+  // points fused and adds their squared innovations and post-update residuals (px^2); records
+  // the frame's NIS (of the first linearisation, the filter's prediction) for the divergence test.
   int fuse_frame(const StoredFrame& f, double* innov2, double* resid2) {
     using MatZ = Eigen::Matrix<double, Eigen::Dynamic, 12, 0, 4, 12>;
     using VecZ = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4, 1>;
@@ -144,11 +187,16 @@ struct EkfEstimator::Impl {
         hx.segment<2>(row) = m.base_px;
         H.block<2, 6>(row, 0) = m.base_J;
       }
-      if (it == 0) *innov2 += (z - hx).squaredNorm();
       const MatK PHt = P * H.transpose();
       MatS S = H * PHt;
       S.diagonal().array() += r2;
-      K = PHt * S.inverse();
+      const MatS S_inv = S.inverse();
+      if (it == 0) {
+        const VecZ nu = z - hx;
+        *innov2 += nu.squaredNorm();
+        push_nis(f.time, nu.dot(S_inv * nu), n);
+      }
+      K = PHt * S_inv;
       x = x_prior + K * (z - hx - H * (x_prior - x));
       x.head<6>() = clamp_box(x.head<6>(), q_max);
       x.tail<6>() = clamp_box(x.tail<6>(), u_max);
@@ -180,10 +228,9 @@ double EkfEstimator::state_time() const { return impl_->tx; }
 
 bool EkfEstimator::add_frame(const Frame& frame) {
   Impl& m = *impl_;
-  if (!estimation_detail::frame_is_finite(frame) || frame.time < m.newest) {
-    ++m.rejected;
+  if (!m.rejected.take(estimation_detail::classify_frame(frame, m.newest, m.scene.camera,
+                                                         m.opt.image_margin_px)))
     return false;
-  }
   m.newest = frame.time;
   if (m.count == m.opt.capacity) {  // full: drop the oldest unfused frame
     m.head = (m.head + 1) % m.opt.capacity;
@@ -203,8 +250,7 @@ const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary
   Impl& m = *impl_;
   const auto start = std::chrono::steady_clock::now();
   EstimatorSummary s;
-  s.frames_rejected = m.rejected;
-  m.rejected = 0;
+  m.rejected.move_to(&s);
   if (!std::isfinite(t)) {
     s.status = EstimatorStatus::kFailed;
     s.message = "non-finite time: estimate unchanged";
@@ -232,8 +278,23 @@ const AttackerEstimate& EkfEstimator::update(double t, EstimatorSummary* summary
       m.x = x_backup;
       m.P = P_backup;
       m.tx = tx_backup;
+      m.nis_count = 0;  // the NIS history held the discarded frames' too
       s.status = EstimatorStatus::kFailed;
       s.message = "non-finite filter state: frames discarded, predicted";
+    } else if (points > 0 && (s.consistency = m.consistency(t)) > 1.0) {
+      // The innovations are far larger than the filter's own covariance says they can be: it
+      // has become overconfident and stopped listening to the pixels. The classic cure: keep
+      // the state (it holds everything fused so far) and give it back the prior's covariance,
+      // so the next frames pull it again, as at the start.
+      m.P = m.P0;
+      m.nis_count = 0;
+      s.status = EstimatorStatus::kDiverged;
+      char b[160];
+      std::snprintf(b, sizeof b,
+                    "ekf diverged: NIS over the window %.3g times its limit; covariance reset to "
+                    "the prior's",
+                    s.consistency);
+      s.message = b;
     } else if (points > 0) {
       s.status = EstimatorStatus::kSolved;
       s.message = "ekf: " + std::to_string(points) + " points in " + std::to_string(frames_fused) +

@@ -12,17 +12,19 @@ const char* to_string(EstimatorStatus s) {
     case EstimatorStatus::kSolved: return "solved";
     case EstimatorStatus::kPredicted: return "predicted";
     case EstimatorStatus::kFailed: return "failed";
+    case EstimatorStatus::kDiverged: return "diverged";
   }
   return "unknown";
 }
 
 std::string EstimatorSummary::BriefReport() const {
-  char buf[256];
+  char buf[384];
   std::snprintf(buf, sizeof(buf),
-                "%s: %d iterations, cost %.6g -> %.6g, rms %.3g px, %d frames used, %d rejected, "
-                "%.3f ms",
+                "%s: %d iterations, cost %.6g -> %.6g, rms %.3g px, consistency %.3g, %d frames "
+                "used, %d rejected (%d non-finite, %d out of order, %d outside the image), %.3f ms",
                 to_string(status), iterations, initial_cost, final_cost, residual_rms_px,
-                frames_used, frames_rejected, wall_time * 1e3);
+                consistency, frames_used, frames_rejected, frames_non_finite, frames_out_of_order,
+                frames_outside_image, wall_time * 1e3);
   std::string out(buf);
   if (!message.empty()) out += " (" + message + ")";
   return out;

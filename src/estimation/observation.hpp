@@ -25,6 +25,63 @@ inline bool frame_is_finite(const Frame& f) {
   return true;
 }
 
+/// Why add_frame refuses a frame, in the order the checks are made (a frame is counted once).
+enum class FrameFault { kNone, kNonFinite, kOutOfOrder, kOutsideImage };
+
+/// The pixel margin beyond the sensor's edge within which a point marked seen is still taken:
+/// the simulated camera adds its Gaussian noise after deciding a point is on the sensor, so a
+/// point at the edge may land up to a few sigma outside. 5 sigma (a 1-D tail of 3e-7) plus 1 px.
+inline double image_margin_px(double noise_px) { return 1.0 + 5.0 * noise_px; }
+
+/// True when a point marked seen at centred pixel px is on the sensor, grown by margin_px.
+inline bool on_image(const PinholeCamera& cam, const Vec2& px, double margin_px) {
+  return std::abs(px.x()) <= 0.5 * cam.width_px + margin_px &&
+         std::abs(px.y()) <= 0.5 * cam.height_px + margin_px;
+}
+
+inline FrameFault classify_frame(const Frame& f, double newest, const PinholeCamera& cam,
+                                 double margin_px) {
+  if (!frame_is_finite(f)) return FrameFault::kNonFinite;
+  if (f.time < newest) return FrameFault::kOutOfOrder;
+  if ((f.pixels.tip_seen && !on_image(cam, f.pixels.tip, margin_px)) ||
+      (f.pixels.base_seen && !on_image(cam, f.pixels.base, margin_px)))
+    return FrameFault::kOutsideImage;
+  return FrameFault::kNone;
+}
+
+/// Frames refused since the last update, by kind; moved into the next EstimatorSummary.
+struct RejectCounts {
+  int non_finite = 0, out_of_order = 0, outside_image = 0;
+  /// Counts a refusal; false when the frame is refused.
+  bool take(FrameFault fault) {
+    switch (fault) {
+      case FrameFault::kNone: return true;
+      case FrameFault::kNonFinite: ++non_finite; break;
+      case FrameFault::kOutOfOrder: ++out_of_order; break;
+      case FrameFault::kOutsideImage: ++outside_image; break;
+    }
+    return false;
+  }
+  void move_to(EstimatorSummary* s) {
+    s->frames_non_finite = non_finite;
+    s->frames_out_of_order = out_of_order;
+    s->frames_outside_image = outside_image;
+    s->frames_rejected = non_finite + out_of_order + outside_image;
+    *this = RejectCounts{};
+  }
+};
+
+/// Upper chi-square quantile with `dof` degrees of freedom: the value a chi-square variable
+/// exceeds with probability 1 - p, for the standard normal quantile z of p (Wilson-Hilferty).
+/// At z = 4.753 (p = 1 - 1e-6) it is 10 % above the exact quantile for dof = 2, 2 % for 10 and
+/// 0.5 % for 40: never below it, so the test it bounds errs towards fewer alarms.
+inline double chi2_bound(double dof, double z) {
+  if (!(dof > 0.0)) return 0.0;
+  const double a = 2.0 / (9.0 * dof);
+  const double c = 1.0 - a + z * std::sqrt(a);
+  return dof * c * c * c;
+}
+
 inline StoredFrame store_frame(const Scene& scene, const Frame& f) {
   ArmFrames df;
   forward_kinematics(scene.defender, f.q_defender, &df);

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <deque>
 #include <limits>
 #include <stdexcept>
@@ -167,6 +168,10 @@ bool RheOptions::IsValid(std::string* error) const {
   if (!(penalty_weight > 0.0)) return fail("penalty_weight must be > 0");
   if (capacity < 2) return fail("capacity must be >= 2");
   if (!prior_q.allFinite() || !prior_qdot.allFinite()) return fail("prior must be finite");
+  if (!(image_margin_px >= 0.0)) return fail("image_margin_px must be >= 0");
+  if (!(pixel_noise > 0.0) || !std::isfinite(pixel_noise)) return fail("pixel_noise must be > 0");
+  if (!std::isfinite(divergence_z) || !(divergence_factor > 0.0))
+    return fail("divergence_z must be finite and divergence_factor > 0");
   return true;
 }
 
@@ -183,6 +188,8 @@ RheOptions RheOptions::FromScenario(const Scenario& s) {
   o.prior_qdot = e.prior_qdot;
   // Keep a few windows' worth of frames, however fast the camera runs.
   o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / s.camera.frame_period)) + 8);
+  o.image_margin_px = estimation_detail::image_margin_px(s.camera.noise_px);
+  o.pixel_noise = std::max(s.camera.noise_px, 0.5);
   return o;
 }
 
@@ -196,7 +203,7 @@ struct RheEstimator::Impl {
   std::vector<StoredFrame> ring;
   int head = 0, count = 0;
   double newest = -std::numeric_limits<double>::infinity();
-  int rejected = 0;
+  estimation_detail::RejectCounts rejected;
 
   // Ceres problem, built once. Slots live in a deque so their addresses stay put when grown.
   std::deque<Slot> slots;
@@ -210,6 +217,7 @@ struct RheEstimator::Impl {
 
   // Last solution (or warm start) and estimate.
   bool have_solution = false;
+  bool recovering = false;  // the last solve diverged: the next one also tries the prior
   double t0_sol = 0.0;
   Vec6 xi_sol = Vec6::Zero(), u_sol = Vec6::Zero();
   AttackerEstimate est;
@@ -261,6 +269,7 @@ struct RheEstimator::Impl {
 
   void reset_estimate() {
     have_solution = false;
+    recovering = false;
     est.time = 0.0;
     est.q = clamp_box(opt.prior_q, scene.attacker.model.q_max);
     est.qdot = clamp_box(opt.prior_qdot, scene.attacker.model.qdot_max);
@@ -317,8 +326,10 @@ struct RheEstimator::Impl {
     return window_both;
   }
 
-  void initial_guess(double t0, Vec6* xi0, Vec6* u0) const {
-    if (have_solution) {
+  // The start of a solve: the last solution propagated (warm), or the prior (cold, or before
+  // any solution).
+  void initial_guess(double t0, Vec6* xi0, Vec6* u0, bool cold = false) const {
+    if (have_solution && !cold) {
       *xi0 = xi_sol + (t0 - t0_sol) * u_sol;  // previous estimate propagated to the new window
       *u0 = u_sol;
     } else {
@@ -385,10 +396,9 @@ const RheOptions& RheEstimator::options() const { return impl_->opt; }
 
 bool RheEstimator::add_frame(const Frame& frame) {
   Impl& m = *impl_;
-  if (!estimation_detail::frame_is_finite(frame) || frame.time < m.newest) {
-    ++m.rejected;
+  if (!m.rejected.take(estimation_detail::classify_frame(frame, m.newest, m.scene.camera,
+                                                         m.opt.image_margin_px)))
     return false;
-  }
   m.newest = frame.time;
   if (m.count == m.opt.capacity) {  // full: drop the oldest
     m.head = (m.head + 1) % m.opt.capacity;
@@ -431,8 +441,7 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
   Impl& m = *impl_;
   const auto start = std::chrono::steady_clock::now();
   EstimatorSummary s;
-  s.frames_rejected = m.rejected;
-  m.rejected = 0;
+  m.rejected.move_to(&s);
   auto finish = [&]() -> const AttackerEstimate& {
     s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (summary) *summary = std::move(s);
@@ -459,21 +468,91 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     return finish();
   }
 
-  Vec6Map{m.xi} = xi0;
-  Vec6Map{m.u} = u0;
-  ceres::Solve(m.solver_options, &m.problem, &m.solver_summary);
-  const ceres::Solver::Summary& cs = m.solver_summary;
-  const Vec6 xi = Vec6Map(m.xi), u = Vec6Map(m.u);
-  s.iterations = cs.num_successful_steps + cs.num_unsuccessful_steps;
+  // One Ceres solve from (x0, v0); false when its result is unusable.
+  const bool warm = m.have_solution;
+  auto solve = [&](const Vec6& x0, const Vec6& v0, Vec6* x, Vec6* v) {
+    Vec6Map{m.xi} = x0;
+    Vec6Map{m.u} = v0;
+    ceres::Solve(m.solver_options, &m.problem, &m.solver_summary);
+    const ceres::Solver::Summary& cs = m.solver_summary;
+    *x = Vec6Map(m.xi);
+    *v = Vec6Map(m.u);
+    s.iterations += cs.num_successful_steps + cs.num_unsuccessful_steps;
+    return cs.IsSolutionUsable() && x->allFinite() && v->allFinite() && std::isfinite(cs.final_cost);
+  };
+  // Divergence test: the squared reprojection errors (px^2 / pixel_noise^2) of the points seen
+  // in the window at (x, v), over divergence_factor times their chi-square bound; 10 degrees of
+  // freedom go to the fit (xi_1..5, u_1..5). Also gives the RMS reprojection error, px.
+  auto consistency = [&](const Vec6& x, const Vec6& v, double* rms) {
+    int points = 0;
+    *rms = m.rms_px(x, v, &points);
+    const double chi2 = *rms * *rms * points / (m.opt.pixel_noise * m.opt.pixel_noise);
+    return chi2 / (m.opt.divergence_factor *
+                   estimation_detail::chi2_bound(std::max(1, 2 * points - 10), m.opt.divergence_z));
+  };
+  auto termination = [&] {
+    return std::string(ceres::TerminationTypeToString(m.solver_summary.termination_type));
+  };
+
+  Vec6 xi, u;
+  const bool usable = solve(xi0, u0, &xi, &u);
   // Ceres minimises 1/2 sum r^2; the summary reports eq. (rhe)'s J = sum r^2 (px^2 ms).
-  s.initial_cost = 2.0 * cs.initial_cost;
-  s.final_cost = 2.0 * cs.final_cost;
-  if (!cs.IsSolutionUsable() || !xi.allFinite() || !u.allFinite() ||
-      !std::isfinite(cs.final_cost)) {
+  s.initial_cost = 2.0 * m.solver_summary.initial_cost;
+  s.final_cost = 2.0 * m.solver_summary.final_cost;
+  if (!usable) {
     m.est = m.predict(t);
     s.status = EstimatorStatus::kFailed;
-    s.message = "ceres: " + cs.message + "; predicted from the last estimate";
+    s.message = "ceres: " + m.solver_summary.message + "; predicted from the last estimate";
     return finish();
+  }
+  double rms = 0.0;
+  s.consistency = consistency(xi, u, &rms);
+  std::string how = "ceres: " + termination();
+  if (warm && (!(s.consistency <= 1.0) || m.recovering)) {
+    // The warm start may have led into a wrong basin (or starts from a diverged estimate): one
+    // cold solve from the prior too, and the lower eq. (rhe) cost wins.
+    Vec6 xi_c, u_c, xp, up;
+    m.initial_guess(t0, &xp, &up, /*cold=*/true);
+    const double warm_initial = s.initial_cost, warm_final = s.final_cost;
+    if (solve(xp, up, &xi_c, &u_c) && 2.0 * m.solver_summary.final_cost < warm_final) {
+      xi = xi_c, u = u_c;
+      s.consistency = consistency(xi, u, &rms);
+      s.initial_cost = 2.0 * m.solver_summary.initial_cost;
+      s.final_cost = 2.0 * m.solver_summary.final_cost;
+      how = "ceres: " + termination() + " (cold from the prior, below the warm start's cost)";
+    } else {
+      s.initial_cost = warm_initial;
+      s.final_cost = warm_final;
+    }
+  }
+  if (!(s.consistency <= 1.0)) {
+    // No solve explains the window: a wrong basin, or a window the constant-u_a model does not
+    // fit (a switch). Keep whichever is closer to its pixels: the solution or the last estimate
+    // propagated (Theta_a linear in tau, as in the window).
+    const Vec6 u_last = m.est.qdot, xi_last = m.est.q + (t0 - m.est.time) * u_last;
+    double rms_last = 0.0;
+    consistency(xi_last, u_last, &rms_last);
+    s.status = EstimatorStatus::kDiverged;
+    m.recovering = true;
+    char b[240];
+    if (rms_last < rms) {
+      m.est = m.predict(t);
+      s.residual_rms_px = rms_last;
+      std::snprintf(b, sizeof b,
+                    "%s, but diverged: reprojection RMS %.3g px, %.3g times its limit; the last "
+                    "estimate (%.3g px) is kept",
+                    how.c_str(), rms, s.consistency, rms_last);
+      s.message = b;
+      return finish();
+    }
+    std::snprintf(b, sizeof b,
+                  "%s, but diverged: reprojection RMS %.3g px, %.3g times its limit (the last "
+                  "estimate: %.3g px)",
+                  how.c_str(), rms, s.consistency, rms_last);
+    how = b;
+  } else {
+    s.status = EstimatorStatus::kSolved;
+    m.recovering = false;
   }
   m.have_solution = true;
   m.t0_sol = t0;
@@ -484,9 +563,8 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
   m.est.q = clamp_box(xi + m.opt.t_obs * u, m.scene.attacker.model.q_max);
   m.est.qdot = u;
   m.fill_points(&m.est);
-  s.residual_rms_px = m.rms_px(xi, u, nullptr);
-  s.status = EstimatorStatus::kSolved;
-  s.message = std::string("ceres: ") + ceres::TerminationTypeToString(cs.termination_type);
+  s.residual_rms_px = rms;
+  s.message = how;
   return finish();
 }
 

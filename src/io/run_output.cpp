@@ -49,7 +49,10 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"estimator",
        {{"kind", s.estimator.kind == EstimatorKind::kEkf ? "ekf" : "rhe"},
         {"solved", m.est_solved}, {"predicted", m.est_predicted}, {"failed", m.est_failed},
-        {"frames_rejected", m.frames_rejected}, {"longest_blind_ms", m.longest_blind_ms}}},
+        {"diverged", m.est_diverged}, {"frames_rejected", m.frames_rejected},
+        {"frames_non_finite", m.frames_non_finite}, {"frames_out_of_order", m.frames_out_of_order},
+        {"frames_outside_image", m.frames_outside_image},
+        {"longest_blind_ms", m.longest_blind_ms}}},
       {"cycles", m.cycles},
       {"limit_violations", m.limit_violations},
   };
@@ -124,7 +127,9 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                   "tip / base error [mm]", m.tip_error_mm.median, m.base_error_mm.median,
                   m.tip_error_mm.max, m.base_error_mm.max);
     os << line;
-    std::snprintf(line, sizeof line, "  %-28s median %.3f, p99 %.3f, max %.3f\n", "RHE solve [ms]",
+    // The estimator's wall time per update, named after the kind that ran.
+    std::snprintf(line, sizeof line, "  %-28s median %.3f, p99 %.3f, max %.3f\n",
+                  s.estimator.kind == EstimatorKind::kEkf ? "EKF update [ms]" : "RHE solve [ms]",
                   m.rhe_ms.median, m.rhe_ms.p99, m.rhe_ms.max);
     os << line;
   }
@@ -142,13 +147,19 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                 m.rhc_stopped, m.cycles);
   os << line;
   if (m.tip_error_mm.count) {
-    std::snprintf(line, sizeof line, "  %-28s %d solved, %d predicted, %d failed\n",
-                  "estimator updates", m.est_solved, m.est_predicted, m.est_failed);
+    std::snprintf(line, sizeof line, "  %-28s %d solved, %d predicted, %d failed, %d diverged\n",
+                  "estimator updates", m.est_solved, m.est_predicted, m.est_failed, m.est_diverged);
     os << line;
     // Sensor faults, so a user sees why the estimator only predicted.
-    std::snprintf(line, sizeof line, "  %-28s longest %.0f ms without a usable frame, %d frames rejected\n",
+    std::snprintf(line, sizeof line, "  %-28s longest %.0f ms without a usable frame, %d frames rejected",
                   "camera blind", m.longest_blind_ms, m.frames_rejected);
     os << line;
+    if (m.frames_rejected) {
+      std::snprintf(line, sizeof line, " (%d non-finite, %d out of order, %d outside the image)",
+                    m.frames_non_finite, m.frames_out_of_order, m.frames_outside_image);
+      os << line;
+    }
+    os << "\n";
   }
   if (m.limit_violations) {
     std::snprintf(line, sizeof line, "  %-28s %d (commands clipped to the bounds)\n",

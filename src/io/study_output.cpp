@@ -30,7 +30,7 @@ struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
-      limit_violations = 0, rhc_suboptimal = 0;
+      limit_violations = 0, rhc_suboptimal = 0, est_diverged = 0;
 };
 
 std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRecord>& records) {
@@ -67,6 +67,7 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.rhc_stopped += m.rhc_stopped;
     v.est_predicted += m.est_predicted;
     v.est_failed += m.est_failed;
+    v.est_diverged += m.est_diverged;
     v.limit_violations += m.limit_violations;
   }
   return t;
@@ -99,7 +100,7 @@ std::string record_to_json_line(const RunRecord& r) {
             {"cycles", m.cycles},
             {"rhc", {m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped, m.rhc_suboptimal}},
             {"longest_blind_ms", m.longest_blind_ms},
-            {"estimator", {m.est_solved, m.est_predicted, m.est_failed, m.frames_rejected}},
+            {"estimator", {m.est_solved, m.est_predicted, m.est_failed, m.frames_rejected, m.est_diverged}},
             {"limit_violations", m.limit_violations}};
   return j.dump() + "\n";
 }
@@ -140,6 +141,7 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.longest_blind_ms = j.value("longest_blind_ms", 0.0);
     const auto es = j.at("estimator");
     m.est_solved = es.at(0), m.est_predicted = es.at(1), m.est_failed = es.at(2), m.frames_rejected = es.at(3);
+    m.est_diverged = es.size() > 4 ? es.at(4).get<int>() : 0;  // added later: older lines read 0
     m.limit_violations = j.at("limit_violations");
     update_distributions(&m);
     return true;
@@ -207,7 +209,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"solves", {{"ok", v.rhc_ok}, {"suboptimal", v.rhc_suboptimal}, {"slack", v.rhc_slack},
                     {"shifted", v.rhc_shifted},
                     {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
-                    {"estimator_predicted", v.est_predicted}, {"estimator_failed", v.est_failed}}},
+                    {"estimator_predicted", v.est_predicted}, {"estimator_failed", v.est_failed},
+                    {"estimator_diverged", v.est_diverged}}},
         {"limit_violations", v.limit_violations},
     });
   }

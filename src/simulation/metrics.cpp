@@ -62,8 +62,12 @@ RunMetrics compute_metrics(const RunResult& r) {
       case EstimatorStatus::kSolved: ++m.est_solved; break;
       case EstimatorStatus::kPredicted: ++m.est_predicted; break;
       case EstimatorStatus::kFailed: ++m.est_failed; break;
+      case EstimatorStatus::kDiverged: ++m.est_diverged; break;
     }
     m.frames_rejected += s.estimator.frames_rejected;
+    m.frames_non_finite += s.estimator.frames_non_finite;
+    m.frames_out_of_order += s.estimator.frames_out_of_order;
+    m.frames_outside_image += s.estimator.frames_outside_image;
     m.rhe_samples_ms.push_back(s.estimator.wall_time * 1e3);
     for (int j = 0; j < 5; ++j) {
       m.joint_error_samples_deg[j].push_back(c.q_error[j] * kRadToDeg);

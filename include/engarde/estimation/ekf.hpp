@@ -10,6 +10,14 @@
 ///     h(x) = K Pi_0 q_j / [q_j]_z (as in eq. (rhe)), H = [d pixel / d Theta, 0], R = sigma^2 I,
 ///     Joseph-form covariance update (optionally iterated, EkfOptions::iterations).
 ///
+/// Divergence (docs/estimator.md): each frame's normalised innovation squared
+/// NIS = nu^T S^-1 nu is chi-square with as many degrees of freedom as pixel rows when the
+/// filter is consistent. When the NIS summed over the frames fused in the last T_obs exceeds
+/// 9 times its chi-square bound at p = 1 - 1e-6 (EstimatorSummary::consistency > 1), the
+/// update is kDiverged: the filter has become overconfident. It keeps its state, its covariance
+/// goes back to the prior's and the NIS history is cleared, so the next frames are weighed as
+/// if it had just started (the classic covariance reset).
+///
 /// Joint 6 does not move tip or base, so its column of H is zero: theta_6 and u_6 stay at the
 /// prior while their variance grows, exactly as the data dictate.
 #include <memory>
@@ -32,6 +40,15 @@ struct EkfOptions {
   int iterations = 1;
   Vec6 prior_q = Vec6::Zero();     ///< initial Theta_a, rad
   Vec6 prior_qdot = Vec6::Zero();  ///< initial u_a, rad/s
+  /// @brief A point marked seen farther than this off the sensor's edge makes add_frame refuse
+  /// the frame, px (FromScenario: 1 px + 5 camera.noise_px).
+  double image_margin_px = 1.0;
+  /// @brief Divergence test (docs/estimator.md): the NIS summed over the frames fused in the
+  /// last T_obs may exceed its chi-square bound at this standard normal quantile (4.753: a
+  /// false alarm probability of 1e-6 for a consistent filter) by at most `divergence_factor`
+  /// (9: innovations three times what the filter's covariance allows).
+  double divergence_z = 4.753;
+  double divergence_factor = 9.0;
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;

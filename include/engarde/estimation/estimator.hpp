@@ -30,6 +30,11 @@ enum class EstimatorStatus {
   kSolved,     ///< a solve converged (or stopped at its iteration limit with a usable result)
   kPredicted,  ///< too few observations: the last estimate was propagated with constant u_a
   kFailed,     ///< the solver failed; the last estimate was propagated instead
+  /// The estimate failed the divergence test (EstimatorSummary::consistency above 1): it
+  /// explains the pixels far worse than their noise allows (docs/estimator.md). RHE: the
+  /// candidate (this solve, a cold re-solve from the prior, the last estimate propagated)
+  /// closest to the pixels is kept; EKF: the state is kept and the covariance reset to the prior's.
+  kDiverged,
 };
 const char* to_string(EstimatorStatus s);
 
@@ -42,7 +47,15 @@ struct EstimatorSummary {
   double final_cost = 0.0;
   double residual_rms_px = 0.0;  ///< RMS reprojection error over the points used, px
   int frames_used = 0;           ///< frames in the window with at least one point seen
-  int frames_rejected = 0;       ///< frames refused at the boundary since the last update
+  /// Frames refused by add_frame since the last update: the sum of the three counts below.
+  int frames_rejected = 0;
+  int frames_non_finite = 0;     ///< NaN or infinite time, encoder angle or pixel of a point seen
+  int frames_out_of_order = 0;   ///< older than the newest frame already taken
+  int frames_outside_image = 0;  ///< a point marked seen lies off the sensor (beyond a margin)
+  /// Divergence test statistic: the window's normalised squared pixel error (RHE: residuals of
+  /// the solution; EKF: innovations, NIS) over its chi-square bound (docs/estimator.md). Above 1
+  /// the update is kDiverged; 0 when nothing was tested.
+  double consistency = 0.0;
   double wall_time = 0.0;        ///< s
   std::string BriefReport() const;
 };
@@ -50,8 +63,9 @@ struct EstimatorSummary {
 class Estimator {
  public:
   virtual ~Estimator() = default;
-  /// @brief Add a frame. Frames with non-finite pixels or defender angles, or older than the
-  /// newest frame already added, are rejected (false) and counted in the next summary.
+  /// @brief Add a frame. Frames with non-finite pixels or defender angles, older than the
+  /// newest frame already added, or with a point marked seen off the sensor, are rejected
+  /// (false) and counted, each kind apart, in the next summary.
   virtual bool add_frame(const Frame& frame) = 0;
   /// @brief Estimate the attacker at time t from the frames in [t - T_obs, t]. Never throws.
   virtual const AttackerEstimate& update(double t, EstimatorSummary* summary) = 0;

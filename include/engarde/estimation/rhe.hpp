@@ -21,6 +21,15 @@
 /// Joint 6 turns the sword about its own axis, so theta_6 and u_6 move neither tip nor base:
 /// xi_6 is held at the prior (a Ceres SubsetManifold), and u_6 is left to alpha1, which pulls
 /// it to zero.
+///
+/// Divergence (docs/estimator.md): a solution whose reprojection errors over the window are
+/// far above what the pixel noise allows (9 times their chi-square bound at p = 1 - 1e-6, with
+/// 2 n - 10 degrees of freedom for n points seen; EstimatorSummary::consistency > 1) is a
+/// wrong basin, an unconverged solve or a window the constant-u_a model does not fit. A
+/// warm-started solve is then repeated cold, from the prior, and the lower cost J wins (as it
+/// does for the first solve after a diverged one); if the winner fails the test too, the update
+/// is kDiverged and keeps whichever of that solution and the last estimate (propagated)
+/// reprojects closer to the window's pixels.
 #include <memory>
 #include <string>
 
@@ -48,6 +57,19 @@ struct RheOptions {
   int capacity = 64;             ///< frames kept (oldest dropped); must cover one window
   Vec6 prior_q = Vec6::Zero();     ///< first solve's starting Theta_a, rad (xi_6 is held here)
   Vec6 prior_qdot = Vec6::Zero();  ///< first solve's starting u_a, rad/s
+  /// @brief A point marked seen farther than this off the sensor's edge makes add_frame refuse
+  /// the frame, px (FromScenario: 1 px + 5 camera.noise_px).
+  double image_margin_px = 1.0;
+  /// @brief Pixel noise the divergence test assumes, px (FromScenario: camera.noise_px floored
+  /// at 0.5 px, as the EKF's default).
+  double pixel_noise = 0.5;
+  /// @brief Divergence test (docs/estimator.md): the solution's squared reprojection errors
+  /// over the window, in units of pixel_noise^2, may exceed their chi-square bound at this
+  /// standard normal quantile (4.753: false alarm probability 1e-6) by `divergence_factor`
+  /// (9: errors three times what the noise allows, so a noise misjudged by up to 3x is not
+  /// taken for divergence).
+  double divergence_z = 4.753;
+  double divergence_factor = 9.0;
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;

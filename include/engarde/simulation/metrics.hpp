@@ -36,7 +36,11 @@ struct RunMetrics {
   // Counts.
   int cycles = 0;
   int rhc_ok = 0, rhc_suboptimal = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0;
-  int est_solved = 0, est_predicted = 0, est_failed = 0, frames_rejected = 0;
+  int est_solved = 0, est_predicted = 0, est_failed = 0;
+  int est_diverged = 0;  ///< updates whose estimate failed the divergence test (docs/estimator.md)
+  /// Frames the estimator refused (the sum of the three kinds after it).
+  int frames_rejected = 0;
+  int frames_non_finite = 0, frames_out_of_order = 0, frames_outside_image = 0;
   int limit_violations = 0;
   double longest_blind_ms = 0.0;  ///< longest stretch without a usable frame (RunResult::longest_blind)
 };
