@@ -34,8 +34,16 @@
 namespace engarde {
 namespace {
 
-// Sanitizer builds run about three times slower: fewer cases keep them within a minute.
+// Sanitizer builds run about three times slower: fewer cases keep them within a minute. GCC
+// says ASan with __SANITIZE_ADDRESS__, clang (the CI's sanitizer build) with __has_feature.
 #if defined(__SANITIZE_ADDRESS__)
+#define ENGARDE_PROPERTY_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define ENGARDE_PROPERTY_ASAN 1
+#endif
+#endif
+#if defined(ENGARDE_PROPERTY_ASAN)
 constexpr int kDefaultCases = 60;
 #else
 constexpr int kDefaultCases = 160;
