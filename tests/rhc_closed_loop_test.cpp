@@ -3,8 +3,13 @@
 // defender exactly. The paper reports blade contact at 145 ms (Example 1) and 160 ms (Example 2).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 
+#include "engarde/control/defender.hpp"
 #include "rhc_support.hpp"
 
 namespace engarde::test {
@@ -51,6 +56,59 @@ TEST(RhcClosedLoop, EveryTermIsNeededInExample2) {
                 r.hit_time * 1e3);
     EXPECT_TRUE(std::isfinite(r.hit_time)) << "gamma" << i + 1 << " = 0 still blocks";
   }
+}
+
+// A real arm has no attack script and no simulator settings: the Defender built from a
+// DefenderConfig alone (filled by hand, attack-free) commands exactly what the one built from
+// the whole scenario does, cycle after cycle (oracle estimates, so no camera is needed).
+TEST(Defender, RunsFromItsConfigAloneAsFromTheScenario) {
+  Scenario sc = load_scenario("examples/example1.toml");
+  sc.controller = deterministic(sc.controller);
+  DefenderConfig c;
+  c.scene = sc.scene;
+  c.camera.frame_period = sc.camera.frame_period;
+  c.camera.noise_px = sc.camera.noise_px;
+  c.estimator = sc.estimator;
+  c.controller = sc.controller;
+  c.defender = sc.defender;
+  Defender from_config(c), from_scenario(sc);
+  EXPECT_EQ(from_config.config().defender.t_int, sc.defender.t_int);
+  Vec6 q = sc.defender_q0;
+  const double t_int = sc.defender.t_int;
+  for (int i = 0; i < 8; ++i) {
+    const double t = i * t_int;
+    AttackerEstimate truth;
+    truth.time = t;
+    truth.q = sc.attacker_q(t);
+    truth.qdot = sc.attack_qdot(t);
+    const DefenderStep& a = from_config.step(t, q, {}, &truth);
+    const DefenderStep& b = from_scenario.step(t, q, {}, &truth);
+    ASSERT_TRUE(a.planned);
+    EXPECT_EQ(a.controller.status, b.controller.status) << a.controller.BriefReport();
+    EXPECT_EQ(a.command, b.command) << "t = " << t;
+    const int ticks = static_cast<int>(std::lround(t_int / 1e-3));  // 1 ms servo ticks
+    for (int j = 0; j < ticks; ++j) {
+      const double tau = (j + 0.5) * 1e-3;
+      EXPECT_EQ(from_config.command_at(t + tau), from_scenario.command_at(t + tau));
+      q += 1e-3 * from_config.command_at(t + tau);
+    }
+  }
+}
+
+// The defender's headers (control, estimation) name nothing of the simulator, so lifting the
+// Defender onto an arm needs no simulation code.
+TEST(Defender, HeadersDoNotIncludeTheSimulator) {
+  int checked = 0;
+  for (const char* dir : {"include/engarde/control", "include/engarde/estimation"}) {
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      std::ifstream in(e.path());
+      std::stringstream text;
+      text << in.rdbuf();
+      EXPECT_EQ(text.str().find("engarde/simulation"), std::string::npos) << e.path();
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 5);
 }
 
 }  // namespace

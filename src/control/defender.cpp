@@ -5,18 +5,45 @@
 
 namespace engarde {
 
-struct Defender::Impl {
+DefenderConfig DefenderConfig::FromScenario(const Scenario& s) {
+  DefenderConfig c;
+  c.scene = s.scene;
+  c.camera = s.camera;
+  c.estimator = s.estimator;
+  c.controller = s.controller;
+  c.defender = s.defender;
+  return c;
+}
+
+namespace {
+
+// make_estimator reads a Scenario; give it one holding only the defender's parts (no attack
+// script: the estimator never reads it).
+std::unique_ptr<Estimator> estimator_for(const DefenderConfig& c) {
   Scenario s;
+  s.scene = c.scene;
+  s.camera = c.camera;
+  s.estimator = c.estimator;
+  s.controller = c.controller;
+  s.defender = c.defender;
+  return make_estimator(s);
+}
+
+}  // namespace
+
+struct Defender::Impl {
+  DefenderConfig s;
   std::unique_ptr<Estimator> estimator;
   Rhc rhc;
   DefenderStep last;
   Plan idle;  // the empty plan of static mode: command_at gives zero
 
-  explicit Impl(const Scenario& sc)
-      : s(sc), estimator(make_estimator(sc)), rhc(sc.scene, sc.controller, sc.defender.t_int) {}
+  explicit Impl(const DefenderConfig& c)
+      : s(c), estimator(estimator_for(c)), rhc(c.scene, c.controller, c.defender.t_int) {}
 };
 
-Defender::Defender(const Scenario& s) : impl_(std::make_unique<Impl>(s)) {}
+Defender::Defender(const DefenderConfig& config) : impl_(std::make_unique<Impl>(config)) {}
+Defender::Defender(const Scenario& s) : Defender(DefenderConfig::FromScenario(s)) {}
 Defender::~Defender() = default;
 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const Frame> frames,
@@ -66,5 +93,6 @@ const Plan& Defender::plan() const {
 }
 
 const Estimator& Defender::estimator() const { return *impl_->estimator; }
+const DefenderConfig& Defender::config() const { return impl_->s; }
 
 }  // namespace engarde

@@ -2,10 +2,18 @@
 /// @file defender.hpp
 /// @brief The defender you can lift out of the simulator: one object, one `step` per cycle.
 ///
-///   engarde::Defender d(scenario);
+/// On a real arm, fill a DefenderConfig from what the arm and camera are (no attack script, no
+/// simulator settings):
+///
+///   engarde::DefenderConfig c;
+///   c.scene = my_scene;                 // both arms, targets, camera intrinsics and mount
+///   c.camera.frame_period = 5e-3;       // s between frames
+///   c.defender.t_int = 15e-3;           // s between cycles; c.estimator, c.controller: tuning
+///   engarde::Defender d(c);
 ///   every T_int:  const auto& r = d.step(t, q_own, new_frames);
 ///   every servo tick: send d.command_at(t_now) to the arm.
 ///
+/// In the simulator, `Defender d(scenario)` takes the same parts from a Scenario.
 /// It holds the estimator and the controller and knows nothing of the simulator.
 #include <memory>
 #include <span>
@@ -14,6 +22,20 @@
 #include "engarde/estimation/estimator.hpp"
 
 namespace engarde {
+
+/// @brief What a Defender needs: the parts of a Scenario that describe the robot, its camera and
+/// the defender's tuning, without the attack script and the simulator's settings.
+struct DefenderConfig {
+  Scene scene;  ///< both arms, the targets, the camera's intrinsics and mount
+  /// @brief Camera timing: frame_period sizes the estimator's frame buffer, noise_px is the
+  /// EKF's default measurement noise (the simulator's dropout, latency and seed are unused).
+  CameraSettings camera;
+  EstimatorSettings estimator;
+  ControllerSettings controller;
+  DefenderSettings defender;  ///< mode and T_int, s
+  /// @brief The defender's parts of a scenario.
+  static DefenderConfig FromScenario(const Scenario& s);
+};
 
 /// @brief Everything one cycle produced, for inspection and logging.
 struct DefenderStep {
@@ -27,6 +49,8 @@ struct DefenderStep {
 
 class Defender {
  public:
+  explicit Defender(const DefenderConfig& config);
+  /// @brief Same as Defender(DefenderConfig::FromScenario(s)).
   explicit Defender(const Scenario& s);
   ~Defender();
   /// @brief One estimate-and-plan cycle at time t (s), given the arm's own joint angles (rad)
@@ -38,6 +62,7 @@ class Defender {
   Vec6 command_at(double t) const;
   const Plan& plan() const;
   const Estimator& estimator() const;
+  const DefenderConfig& config() const;
 
  private:
   struct Impl;
