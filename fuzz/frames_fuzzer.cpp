@@ -4,9 +4,11 @@
 // flags: bit 0 tip seen, bit 1 base seen, bit 2 call update(t_update) after adding the frame,
 // bit 3 call predict(t_update). Header bit 0 picks the EKF (else the RHE), bit 1 a prior of
 // the attacker's joint limits instead of Theta_0.
-// Properties: no crash or sanitizer report; add_frame refuses non-finite frames and frames
-// older than the newest; every estimate update() returns and every predict() of a finite time
-// is finite.
+// Properties: no crash or sanitizer report; add_frame refuses exactly the non-finite frames,
+// the frames older than the newest, and the frames with a point marked seen off the sensor
+// (beyond 1 px: Example 1 is noiseless), and the next summary counts each kind; every estimate
+// update() returns and every predict() of a finite time is finite, whatever the status.
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -29,6 +31,24 @@ const engarde::Scenario& base() {
   static const engarde::Scenario s =
       engarde::load_scenario(std::string(ENGARDE_SOURCE_DIR) + "/examples/example1.toml");
   return s;
+}
+
+// The four scenarios the header byte picks from (bit 0: EKF, bit 1: a wildly wrong prior),
+// built once rather than copied for every input.
+const engarde::Scenario& variant(uint8_t header) {
+  static const auto all = [] {
+    std::array<engarde::Scenario, 4> v;
+    for (int i = 0; i < 4; ++i) {
+      v[i] = base();
+      if (i & 1) v[i].estimator.kind = engarde::EstimatorKind::kEkf;
+      if (i & 2) {  // every joint at its limit, at full speed
+        v[i].estimator.prior_q = v[i].scene.attacker.model.q_max;
+        v[i].estimator.prior_qdot = -v[i].scene.attacker.model.qdot_max;
+      }
+    }
+    return v;
+  }();
+  return all[header & 3];
 }
 
 double read_double(const uint8_t* p) {
@@ -55,12 +75,23 @@ bool finite(const Frame& f) {
   return true;
 }
 
+// On Example 1's 1600 x 1200 px sensor (centred), with the 1 px margin of a noiseless camera.
+bool on_sensor(const engarde::Vec2& px) {
+  return std::abs(px.x()) <= 801.0 && std::abs(px.y()) <= 601.0;
+}
+bool on_sensor(const Frame& f) {
+  return (!f.pixels.tip_seen || on_sensor(f.pixels.tip)) &&
+         (!f.pixels.base_seen || on_sensor(f.pixels.base));
+}
+
 // Seeds: the frames the camera of Example 1 sees (5 ms apart, update every 15 ms), for the
-// RHE and for the EKF, and a run with a few frames spoiled (NaN, out of order).
+// RHE and for the EKF, a run with a few frames spoiled (NaN, out of order), and one for each
+// estimator with points pushed off the sensor and pixels jumping halfway to the centre (frames
+// no sword explains: the divergence test).
 void write_seeds(const char* dir) {
   const engarde::Scenario& s = base();
-  for (int variant = 0; variant < 3; ++variant) {
-    std::string bytes(1, static_cast<char>(variant == 1 ? 1 : 0));
+  for (int variant = 0; variant < 5; ++variant) {
+    std::string bytes(1, static_cast<char>(variant == 1 || variant == 4 ? 1 : 0));
     for (int k = 0; k < 30; ++k) {
       const double t = 5e-3 * k;
       const engarde::SwordPixels px =
@@ -70,6 +101,9 @@ void write_seeds(const char* dir) {
       rec[7] = px.tip.x(), rec[8] = px.tip.y(), rec[9] = px.base.x(), rec[10] = px.base.y();
       if (variant == 2 && k % 7 == 3) rec[7] = NAN;
       if (variant == 2 && k % 11 == 5) rec[0] = t - 0.02;
+      if (variant >= 3 && k % 9 == 4) rec[9] = 5000.0;  // the base off the sensor
+      if (variant >= 3 && k % 2 == 1)
+        for (int i = 7; i < 11; ++i) rec[i] *= 0.5;
       uint8_t flags = (px.tip_seen ? 1 : 0) | (px.base_seen ? 2 : 0) | (k % 3 == 2 ? 4 : 0) |
                       (k % 5 == 4 ? 8 : 0);
       const double t_update = t;
@@ -94,14 +128,9 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
-  engarde::Scenario s = base();
-  if (data[0] & 1) s.estimator.kind = engarde::EstimatorKind::kEkf;
-  if (data[0] & 2) {  // a wildly wrong prior: every joint at its limit, at full speed
-    s.estimator.prior_q = s.scene.attacker.model.q_max;
-    s.estimator.prior_qdot = -s.scene.attacker.model.qdot_max;
-  }
-  const auto est = engarde::make_estimator(s);
+  const auto est = engarde::make_estimator(variant(data[0]));
   double newest = -INFINITY;
+  int non_finite = 0, out_of_order = 0, outside = 0;  // refused since the last update
   for (size_t off = 1; off + kRecord <= size; off += kRecord) {
     const uint8_t* p = data + off;
     Frame f;
@@ -113,13 +142,24 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     f.pixels.tip_seen = flags & 1;
     f.pixels.base_seen = flags & 2;
     const double t_update = read_double(p + 89);
-    const bool expect = finite(f) && f.time >= newest;
+    const bool is_finite = finite(f), in_order = is_finite && f.time >= newest;
+    const bool expect = in_order && on_sensor(f);
     if (est->add_frame(f) != expect) fail(expect ? "a good frame was refused" : "a bad frame was taken", f.time);
     if (expect) newest = f.time;
+    non_finite += !is_finite;
+    out_of_order += is_finite && !in_order;
+    outside += in_order && !expect;
     if (flags & 4) {
       engarde::EstimatorSummary summary;
       const AttackerEstimate& e = est->update(t_update, &summary);
       check_finite(e, "update() returned a non-finite estimate", t_update);
+      if (summary.frames_non_finite != non_finite || summary.frames_out_of_order != out_of_order ||
+          summary.frames_outside_image != outside ||
+          summary.frames_rejected != non_finite + out_of_order + outside)
+        fail("the summary miscounts the refused frames", t_update);
+      if (summary.status == engarde::EstimatorStatus::kDiverged && !(summary.consistency > 1.0))
+        fail("diverged with a consistency within its bound", t_update);
+      non_finite = out_of_order = outside = 0;
     }
     if ((flags & 8) && std::isfinite(t_update))
       check_finite(est->predict(t_update), "predict() returned a non-finite estimate", t_update);

@@ -3,16 +3,18 @@
 # for SECONDS (default 30) on a copy of its seed corpus (fuzz/corpus/<target>/; the copy, with
 # what the run adds, stays in build-fuzz/corpus/). A crash leaves its input in build-fuzz/ and
 # makes the script fail. Needs clang and libclang-rt-14-dev (Debian 12).
-#   scripts/fuzz.sh [SECONDS]
+#   scripts/fuzz.sh [SECONDS]            FUZZ_JOBS=N sets the build's parallel jobs (default: cores)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-30}
 build=build-fuzz
 
+# Coverage everywhere but in Eigen's templates (fuzz/coverage_ignorelist.txt says why).
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
-  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" -DENGARDE_SANITIZE=ON \
+  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link -fsanitize-coverage-ignorelist=$PWD/fuzz/coverage_ignorelist.txt" \
+  -DENGARDE_SANITIZE=ON \
   -DENGARDE_BUILD_FUZZERS=ON -DENGARDE_BUILD_TESTS=OFF -DENGARDE_BUILD_BENCHMARKS=OFF >/dev/null
-cmake --build "$build" -j"$(nproc 2>/dev/null || echo 2)" --target scenario_fuzzer frames_fuzzer
+cmake --build "$build" -j"${FUZZ_JOBS:-$(nproc 2>/dev/null || echo 2)}" --target scenario_fuzzer frames_fuzzer
 
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
@@ -30,7 +32,7 @@ for target in scenario frames; do
     tail -40 "$log"
   fi
   # libFuzzer's final statistics: executions, rate, corpus size.
-  grep -E "stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added" "$log" |
+  grep -E "stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added|stat::peak_rss_mb" "$log" |
     sed "s/^/fuzz: ${target}: /" || true
   grep -E "^#[0-9]+ +DONE" "$log" | tail -1 | sed "s/^/fuzz: ${target}: /" || true
 done
