@@ -1,13 +1,27 @@
 // One RHC solve (paper eq. (rhc), IPOPT) from states taken along Example 1's oracle closed loop,
 // warm-started from the previous cycle's plan and cold (from standing still), and the cost of
 // one full set of NLP evaluations (what IPOPT asks of us per iteration) for comparison.
+// The argument is RhcOptions::reoptimize: /1 reuses IPOPT's algorithm objects between solves
+// (ReOptimizeTNLP, the default), /0 rebuilds them every run (OptimizeTNLP).
 //
-//   build-ctl/rhc_bench --benchmark_counters_tabular=true
+//   build/rhc_bench --benchmark_counters_tabular=true --benchmark_enable_random_interleaving=true
 //
-// Every solve is one repetition, so the median and p99 aggregates are over single solves.
+// (any build with ENGARDE_BUILD_BENCHMARKS=ON, the default, has it; random interleaving runs
+// the repetitions of /0 and /1 in random order, so both see the same load.)
+// Every solve is one repetition, so the median and p99 aggregates are over single solves:
+// 1000 of them, so p99 is the 10th-largest sample (it was the 2nd with 120).
+// ENGARDE_BENCH_REPETITIONS=N sets another count, e.g. for an instruction count that the
+// machine's load cannot disturb:
+//
+//   export ENGARDE_BENCH_REPETITIONS=10
+//   valgrind --tool=callgrind build/rhc_bench --benchmark_filter=Cold/1
+//
+// (then Cold/0, and both with 20 repetitions: the differences give the instructions per solve).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <cstdlib>
+#include <memory>
 #include <vector>
 
 #include "engarde/control/rhc.hpp"
@@ -23,7 +37,7 @@ struct Fixture {
   std::vector<RhcInput> inputs;
   Fixture() {
     ControllerSettings c = sc.controller;
-    c.max_cpu_time = 10.0;
+    c.max_cpu_time = 100.0;
     const auto r = test::run_oracle(sc, c, sc.defender.t_int);
     for (size_t i = 0; i < r.q_defender.size(); ++i) {
       inputs.push_back(test::oracle_input(sc, i * sc.defender.t_int, r.q_defender[i]));
@@ -36,18 +50,40 @@ Fixture& fixture() {
   return f;
 }
 
+int repetitions() {
+  const char* e = std::getenv("ENGARDE_BENCH_REPETITIONS");
+  return e && std::atoi(e) > 0 ? std::atoi(e) : 1000;
+}
+
 double p99(const std::vector<double>& v) {
   std::vector<double> s = v;
   std::sort(s.begin(), s.end());
   return s[std::min(s.size() - 1, static_cast<size_t>(0.99 * (s.size() - 1) + 0.5))];
 }
 
+// One controller per value of RhcOptions::reoptimize, kept across repetitions (as in the loop).
+Rhc& controller(bool reoptimize, int which) {
+  Fixture& f = fixture();
+  static std::unique_ptr<Rhc> rhc[2][2];
+  std::unique_ptr<Rhc>& r = rhc[which][reoptimize];
+  if (!r) {
+    RhcOptions o;
+    o.reoptimize = reoptimize;
+    // The deadline lifted, so that neither the load nor valgrind cuts a solve short.
+    ControllerSettings c = f.sc.controller;
+    c.max_cpu_time = 100.0;
+    r = std::make_unique<Rhc>(f.sc.scene, c, f.sc.defender.t_int, o);
+  }
+  return *r;
+}
+
 // Warm: solve the previous state (untimed) so the timed solve starts from its plan shifted by
 // T_int, as in the loop.
 void BM_RhcSolveWarm(benchmark::State& st) {
   Fixture& f = fixture();
-  static Rhc rhc(f.sc.scene, f.sc.controller, f.sc.defender.t_int);
-  static size_t n = 1;
+  Rhc& rhc = controller(st.range(0) != 0, 0);
+  static size_t counter[2] = {1, 1};
+  size_t& n = counter[st.range(0) != 0];
   RhcSummary s;
   for (auto _ : st) {
     st.PauseTiming();
@@ -63,8 +99,9 @@ void BM_RhcSolveWarm(benchmark::State& st) {
 
 void BM_RhcSolveCold(benchmark::State& st) {
   Fixture& f = fixture();
-  static Rhc rhc(f.sc.scene, f.sc.controller, f.sc.defender.t_int);
-  static size_t n = 0;
+  Rhc& rhc = controller(st.range(0) != 0, 1);
+  static size_t counter[2] = {0, 0};
+  size_t& n = counter[st.range(0) != 0];
   RhcSummary s;
   for (auto _ : st) {
     rhc.solve_cold(f.inputs[n++ % f.inputs.size()], &s);
@@ -94,15 +131,19 @@ void BM_NlpEvaluations(benchmark::State& st) {
 }
 
 BENCHMARK(BM_RhcSolveWarm)
+    ->Arg(0)
+    ->Arg(1)
     ->Iterations(1)
-    ->Repetitions(120)
+    ->Repetitions(repetitions())
     ->ReportAggregatesOnly(true)
     ->ComputeStatistics("p99", p99)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(BM_RhcSolveCold)
+    ->Arg(0)
+    ->Arg(1)
     ->Iterations(1)
-    ->Repetitions(120)
+    ->Repetitions(repetitions())
     ->ReportAggregatesOnly(true)
     ->ComputeStatistics("p99", p99)
     ->Unit(benchmark::kMillisecond)

@@ -65,18 +65,29 @@ TEST(RhcSummary, NamesAndReport) {
         EXPECT_STRNE(to_string(a), to_string(b));
       }
     }
+  EXPECT_STRNE(to_string(RhcLimit::kTime), to_string(RhcLimit::kIterations));
   RhcSummary s;
   s.status = RhcStatus::kSlack;
   s.iterations = 17;
   s.solver_message = "Infeasible_Problem_Detected";
+  s.slack = 12.5;
+  EXPECT_EQ(s.BriefReport().find("limit"), std::string::npos) << s.BriefReport();
+  s.limit = RhcLimit::kTime;
   const std::string r = s.BriefReport();
   EXPECT_NE(r.find("slack"), std::string::npos) << r;
   EXPECT_NE(r.find("17 iterations"), std::string::npos) << r;
   EXPECT_NE(r.find("Infeasible_Problem_Detected"), std::string::npos) << r;
+  EXPECT_NE(r.find("slack 12.5 mm"), std::string::npos) << r;
+  EXPECT_NE(r.find("time limit"), std::string::npos) << r;
 }
 
 // At a converged optimum of a feasible problem every constraint holds within 1e-6 (mm, rad/s,
-// rad) and the KKT residual grad f + J^T lambda - z_L + z_U vanishes on the free variables.
+// rad) and the KKT conditions hold in IPOPT's convention (L = f + lambda^T g - z_L^T (x - x_L)
+// + z_U^T (x - x_U)): the residual grad f + J^T lambda - z_L + z_U vanishes on the free
+// variables, z_L, z_U >= 0, a row's multiplier is <= 0 where its lower bound binds and >= 0
+// where its upper bound binds (zero on a side without a bound), and every multiplier is
+// complementary to its bound's slack. The 1e-6 needs bound_relax_factor <= 1e-10: IPOPT's
+// default 1e-8 (the controller's) lets the 600 mm box bound be exceeded by 6e-6 mm.
 TEST(Rhc, OptimumSatisfiesConstraintsAndKkt) {
   const Scenario& sc = example1();
   RhcOptions o;
@@ -114,11 +125,55 @@ TEST(Rhc, OptimumSatisfiesConstraintsAndKkt) {
     const Eigen::VectorXd free = r.head(p.first_slack());
     const double scale = std::max(1.0, grad.head(p.first_slack()).lpNorm<Eigen::Infinity>());
     EXPECT_LT(free.lpNorm<Eigen::Infinity>() / scale, 1e-6) << "t = " << t;
-    // Dual feasibility: inequality multipliers have the right sign.
+    // Dual feasibility and complementarity of the variable bounds (the free variables; the
+    // fixed slacks have no condition).
+    const int m = p.num_constraints();
+    std::vector<double> xl(n), xu(n), gl(m), gu(m);
+    p.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+    constexpr double kNone = 1e19;  // IPOPT's "no bound"
+    // Complementarity products in the rows' units (mm or rad/s or rad times the multiplier):
+    // IPOPT's final barrier parameter with tol = 1e-9 leaves them near 1e-9.
+    constexpr double kCompl = 1e-6;
+    double worst_compl = 0.0;
     for (int i = 0; i < p.first_slack(); ++i) {
       EXPECT_GE(sol.z_l[i], -1e-12);
       EXPECT_GE(sol.z_u[i], -1e-12);
+      if (xl[i] > -kNone) {
+        worst_compl = std::max(worst_compl, sol.z_l[i] * (sol.x[i] - xl[i]));
+      } else {
+        EXPECT_EQ(sol.z_l[i], 0.0) << "x" << i;
+      }
+      if (xu[i] < kNone) {
+        worst_compl = std::max(worst_compl, sol.z_u[i] * (xu[i] - sol.x[i]));
+      } else {
+        EXPECT_EQ(sol.z_u[i], 0.0) << "x" << i;
+      }
     }
+    // Rows: lambda = v_U - v_L with v_L, v_U >= 0 the multipliers of g >= g_l and g <= g_u.
+    std::vector<double> g(m);
+    ASSERT_TRUE(p.constraints(sol.x.data(), g.data()));
+    int lower_active = 0, upper_active = 0;
+    for (int r = 0; r < m; ++r) {
+      const double v_lo = std::max(0.0, -sol.lambda[r]), v_hi = std::max(0.0, sol.lambda[r]);
+      if (gl[r] == gu[r]) continue;  // an equality row: any sign
+      // A multiplier pushes only against a bound the row has.
+      if (gl[r] <= -kNone) {
+        EXPECT_LE(v_lo, 1e-9) << "row " << r << " has no lower bound";
+      }
+      if (gu[r] >= kNone) {
+        EXPECT_LE(v_hi, 1e-9) << "row " << r << " has no upper bound";
+      }
+      if (gl[r] > -kNone) worst_compl = std::max(worst_compl, v_lo * std::abs(g[r] - gl[r]));
+      if (gu[r] < kNone) worst_compl = std::max(worst_compl, v_hi * std::abs(gu[r] - g[r]));
+      lower_active += v_lo > 1e-6;
+      upper_active += v_hi > 1e-6;
+    }
+    EXPECT_LT(worst_compl, kCompl) << "t = " << t;
+    EXPECT_GT(lower_active + upper_active, 0) << "some row binds at t = " << t;
+    std::printf("t = %3.0f ms: %d iterations, KKT residual %.2g, worst complementarity %.2g, "
+                "%d rows at their lower bound, %d at their upper\n",
+                t * 1e3, s.iterations, free.lpNorm<Eigen::Infinity>() / scale, worst_compl,
+                lower_active, upper_active);
     // The plan respects the joint and speed bounds.
     expect_within_bounds(sc.scene, rhc.plan(), in.q_defender);
   }
@@ -166,11 +221,15 @@ TEST(Rhc, InfeasibleProblemRecoversWithSlacks) {
   EXPECT_EQ(s.status, RhcStatus::kSlack) << s.BriefReport();
   EXPECT_NE(s.solver_message.find("slack"), std::string::npos);
   EXPECT_GT(s.max_violation, 1.0) << "the box cannot be met, the summary must say so";
+  // The total slack is the slack solve's L1 sum: at least the largest violation it left.
+  EXPECT_GE(s.slack, s.max_violation - 1e-3) << s.BriefReport();
+  EXPECT_NE(s.BriefReport().find("slack "), std::string::npos);
   expect_within_bounds(far, plan, in.q_defender);
 }
 
 // When both IPOPT runs fail (here: a non-finite estimate, as from a diverged estimator), the
-// shifted previous plan is used; with no previous plan the arm stops. Nothing throws.
+// shifted previous plan is used; with no previous plan the arm stops. Nothing throws. The
+// summary shows both rungs: the problem as posed, then "slack: " and its failure.
 TEST(Rhc, FailedSolveFallsBackToShiftedPlanThenStops) {
   const Scenario& sc = example1();
   Rhc rhc(sc.scene, generous(sc.controller), 15e-3);
@@ -182,6 +241,18 @@ TEST(Rhc, FailedSolveFallsBackToShiftedPlanThenStops) {
   bad.q_attacker[1] = std::numeric_limits<double>::quiet_NaN();
   const Plan& shifted = rhc.solve(bad, &s);
   EXPECT_EQ(s.status, RhcStatus::kShifted) << s.BriefReport();
+  auto expect_slack_rung_failed = [](const RhcSummary& s) {
+    const size_t at = s.solver_message.find("; slack: ");
+    ASSERT_NE(at, std::string::npos) << "the slack rung was not tried: " << s.BriefReport();
+    const std::string slack = s.solver_message.substr(at + 9);
+    EXPECT_EQ(slack.find("Solve_Succeeded"), std::string::npos) << s.BriefReport();
+    EXPECT_EQ(slack.find("Solved_To_Acceptable_Level"), std::string::npos) << s.BriefReport();
+    EXPECT_EQ(slack.find("skipped"), std::string::npos) << s.BriefReport();
+    EXPECT_EQ(s.limit, RhcLimit::kNone) << s.BriefReport();
+    EXPECT_EQ(s.slack, 0.0) << "no slack plan was used";
+  };
+  expect_slack_rung_failed(s);
+  std::printf("%s\n", s.BriefReport().c_str());
   // The shifted plan is the previous plan from 15 ms on (where the bounds allow it).
   for (double t : {0.0175, 0.0375, 0.0675})
     EXPECT_LT((shifted.command_at(t) - first.command_at(t)).norm(), 1e-9) << "t = " << t;
@@ -190,7 +261,117 @@ TEST(Rhc, FailedSolveFallsBackToShiftedPlanThenStops) {
   Rhc fresh(sc.scene, generous(sc.controller), 15e-3);
   const Plan& stopped = fresh.solve(bad, &s);
   EXPECT_EQ(s.status, RhcStatus::kStopped) << s.BriefReport();
+  expect_slack_rung_failed(s);
   for (const Vec6& u : stopped.u) EXPECT_EQ(u.norm(), 0.0);
+}
+
+// controller.max_cpu_time_ms is one wall-clock deadline for the whole solve, for both solvers:
+// with a tiny one the solve stops after its first iteration (IPOPT: at iteration 0, and the
+// slack rung is skipped; SQP: after one QP, and the cold retry is skipped), the plan is still
+// within the joint and speed bounds, and the summary says the time limit cut it short.
+TEST(Rhc, TinyTimeLimitGivesAPlanWithinBoundsAndSaysSo) {
+  const Scenario& sc = example1();
+  for (RhcSolver solver : {RhcSolver::kSqp, RhcSolver::kIpopt}) {
+    ControllerSettings c = sc.controller;
+    c.solver = solver;
+    c.max_cpu_time = 1e-5;  // 0.01 ms
+    Rhc rhc(sc.scene, c, 15e-3);
+    for (int i : {0, 3, 6, 9}) {  // the first without a previous plan, the others with one
+      const RhcInput in = oracle_input(sc, 0.015 * i, example1_states()[i]);
+      RhcSummary s;
+      const Plan& plan = rhc.solve(in, &s);
+      const char* name = solver == RhcSolver::kSqp ? "sqp" : "ipopt";
+      EXPECT_EQ(s.limit, RhcLimit::kTime) << name << ": " << s.BriefReport();
+      EXPECT_NE(s.BriefReport().find("time limit"), std::string::npos) << s.BriefReport();
+      EXPECT_LE(s.iterations, 1) << name << ": " << s.BriefReport();
+      if (solver == RhcSolver::kIpopt && s.status != RhcStatus::kSuboptimal) {
+        EXPECT_NE(s.solver_message.find("slack: skipped, time limit"), std::string::npos)
+            << s.BriefReport();
+      }
+      expect_within_bounds(sc.scene, plan, in.q_defender);
+    }
+  }
+}
+
+// With the deadline lifted a solve reports no limit; with max_iterations = 2 it reports the
+// iteration limit, not the time limit.
+TEST(Rhc, IterationLimitIsReportedApartFromTheTimeLimit) {
+  const Scenario& sc = example1();
+  const RhcInput in = oracle_input(sc, 0.045, example1_states()[3]);
+  RhcSummary s;
+  Rhc free_run(sc.scene, generous(sc.controller), 15e-3);
+  free_run.solve_cold(in, &s);
+  ASSERT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+  EXPECT_EQ(s.limit, RhcLimit::kNone) << s.BriefReport();
+  ControllerSettings c = generous(sc.controller);
+  c.max_iterations = 2;
+  Rhc capped(sc.scene, c, 15e-3);
+  const Plan& plan = capped.solve_cold(in, &s);
+  EXPECT_EQ(s.limit, RhcLimit::kIterations) << s.BriefReport();
+  EXPECT_NE(s.BriefReport().find("iteration limit"), std::string::npos) << s.BriefReport();
+  expect_within_bounds(sc.scene, plan, in.q_defender);
+}
+
+// Reusing IPOPT's algorithm objects (ReOptimizeTNLP, the default) changes the time, not the
+// result: solves alternating between the problem as posed and the slack problem (one IPOPT
+// application each), and the warm-started oracle loops of Examples 1 and 2, give bit-for-bit
+// the plans of a controller that rebuilds IPOPT for every run.
+TEST(Rhc, ReoptimizeGivesTheSamePlansAsRebuilding) {
+  const Scenario& sc = example1();
+  RhcOptions rebuild;
+  rebuild.reoptimize = false;
+  Rhc a(sc.scene, generous(sc.controller), 15e-3);
+  Rhc b(sc.scene, generous(sc.controller), 15e-3, rebuild);
+  for (int i : {0, 3, 6, 9, 12}) {
+    const RhcInput in = oracle_input(sc, 0.015 * i, example1_states()[i]);
+    RhcSummary sa, sb;
+    const bool slack = i % 2 == 1;
+    const Plan pa = slack ? a.solve_slack(in, &sa) : a.solve(in, &sa);
+    const Plan& pb = slack ? b.solve_slack(in, &sb) : b.solve(in, &sb);
+    EXPECT_EQ(sa.status, sb.status) << sa.BriefReport() << " vs " << sb.BriefReport();
+    EXPECT_EQ(sa.iterations, sb.iterations) << "i = " << i;
+    ASSERT_EQ(pa.u.size(), pb.u.size());
+    for (size_t k = 0; k < pa.u.size(); ++k)
+      EXPECT_EQ(pa.u[k], pb.u[k]) << "i = " << i << ", step " << k;
+  }
+  for (const char* path : {"examples/example1.toml", "examples/example2.toml"}) {
+    const Scenario s = load_scenario(path);
+    ControllerSettings c = s.controller;
+    c.max_cpu_time = 10.0;
+    const ClosedLoopResult ra = run_oracle(s, c, s.defender.t_int);
+    const ClosedLoopResult rb =
+        run_oracle(s, c, s.defender.t_int, 0.3, 10e-3, 20e-3, 0.5e-3, rebuild);
+    std::printf("%s: %d solves (%d optimal, %d suboptimal, %d slack), contact %.1f ms\n", path,
+                ra.solves, ra.optimal, ra.suboptimal, ra.slack, ra.contact_time * 1e3);
+    ASSERT_EQ(ra.solves, rb.solves) << path;
+    EXPECT_EQ(ra.slack, rb.slack) << path;
+    EXPECT_EQ(ra.contact_time, rb.contact_time) << path;
+    for (int i = 0; i < ra.solves; ++i)
+      EXPECT_EQ(ra.q_defender[i], rb.q_defender[i]) << path << ", solve " << i;
+  }
+}
+
+// Each solve gets the whole controller.max_cpu_time_ms, however many solves came before. (IPOPT
+// 3.11's own max_cpu_time counts from an application's first solve, so with ReOptimizeTNLP
+// every run after the first second of CPU stopped at iteration 0; the controller does not use
+// it.) 1 s per solve is ~10x a loaded solve; the loop below spends several seconds in total.
+TEST(Rhc, EverySolveGetsTheWholeTimeBudget) {
+  const Scenario& sc = example1();
+  ControllerSettings c = sc.controller;
+  c.max_cpu_time = 1.0;
+  Rhc rhc(sc.scene, c, 15e-3);
+  const RhcInput in = oracle_input(sc, 0.045, example1_states()[3]);
+  double total = 0.0;
+  int first_iterations = -1;
+  for (int i = 0; i < 40 || total < 2.5 * c.max_cpu_time; ++i) {
+    RhcSummary s;
+    rhc.solve_cold(in, &s);
+    total += s.wall_time;
+    ASSERT_EQ(s.status, RhcStatus::kOptimal) << "solve " << i << ": " << s.BriefReport();
+    if (first_iterations < 0) first_iterations = s.iterations;
+    EXPECT_EQ(s.iterations, first_iterations) << "solve " << i;
+    if (i > 400) break;
+  }
 }
 
 // A command that would drive a joint past its limit within the step is reduced: start at the

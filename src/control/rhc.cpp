@@ -21,6 +21,15 @@ Vec6 Plan::command_at(double t) const {
   return u[static_cast<size_t>(k)];
 }
 
+const char* to_string(RhcLimit l) {
+  switch (l) {
+    case RhcLimit::kNone: return "none";
+    case RhcLimit::kIterations: return "iteration limit";
+    case RhcLimit::kTime: return "time limit";
+  }
+  return "unknown";
+}
+
 const char* to_string(RhcStatus s) {
   switch (s) {
     case RhcStatus::kOptimal: return "optimal";
@@ -33,16 +42,20 @@ const char* to_string(RhcStatus s) {
 }
 
 std::string RhcSummary::BriefReport() const {
-  char buf[320];
+  char buf[400];
   std::snprintf(buf, sizeof(buf),
-                "RHC %s (%s): %d iterations, cost %.6g [phi1 %.4g mm, phi2 %.4g mm, "
-                "int phi3 %.4g px^2 s, effort %.4g (rad/s)^2 s], max violation %.3g, %.3f ms",
-                to_string(status), solver_message.c_str(), iterations, cost, phi1, phi2, phi3,
-                effort, max_violation, wall_time * 1e3);
+                "RHC %s (%s)%s%s: %d iterations, cost %.6g [phi1 %.4g mm, phi2 %.4g mm, "
+                "int phi3 %.4g px^2 s, effort %.4g (rad/s)^2 s], slack %.4g mm, "
+                "max violation %.3g, %.3f ms",
+                to_string(status), solver_message.c_str(), limit == RhcLimit::kNone ? "" : ", ",
+                limit == RhcLimit::kNone ? "" : to_string(limit), iterations, cost, phi1, phi2,
+                phi3, effort, slack, max_violation, wall_time * 1e3);
   return buf;
 }
 
 namespace {
+
+using Clock = std::chrono::steady_clock;
 
 // IPOPT's view of RhcProblem. One object for the controller's lifetime; the problem's size never
 // changes (the slacks are always variables, fixed at zero outside slack mode).
@@ -112,7 +125,19 @@ class RhcTnlp : public Ipopt::TNLP {
     sol_->objective = obj_value;
     finalized_ = true;
   }
+  // Called once per IPOPT iteration (also in the restoration phase): false stops the run with
+  // User_Requested_Stop, which is how the ladder's runs share one wall-clock deadline.
+  bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index, Ipopt::Number, Ipopt::Number,
+                             Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number,
+                             Ipopt::Number, Ipopt::Number, Ipopt::Index, const Ipopt::IpoptData*,
+                             Ipopt::IpoptCalculatedQuantities*) override {
+    if (Clock::now() < deadline_) return true;
+    deadline_hit_ = true;
+    return false;
+  }
   bool finalized_ = false;
+  Clock::time_point deadline_ = Clock::time_point::max();
+  bool deadline_hit_ = false;  // the last run was stopped by intermediate_callback
 
  private:
   RhcProblem* p_;
@@ -145,6 +170,14 @@ const char* ipopt_message(Ipopt::ApplicationReturnStatus s) {
   }
 }
 
+// IPOPT statuses after which its application holds no usable algorithm objects (an exception
+// while building them, or before), so the next run must be a full OptimizeTNLP.
+bool ipopt_setup_failed(Ipopt::ApplicationReturnStatus s) {
+  return s == Ipopt::Invalid_Option || s == Ipopt::Unrecoverable_Exception ||
+         s == Ipopt::NonIpopt_Exception_Thrown || s == Ipopt::Insufficient_Memory ||
+         s == Ipopt::Internal_Error;
+}
+
 // The scenario's controller.sqp_iterations decides the SQP's iteration limit.
 SqpOptions with_iterations(SqpOptions o, int iterations) {
   o.max_iterations = iterations;
@@ -154,8 +187,8 @@ SqpOptions with_iterations(SqpOptions o, int iterations) {
 }  // namespace
 
 struct Rhc::Impl {
-  Impl(const Scene& scene, const ControllerSettings& s, double t_int_, const RhcOptions& o)
-      : settings(s), t_int(t_int_), opt(o), problem(scene, s, o.units),
+  Impl(const Scene& scene, const ControllerSettings& s, const RhcOptions& o)
+      : settings(s), opt(o), problem(scene, s, o.units),
         sqp(&problem, with_iterations(o.sqp, s.sqp_iterations)) {
     const int n = problem.num_variables(), N = problem.steps();
     const int m = problem.num_constraints();
@@ -176,16 +209,32 @@ struct Rhc::Impl {
     sol.z_u.reserve(n);
     sol.lambda.reserve(problem.num_constraints());
     sol.g.reserve(problem.num_constraints());
-    tnlp = new RhcTnlp(&problem, &x0, &sol, o.exact_hessian);
-    app = IpoptApplicationFactory();
-    Ipopt::SmartPtr<Ipopt::OptionsList> ol = app->Options();
+    tnlp_raw = new RhcTnlp(&problem, &x0, &sol, o.exact_hessian);
+    tnlp = tnlp_raw;
+    init_status = Ipopt::Solve_Succeeded;
+    for (IpoptRun& r : ipopt) {
+      r.app = IpoptApplicationFactory();
+      const Ipopt::ApplicationReturnStatus st = configure(*r.app);
+      if (st != Ipopt::Solve_Succeeded) init_status = st;
+    }
+  }
+
+  // The same options for both applications.
+  Ipopt::ApplicationReturnStatus configure(Ipopt::IpoptApplication& app) const {
+    const ControllerSettings& s = settings;
+    const RhcOptions& o = opt;
+    Ipopt::SmartPtr<Ipopt::OptionsList> ol = app.Options();
     ol->SetIntegerValue("print_level", o.print_level);
     ol->SetStringValue("sb", "yes");  // no banner
     // Exact Hessian by default: with L-BFGS IPOPT needed ~150 iterations on Example 1
     // (docs/controller.md); the kinematics' second derivatives are cheap and block-diagonal.
     ol->SetStringValue("hessian_approximation", o.exact_hessian ? "exact" : "limited-memory");
     ol->SetIntegerValue("max_iter", s.max_iterations);
-    ol->SetNumericValue("max_cpu_time", s.max_cpu_time);
+    // No max_cpu_time (IPOPT's default 1e6 s): IPOPT 3.11 counts it from the first solve of an
+    // application (IpoptData sets its CPU start time once), so every ReOptimizeTNLP after
+    // max_cpu_time of accumulated CPU would stop at iteration 0. The solve's wall-clock
+    // deadline (RhcTnlp::intermediate_callback) is the time limit instead.
+    ol->SetNumericValue("max_cpu_time", 1e6);
     ol->SetNumericValue("tol", o.tol);
     ol->SetNumericValue("constr_viol_tol", o.constr_viol_tol);
     ol->SetNumericValue("acceptable_tol", o.acceptable_tol);
@@ -193,20 +242,47 @@ struct Rhc::Impl {
     ol->SetStringValue("mu_strategy", o.mu_strategy);
     if (o.timing_statistics) ol->SetStringValue("print_timing_statistics", "yes");
     ol->SetNumericValue("bound_relax_factor", o.bound_relax_factor);
-    init_status = app->Initialize();
+    return app.Initialize();
   }
 
-  // One IPOPT run from the commands `u`; the result lands in `sol`.
-  Ipopt::ApplicationReturnStatus run(const std::vector<Vec6>& u, bool slack, int* iterations) {
+  // One IPOPT run from the commands `u`, stopped at `deadline`; the result lands in `sol`.
+  // Iterations add to s->iterations, a limit hit is recorded in s->limit, and *limited says
+  // whether the run stopped at its iteration limit or at the deadline.
+  Ipopt::ApplicationReturnStatus run(const std::vector<Vec6>& u, bool slack,
+                                     Clock::time_point deadline, RhcSummary* s, bool* limited) {
     problem.set_slack(slack);
     problem.x_from_commands(u, x0.data());
-    static_cast<RhcTnlp*>(Ipopt::GetRawPtr(tnlp))->finalized_ = false;
-    const Ipopt::ApplicationReturnStatus st = app->OptimizeTNLP(tnlp);
-    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
-    if (Ipopt::IsValid(stats)) *iterations += stats->IterationCount();
+    tnlp_raw->finalized_ = false;
+    tnlp_raw->deadline_ = deadline;
+    tnlp_raw->deadline_hit_ = false;
+    // The plain and the slack problem differ inside IPOPT (it removes the slacks that the plain
+    // problem fixes at zero), so each has its own application; after its first solve a run only
+    // re-initialises the iterates (ReOptimizeTNLP) instead of rebuilding the algorithm, the
+    // linear solver and their options.
+    IpoptRun& r = ipopt[slack ? 1 : 0];
+    const Ipopt::ApplicationReturnStatus st =
+        opt.reoptimize && r.built ? r.app->ReOptimizeTNLP(tnlp) : r.app->OptimizeTNLP(tnlp);
+    r.built = !ipopt_setup_failed(st);
+    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = r.app->Statistics();
+    if (Ipopt::IsValid(stats)) s->iterations += stats->IterationCount();
     problem.set_slack(false);
-    if (!static_cast<RhcTnlp*>(Ipopt::GetRawPtr(tnlp))->finalized_) sol.x.clear();
+    if (!tnlp_raw->finalized_) sol.x.clear();
+    const bool timed_out = (st == Ipopt::User_Requested_Stop && tnlp_raw->deadline_hit_) ||
+                           st == Ipopt::Maximum_CpuTime_Exceeded;
+    if (timed_out) {
+      s->limit = RhcLimit::kTime;
+    } else if (st == Ipopt::Maximum_Iterations_Exceeded && s->limit == RhcLimit::kNone) {
+      s->limit = RhcLimit::kIterations;
+    }
+    *limited = timed_out || st == Ipopt::Maximum_Iterations_Exceeded;
     return st;
+  }
+
+  // IPOPT's return status, or what stopped it at our deadline.
+  const char* run_message(Ipopt::ApplicationReturnStatus st) const {
+    if (st == Ipopt::User_Requested_Stop && tnlp_raw->deadline_hit_)
+      return "Maximum_WallTime_Exceeded";
+    return ipopt_message(st);
   }
 
   // The previous cycle's multipliers moved to the new time: node k of this solve is node
@@ -267,14 +343,15 @@ struct Rhc::Impl {
   static bool converged(Ipopt::ApplicationReturnStatus s) {
     return s == Ipopt::Solve_Succeeded || s == Ipopt::Solved_To_Acceptable_Level;
   }
-  static bool at_limit(Ipopt::ApplicationReturnStatus s) {
-    return s == Ipopt::Maximum_Iterations_Exceeded || s == Ipopt::Maximum_CpuTime_Exceeded;
-  }
 
   enum class Mode { kWarm, kCold, kSlack };
 
   const Plan& solve(const RhcInput& in, RhcSummary* summary, Mode mode) {
-    const auto t_start = std::chrono::steady_clock::now();
+    const auto t_start = Clock::now();
+    // One wall-clock deadline for the whole ladder (controller.max_cpu_time_ms), both solvers.
+    const auto deadline =
+        t_start + std::chrono::duration_cast<Clock::duration>(
+                      std::chrono::duration<double>(settings.max_cpu_time));
     RhcSummary s;
     RhcStatus status = RhcStatus::kStopped;
     try {
@@ -294,16 +371,14 @@ struct Rhc::Impl {
           shift_multipliers(in.time);
         else
           std::fill(lambda.begin(), lambda.end(), 0.0);
-        // One wall-clock deadline for the whole ladder (controller.max_cpu_time_ms).
-        const auto deadline =
-            t_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                          std::chrono::duration<double>(settings.max_cpu_time));
         SqpSummary ss;
         bool got = run_sqp(warm, &ss, deadline);
         s.iterations = ss.iterations;
         s.qp_iterations = ss.qp_iterations;
-        if (mode == Mode::kWarm && (!got || ss.max_violation > kAcceptViolation) &&
-            std::chrono::steady_clock::now() < deadline) {
+        const bool warm_failed = !got || ss.max_violation > kAcceptViolation;
+        if (mode == Mode::kWarm && warm_failed && Clock::now() >= deadline) {
+          s.limit = RhcLimit::kTime;  // the cold retry is skipped
+        } else if (mode == Mode::kWarm && warm_failed) {
           // The warm start led to an infeasible stationary point of the L1 merit (the
           // constraints are not convex) or failed: start again from standing still, as the
           // reference does, and keep the better of the two.
@@ -324,6 +399,11 @@ struct Rhc::Impl {
           }
         }
         message = to_string(ss.status);
+        if (ss.status == SqpStatus::kTimeLimit) {
+          s.limit = RhcLimit::kTime;
+        } else if (ss.status == SqpStatus::kMaxIterations && s.limit == RhcLimit::kNone) {
+          s.limit = RhcLimit::kIterations;
+        }
         if (got) {
           problem.commands_from_x(x0.data(), &cmd);
           const ArmModel& m = problem.scene().defender.model;
@@ -342,6 +422,7 @@ struct Rhc::Impl {
             status = RhcStatus::kSlack;
             done = true;
           }
+          if (done && status == RhcStatus::kSlack) s.slack = ss.violation;
           if (done) {
             lambda_prev = lambda;
             have_lambda = true;
@@ -354,24 +435,35 @@ struct Rhc::Impl {
         message = "IPOPT_Initialize_Failed";
       } else if (mode != Mode::kSlack) {
         // The problem as posed, eq. (rhc).
-        const auto st = run(warm, false, &s.iterations);
-        message = ipopt_message(st);
+        bool limited = false;
+        const auto st = run(warm, false, deadline, &s, &limited);
+        message = run_message(st);
         if (!sol.x.empty()) {
           const double viol = problem.max_violation(sol.x.data());
-          if ((converged(st) || at_limit(st)) && viol <= kAcceptViolation) {
+          if ((converged(st) || limited) && viol <= kAcceptViolation) {
             problem.commands_from_x(sol.x.data(), &cmd);
             status = converged(st) ? RhcStatus::kOptimal : RhcStatus::kSuboptimal;
             done = true;
           }
         }
       }
-      if (!done && (opt.fallback || mode == Mode::kSlack) && init_status == Ipopt::Solve_Succeeded &&
-          settings.solver == RhcSolver::kIpopt) {
-        // Recovery: the blocking-plane and box rows softened with L1 slacks (SPEC 3.7).
-        const auto st = run(warm, true, &s.iterations);
+      const bool try_slack = !done && (opt.fallback || mode == Mode::kSlack) &&
+                             init_status == Ipopt::Solve_Succeeded &&
+                             settings.solver == RhcSolver::kIpopt;
+      if (try_slack && Clock::now() >= deadline) {
+        // No time left for the second run: straight to the shifted plan.
         message += message.empty() ? "" : "; ";
-        message += std::string("slack: ") + ipopt_message(st);
-        if (!sol.x.empty() && (converged(st) || at_limit(st))) {
+        message += "slack: skipped, time limit";
+        s.limit = RhcLimit::kTime;
+      } else if (try_slack) {
+        // Recovery: the blocking-plane and box rows softened with L1 slacks (SPEC 3.7), within
+        // what is left of the deadline.
+        bool limited = false;
+        const auto st = run(warm, true, deadline, &s, &limited);
+        message += message.empty() ? "" : "; ";
+        message += "slack: ";
+        message += run_message(st);
+        if (!sol.x.empty() && (converged(st) || limited)) {
           // The slack problem keeps the speed rows hard; accept it if they hold.
           problem.commands_from_x(sol.x.data(), &cmd);
           const ArmModel& m = problem.scene().defender.model;
@@ -382,6 +474,7 @@ struct Rhc::Impl {
           if (ok) {
             status = RhcStatus::kSlack;
             done = true;
+            s.slack = problem.terms(sol.x.data()).slack;
           }
         }
       }
@@ -424,7 +517,6 @@ struct Rhc::Impl {
   }
 
   ControllerSettings settings;
-  double t_int;
   RhcOptions opt;
   RhcProblem problem;
   RhcSqp sqp;
@@ -432,8 +524,14 @@ struct Rhc::Impl {
   std::vector<Vec6> zero;
   bool have_lambda = false;
   std::string message;
-  Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  // One IPOPT application per problem structure: [0] the problem as posed, [1] the slack problem.
+  struct IpoptRun {
+    Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+    bool built = false;  // OptimizeTNLP has built its algorithm: ReOptimizeTNLP from now on
+  };
+  IpoptRun ipopt[2];
   Ipopt::SmartPtr<Ipopt::TNLP> tnlp;
+  RhcTnlp* tnlp_raw = nullptr;  // owned by tnlp
   Ipopt::ApplicationReturnStatus init_status = Ipopt::Internal_Error;
   std::vector<double> x0, xf;
   std::vector<Vec6> warm, shifted, cmd;
@@ -442,9 +540,9 @@ struct Rhc::Impl {
   bool have_plan = false;
 };
 
-Rhc::Rhc(const Scene& scene, const ControllerSettings& settings, double t_int,
+Rhc::Rhc(const Scene& scene, const ControllerSettings& settings, double /*t_int*/,
          const RhcOptions& options)
-    : impl_(std::make_unique<Impl>(scene, settings, t_int, options)) {}
+    : impl_(std::make_unique<Impl>(scene, settings, options)) {}
 Rhc::~Rhc() = default;
 
 const Plan& Rhc::solve(const RhcInput& in, RhcSummary* summary) {

@@ -42,9 +42,16 @@ struct RhcOptions {
   double constr_viol_tol = 1e-6;  ///< IPOPT constr_viol_tol, in the rows' units (mm, deg/s)
   double acceptable_tol = 1e-3;   ///< IPOPT acceptable_tol
   int acceptable_iter = 5;        ///< IPOPT acceptable_iter
-  /// @brief IPOPT bound_relax_factor (IPOPT's default). It relaxes the 600 mm box bound by
-  /// 6e-6 mm; set 1e-10 to keep every row within 1e-6 of its bound (the KKT test does).
+  /// @brief IPOPT bound_relax_factor (IPOPT's default). IPOPT relaxes every bound b by
+  /// factor * max(1, |b|), so the 600 mm box bound by 6e-6 mm: a converged plan keeps every row
+  /// within 1e-6 of its bound (mm, rad/s, rad) only with 1e-10 or less (the KKT test uses 1e-10).
+  /// The default stays 1e-8: docs/controller.md measures why (Example 2's block depends on it).
   double bound_relax_factor = 1e-8;
+  /// @brief Reuse IPOPT's algorithm objects between solves: after the first solve of a problem
+  /// structure (plain or slack problem, one IpoptApplication each) every run is a
+  /// ReOptimizeTNLP. False: OptimizeTNLP every run, rebuilding them (for comparison only;
+  /// docs/controller.md measures both).
+  bool reoptimize = true;
   /// @brief When a solve fails, try the slack problem, then the shifted plan, then stopping.
   /// Off (reference tests): the IPOPT result is reported as it is.
   bool fallback = true;
@@ -67,13 +74,23 @@ struct RhcInput {
 };
 
 enum class RhcStatus {
-  kOptimal,   ///< IPOPT solved the problem as posed
+  kOptimal,     ///< IPOPT solved the problem as posed
   kSuboptimal,  ///< IPOPT hit its iteration/time limit at a point satisfying every constraint
-  kSlack,     ///< infeasible or failed; the L1-penalised slack problem was solved instead
-  kShifted,   ///< both failed; the previous plan shifted by T_int was used
-  kStopped,   ///< nothing usable; zero velocity
+                ///< (RhcSummary::limit says which)
+  kSlack,       ///< infeasible or failed; the L1-penalised slack problem was solved instead
+  kShifted,     ///< both failed; the previous plan shifted to the new time was used
+  kStopped,     ///< nothing usable; zero velocity
 };
 const char* to_string(RhcStatus s);
+
+/// @brief Whether a solve was cut short by a limit, and which.
+enum class RhcLimit {
+  kNone,        ///< no solver run stopped at a limit
+  kIterations,  ///< a run stopped at controller.max_iterations (IPOPT) or sqp_iterations (SQP)
+  kTime,        ///< the solve's wall-clock deadline (controller.max_cpu_time_ms) passed: a run
+                ///< was stopped, or a later rung of the ladder was skipped
+};
+const char* to_string(RhcLimit l);
 
 struct RhcSummary {
   RhcStatus status = RhcStatus::kStopped;
@@ -82,7 +99,13 @@ struct RhcSummary {
   int qp_iterations = 0;       ///< SQP only: interior-point iterations of its QPs, summed
   double cost = 0.0;
   double phi1 = 0.0, phi2 = 0.0, phi3 = 0.0, effort = 0.0;  ///< unweighted terms
+  /// @brief Total L1 slack of the slack rung, mm: IPOPT's slack variables summed at its
+  /// solution, or the SQP's summed elastic violation; 0 unless status is kSlack.
+  double slack = 0.0;
   double max_violation = 0.0;  ///< largest constraint violation of the plan, in its units
+  /// @brief kTime when the deadline cut the solve short (time takes precedence when a run
+  /// also hit its iteration limit), kIterations when only an iteration limit did.
+  RhcLimit limit = RhcLimit::kNone;
   double wall_time = 0.0;      ///< s
   std::string BriefReport() const;
 };
@@ -97,15 +120,19 @@ struct RhcSolution {
 
 class Rhc {
  public:
-  /// @param t_int solve interval T_int, s: the warm start is the previous plan shifted by it.
+  /// @param t_int the nominal solve interval T_int, s. Not used by the solves: the warm start
+  /// shifts the previous plan by the time that actually passed, `in.time - plan().t0`, so a
+  /// late or skipped cycle still starts from the right part of the plan.
   Rhc(const Scene& scene, const ControllerSettings& settings, double t_int,
       const RhcOptions& options = {});
   ~Rhc();
   Rhc(const Rhc&) = delete;
   Rhc& operator=(const Rhc&) = delete;
-  /// @brief Plan from this state, warm-started from the previous plan shifted to `in.time`.
-  /// Never throws; every command in the plan is within the joint-speed bounds and keeps the
-  /// joint angles within their bounds.
+  /// @brief Plan from this state. IPOPT starts from the previous plan shifted to `in.time`
+  /// (its command at in.time + tau becomes the start's command at tau; zero past its end),
+  /// integrated from in.q_defender and clamped to the bounds; the SQP also shifts its
+  /// multipliers by the same number of T_disc steps. Never throws; every command in the plan is
+  /// within the joint-speed bounds and keeps the joint angles within their bounds.
   const Plan& solve(const RhcInput& in, RhcSummary* summary);
   /// @brief Same, starting IPOPT from standing still (u = 0) instead of the previous plan.
   const Plan& solve_cold(const RhcInput& in, RhcSummary* summary);
