@@ -345,5 +345,19 @@ TEST(ScenarioRoundTrip, MountAnglesAreAFixedPoint) {
   EXPECT_EQ(to_toml(load_scenario_text(once, "resolved.toml")), once);
 }
 
+// Found by fuzz/scenario_fuzzer (corpus seed roll_zero_round_trip.toml): an attacker base with
+// roll 0, pitch 0.8 and yaw 242 deg was written as yaw -118, and read back its roll came out as
+// 4.97e-17 deg, which 12 significant digits print: to_toml was not a fixed point.
+TEST(ScenarioRoundTrip, AZeroRollStaysZero) {
+  std::string text = read_text(kExamples / "example1.toml");
+  text = replace_once(text, "rpy_deg = [0.0, 0.0, 240.0]", "rpy_deg = [0.0, 0.8, 242.0]");
+  const Scenario a = load_scenario_text(text, (kExamples / "roll.toml").string());
+  const std::string once = to_toml(a);
+  EXPECT_NE(once.find("rpy_deg = [0.0, 0.8, -118.0]"), std::string::npos) << once;
+  const std::string twice = to_toml(load_scenario_text(once, "resolved.toml"));
+  EXPECT_EQ(twice, once);
+  EXPECT_EQ(twice.find("e-1"), std::string::npos) << twice;
+}
+
 }  // namespace
 }  // namespace engarde

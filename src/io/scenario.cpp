@@ -501,7 +501,11 @@ std::string quoted(const std::string& v) {
   return s + "\"";
 }
 std::string pose_toml(const Pose& g) {
-  return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(rpy(g), kRadToDeg, kRpyDigits) + " }";
+  // The same rounding near zero: a roll of exactly 0 came back as 4.97e-17 deg (found by the
+  // scenario fuzzer), which 12 significant digits keep. Angles are rounded to 1e-9 deg first.
+  Vec3 deg = rpy(g) * kRadToDeg;
+  for (int i = 0; i < 3; ++i) deg[i] = std::round(deg[i] * 1e9) / 1e9;
+  return "{ xyz_m = " + arr(g.translation(), 1.0) + ", rpy_deg = " + arr(deg, 1.0, kRpyDigits) + " }";
 }
 
 }  // namespace
