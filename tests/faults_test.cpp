@@ -224,7 +224,11 @@ TEST(Faults, RhcIterationLimitIsCountedAndBoundsHold) {
   const RunMetrics m = compute_metrics(r);
   EXPECT_LT(m.rhc_ok, m.cycles) << run_report(s, m);
   EXPECT_GT(m.rhc_suboptimal + m.rhc_slack + m.rhc_shifted + m.rhc_stopped, 0);
+  EXPECT_GT(m.rhc_iteration_limit, 0) << run_report(s, m);
+  EXPECT_EQ(m.rhc_time_limit, 0) << run_report(s, m);
   EXPECT_NE(summary_json(s, m).find("\"suboptimal\""), std::string::npos);
+  EXPECT_NE(summary_json(s, m).find("\"iteration_limit\""), std::string::npos);
+  EXPECT_NE(run_report(s, m).find("at the iteration limit"), std::string::npos);
 }
 
 // controller.max_cpu_time_ms = 0.01: no solve can finish in 10 us.
@@ -235,6 +239,10 @@ TEST(Faults, RhcTimeLimitIsCountedAndBoundsHold) {
   const RunMetrics m = compute_metrics(r);
   EXPECT_EQ(m.rhc_ok, 0) << run_report(s, m);
   EXPECT_EQ(m.rhc_suboptimal + m.rhc_slack + m.rhc_shifted + m.rhc_stopped, m.cycles);
+  int planned = 0;
+  for (const CycleRecord& c : r.cycles) planned += c.step.planned ? 1 : 0;
+  EXPECT_EQ(m.rhc_time_limit, planned) << run_report(s, m);  // every solve, and said so
+  EXPECT_NE(summary_json(s, m).find("\"time_limit\""), std::string::npos);
 }
 
 // ---- Sensor faults -------------------------------------------------------------------------

@@ -45,7 +45,8 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"solves",
        {{"ok", m.rhc_ok}, {"suboptimal", m.rhc_suboptimal}, {"slack", m.rhc_slack},
         {"fallback", m.rhc_shifted + m.rhc_stopped},
-        {"shifted", m.rhc_shifted}, {"stopped", m.rhc_stopped}}},
+        {"shifted", m.rhc_shifted}, {"stopped", m.rhc_stopped},
+        {"iteration_limit", m.rhc_iteration_limit}, {"time_limit", m.rhc_time_limit}}},
       {"estimator",
        {{"kind", s.estimator.kind == EstimatorKind::kEkf ? "ekf" : "rhe"},
         {"solved", m.est_solved}, {"predicted", m.est_predicted}, {"failed", m.est_failed},
@@ -145,6 +146,9 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                 "  %-28s %d ok, %d suboptimal, %d slack, %d shifted, %d stopped of %d\n",
                 "RHC solves", m.rhc_ok, m.rhc_suboptimal, m.rhc_slack, m.rhc_shifted,
                 m.rhc_stopped, m.cycles);
+  os << line;
+  std::snprintf(line, sizeof line, "  %-28s %d at the iteration limit, %d at the time limit\n",
+                "RHC solves cut short", m.rhc_iteration_limit, m.rhc_time_limit);
   os << line;
   if (m.tip_error_mm.count) {
     std::snprintf(line, sizeof line, "  %-28s %d solved, %d predicted, %d failed, %d diverged\n",

@@ -54,6 +54,8 @@ RunMetrics compute_metrics(const RunResult& r) {
       case RhcStatus::kShifted: ++m.rhc_shifted; break;
       case RhcStatus::kStopped: ++m.rhc_stopped; break;
     }
+    if (s.controller.limit == RhcLimit::kIterations) ++m.rhc_iteration_limit;
+    if (s.controller.limit == RhcLimit::kTime) ++m.rhc_time_limit;
     m.rhc_samples_ms.push_back(s.controller.wall_time * 1e3);
     m.cycle_samples_ms.push_back(c.cycle_time * 1e3);
     iterations.push_back(s.controller.iterations);

@@ -36,6 +36,8 @@ struct RunMetrics {
   // Counts.
   int cycles = 0;
   int rhc_ok = 0, rhc_suboptimal = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0;
+  /// Solves cut short by the iteration limit, or by the time limit (RhcSummary::limit).
+  int rhc_iteration_limit = 0, rhc_time_limit = 0;
   int est_solved = 0, est_predicted = 0, est_failed = 0;
   int est_diverged = 0;  ///< updates whose estimate failed the divergence test (docs/estimator.md)
   /// Frames the estimator refused (the sum of the three kinds after it).
