@@ -55,7 +55,8 @@ std::string RhcSummary::BriefReport() const {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
+// The time limit runs on the thread's CPU time (cpu_clock.hpp says why); wall_time is wall.
+using Clock = ThreadCpuClock;
 
 // IPOPT's view of RhcProblem. One object for the controller's lifetime; the problem's size never
 // changes (the slacks are always variables, fixed at zero outside slack mode).
@@ -126,7 +127,7 @@ class RhcTnlp : public Ipopt::TNLP {
     finalized_ = true;
   }
   // Called once per IPOPT iteration (also in the restoration phase): false stops the run with
-  // User_Requested_Stop, which is how the ladder's runs share one wall-clock deadline.
+  // User_Requested_Stop, which is how the ladder's runs share one CPU-time deadline.
   bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index, Ipopt::Number, Ipopt::Number,
                              Ipopt::Number, Ipopt::Number, Ipopt::Number, Ipopt::Number,
                              Ipopt::Number, Ipopt::Number, Ipopt::Index, const Ipopt::IpoptData*,
@@ -232,7 +233,7 @@ struct Rhc::Impl {
     ol->SetIntegerValue("max_iter", s.max_iterations);
     // No max_cpu_time (IPOPT's default 1e6 s): IPOPT 3.11 counts it from the first solve of an
     // application (IpoptData sets its CPU start time once), so every ReOptimizeTNLP after
-    // max_cpu_time of accumulated CPU would stop at iteration 0. The solve's wall-clock
+    // max_cpu_time of accumulated CPU would stop at iteration 0. The solve's CPU-time
     // deadline (RhcTnlp::intermediate_callback) is the time limit instead.
     ol->SetNumericValue("max_cpu_time", 1e6);
     ol->SetNumericValue("tol", o.tol);
@@ -281,7 +282,7 @@ struct Rhc::Impl {
   // IPOPT's return status, or what stopped it at our deadline.
   const char* run_message(Ipopt::ApplicationReturnStatus st) const {
     if (st == Ipopt::User_Requested_Stop && tnlp_raw->deadline_hit_)
-      return "Maximum_WallTime_Exceeded";
+      return "Maximum_Time_Exceeded";
     return ipopt_message(st);
   }
 
@@ -308,7 +309,7 @@ struct Rhc::Impl {
   // One SQP run from the commands `u` (and the multipliers in `lambda`); true when it produced
   // a point (converged, or stopped at a limit), with its summary in `ss`.
   bool run_sqp(const std::vector<Vec6>& u, SqpSummary* ss,
-               std::chrono::steady_clock::time_point deadline) {
+               Clock::time_point deadline) {
     problem.set_slack(false);
     problem.x_from_commands(u, x0.data());
     *ss = sqp.solve(x0.data(), lambda.data(), deadline);
@@ -348,7 +349,8 @@ struct Rhc::Impl {
 
   const Plan& solve(const RhcInput& in, RhcSummary* summary, Mode mode) {
     const auto t_start = Clock::now();
-    // One wall-clock deadline for the whole ladder (controller.max_cpu_time_ms), both solvers.
+    const auto t_wall = std::chrono::steady_clock::now();
+    // One CPU-time deadline for the whole ladder (controller.max_cpu_time_ms), both solvers.
     const auto deadline =
         t_start + std::chrono::duration_cast<Clock::duration>(
                       std::chrono::duration<double>(settings.max_cpu_time));
@@ -511,7 +513,7 @@ struct Rhc::Impl {
     have_plan = status != RhcStatus::kStopped;
     if (status == RhcStatus::kShifted || status == RhcStatus::kStopped) have_lambda = false;
     s.status = status;
-    s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    s.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_wall).count();
     if (summary) *summary = s;
     return plan;
   }

@@ -179,8 +179,7 @@ void RhcSqp::build_qp(const double* x) {
   qp_.s_hi = kInf;
 }
 
-SqpSummary RhcSqp::solve(double* x, double* lambda,
-                         std::chrono::steady_clock::time_point deadline) {
+SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point deadline) {
   SqpSummary sum;
   p_->set_slack(false);
   p_->bounds(xl_.data(), xu_.data(), gl_.data(), gu_.data());
@@ -203,7 +202,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda,
   sum.status = SqpStatus::kMaxIterations;
   radius_ = opt_.trust_radius;
   for (int it = 0; it < opt_.max_iterations; ++it) {
-    if (it > 0 && std::chrono::steady_clock::now() >= deadline) {
+    if (it > 0 && ThreadCpuClock::now() >= deadline) {
       sum.status = SqpStatus::kTimeLimit;
       break;
     }

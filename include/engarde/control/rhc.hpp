@@ -87,7 +87,7 @@ const char* to_string(RhcStatus s);
 enum class RhcLimit {
   kNone,        ///< no solver run stopped at a limit
   kIterations,  ///< a run stopped at controller.max_iterations (IPOPT) or sqp_iterations (SQP)
-  kTime,        ///< the solve's wall-clock deadline (controller.max_cpu_time_ms) passed: a run
+  kTime,        ///< the solve's CPU-time deadline (controller.max_cpu_time_ms) passed: a run
                 ///< was stopped, or a later rung of the ladder was skipped
 };
 const char* to_string(RhcLimit l);

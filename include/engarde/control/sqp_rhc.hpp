@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "engarde/control/cpu_clock.hpp"
 #include "engarde/control/qp_block_tridiagonal.hpp"
 
 namespace engarde {
@@ -89,11 +90,10 @@ class RhcSqp {
   /// Must satisfy the speed rows and joint bounds (x_from_commands ensures it).
   /// @param lambda row multipliers in IPOPT's sign convention (L = f + lambda^T g), size
   /// num_constraints(): warm start in, estimate at the solution out.
-  /// @param deadline wall-clock time after which no new iteration starts (the iterate is
-  /// returned with kTimeLimit); the default is none.
+  /// @param deadline the thread's CPU time after which no new iteration starts (the iterate
+  /// is returned with kTimeLimit); the default is none.
   SqpSummary solve(double* x, double* lambda,
-                   std::chrono::steady_clock::time_point deadline =
-                       std::chrono::steady_clock::time_point::max());
+                   ThreadCpuClock::time_point deadline = ThreadCpuClock::time_point::max());
   const SqpOptions& options() const { return opt_; }
   SqpOptions& options() { return opt_; }
 
