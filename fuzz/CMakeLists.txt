@@ -1,9 +1,9 @@
-# libFuzzer targets (clang only), built in the sanitizer tree build-asan/ by scripts/sanitize.sh:
+# libFuzzer targets (clang only), built by scripts/fuzz.sh into build-fuzz/:
 #   scenario_fuzzer  load_scenario_text on arbitrary bytes: only ScenarioError may come out.
 #   frames_fuzzer    arbitrary bytes as a sequence of Frames into both estimators: no crash,
 #                    every estimate finite.
 # The library itself is compiled with -fsanitize=fuzzer-no-link (coverage) plus ASan and UBSan
-# through the flags scripts/sanitize.sh passes; the targets add libFuzzer's main.
+# through the flags scripts/fuzz.sh passes; the targets add libFuzzer's main.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "ENGARDE_BUILD_FUZZERS needs clang (CMAKE_CXX_COMPILER=clang++)")
 endif()

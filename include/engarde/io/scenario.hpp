@@ -62,7 +62,7 @@ struct ControllerSettings {
   /// averaged over every node of the horizon (true; docs/controller.md).
   bool phi2_running = false;
   int max_iterations = 100;
-  double max_cpu_time = 1.0;      ///< s, per solve: a safety net; results are reproducible only while no solve hits it
+  double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
   RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
   /// SQP iterations per SQP run (`controller.sqp_iterations`); 1 is one QP per run, a
