@@ -93,7 +93,7 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
   jd_.assign(m_, 0.0);
 }
 
-// Exact L1 merit: f + w * (violation of the plane, box and epigraph rows). The speed rows and
+// Exact L1 merit: f + nu * (violation of the plane, box and epigraph rows), nu <= w. The speed rows and
 // joint bounds are linear and hold at every iterate, so they need no term.
 double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
   *ok = p_->cost(x, f);

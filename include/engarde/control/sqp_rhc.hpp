@@ -14,7 +14,8 @@
 ///    infeasible the iteration converges to the minimiser of the same L1-penalised problem that
 ///    the IPOPT path solves as its "slack" recovery.
 ///  - Globalisation: a backtracking (Armijo) line search on the exact L1 merit
-///    f + slack_weight * (violation of the plane, box and epigraph rows), plus a trust region as
+///    f + nu * (violation of the plane, box and epigraph rows), nu adaptive up to slack_weight
+///    (SqpOptions::adaptive_penalty), plus a trust region as
 ///    bounds on the joint-angle step of each node.
 /// The solver allocates all storage in its constructor; solve() allocates nothing.
 #include <chrono>
