@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 namespace engarde {
 namespace {
@@ -44,6 +45,52 @@ inline void bwd6(const Mat6& L, double* v) {
   }
 }
 
+// The per-side passes take the sides [begin, end) two at a time: with W = 2 each operation of
+// the fixed-size Eigen expressions is one SSE2 instruction, without a loop; an odd last side
+// goes alone (W = 1). Elastic tells the body whether the sides are elastic, at compile time.
+template <int W>
+using Lanes = Eigen::Array<double, W, 1>;
+
+template <bool Elastic, class Body>
+void for_sides(int begin, int end, Body&& body) {
+  int p = begin;
+  constexpr std::bool_constant<Elastic> elastic;
+  for (; p + 2 <= end; p += 2) body(std::integral_constant<int, 2>{}, elastic, p);
+  if (p < end) body(std::integral_constant<int, 1>{}, elastic, p);
+}
+
+template <int W>
+Eigen::Map<const Lanes<W>> at(const std::vector<double>& a, int p) {
+  return Eigen::Map<const Lanes<W>>(a.data() + p);
+}
+
+// Stored element by element: a store of doubles, which the compiler knows cannot change the
+// vectors' own pointers (Eigen's SIMD stores may alias anything, so every array's address
+// would be loaded again after each one).
+template <int W>
+void put(std::vector<double>* a, int p, const Lanes<W>& v) {
+  for (int l = 0; l < W; ++l) (*a)[p + l] = v[l];
+}
+
+// The value of each side's row or variable.
+template <int W>
+Lanes<W> gather(const std::vector<double>& v, const std::vector<int>& src, int p) {
+  Lanes<W> g;
+  for (int l = 0; l < W; ++l) g[l] = v[src[p + l]];
+  return g;
+}
+
+// sum[src] = the sides' terms summed per row or variable: an upper side whose lower exists
+// (pair) adds the lower's term, which *lower carries from the previous side.
+template <int W>
+void scatter(const Lanes<W>& term, const std::vector<int>& src, const std::vector<char>& pair,
+             int p, double* lower, std::vector<double>* sum) {
+  for (int l = 0; l < W; ++l) {
+    (*sum)[src[p + l]] = pair[p + l] ? *lower + term[l] : term[l];
+    *lower = term[l];
+  }
+}
+
 }  // namespace
 
 const char* to_string(QpStatus s) {
@@ -78,15 +125,17 @@ BlockTridiagonalQp::BlockTridiagonalQp(int blocks, int rows_) : N_(std::max(1, b
   x.assign(N_, Vec6::Zero());
   y.assign(rows_, 0.0);
   elastic.assign(rows_, 0.0);
-  rs_.assign(2 * rows_, Side{});
-  act_r_.reserve(2 * rows_);
-  act_b_.reserve(2 * (kB * N_ + 1));
-  bs_.assign(2 * (kB * N_ + 1), Side{});
-  rv_.assign(rows_, 0.0);
-  dv_.assign(rows_, 0.0);
-  rp_.assign(2 * rows_, 0.0);
-  rsig_.assign(2 * rows_, 0.0);
-  bp_.assign(2 * (kB * N_ + 1), 0.0);
+  const int nv = kB * N_ + 1, sides = 2 * rows_ + 2 * nv;
+  src_.assign(sides, 0);
+  orig_.assign(sides, 0);
+  pair_.assign(sides, 0);
+  for (std::vector<double>* a : {&sgn_, &beta_, &t_, &lam_, &dt_, &dlam_, &rp_, &it_, &ilam_,
+                                 &iD_, &rt_, &rho_, &warm_lam_, &warm_sig_})
+    a->assign(sides, 0.0);
+  for (std::vector<double>* a : {&sig_, &mu_, &dsig_, &dmu_, &w_, &rsig_, &isig_, &imu_, &rmu_})
+    a->assign(2 * rows_, 0.0);
+  for (std::vector<double>* a : {&v_, &dv_, &sum_y_, &sum_w_, &sum_q_}) a->assign(rows_ + nv, 0.0);
+  on_.assign(sides, 0);
   rd_.assign(N_, Vec6::Zero());
   M_diag_.assign(N_, Mat6::Zero());
   M_sub_.assign(N_ - 1, Mat6::Zero());
@@ -115,8 +164,10 @@ double BlockTridiagonalQp::row_value(int r) const {
   return v;
 }
 
+// v = [a_r^T xx (+ c_r ss) per row; xx; ss], the values that the sides' e are taken from.
 void BlockTridiagonalQp::row_values(const std::vector<Vec6>& xx, double ss,
-                                    std::vector<double>* v) const {
+                                    std::vector<double>* vp) const {
+  std::vector<double>& v = *vp;
   const int m = num_rows();
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
@@ -129,32 +180,47 @@ void BlockTridiagonalQp::row_values(const std::vector<Vec6>& xx, double ss,
       val = R.a.dot(xx[R.block]) + R.c * ss;
       if (R.next) val += R.b.dot(xx[R.block + 1]);
     }
-    (*v)[r] = val;
+    v[r] = val;
   }
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < kB; ++j) v[m + kB * k + j] = xx[k][j];
+  v[m + kB * N_] = ss;
 }
 
 // Primal residuals of every side, the elastic dual residuals and the dual residual blocks.
-void BlockTridiagonalQp::residuals(const QpOptions&) {
+BlockTridiagonalQp::ResidualSums BlockTridiagonalQp::residuals() {
   const int m = num_rows();
-  row_values(x, s, &rv_);
-  for (int r = 0; r < m; ++r) {
-    const Row& R = rows[r];
-    for (int side = 0; side < 2; ++side) {
-      const Side& S = rs_[2 * r + side];
-      if (!S.on) continue;
-      const double e = side == 0 ? rv_[r] - R.lo : R.hi - rv_[r];
-      rp_[2 * r + side] = e + (S.elastic ? S.sig : 0.0) - S.t;
-      rsig_[2 * r + side] = S.elastic ? R.weight - S.lam - S.mu : 0.0;
+  row_values(x, s, &v_);
+  Lanes<2> rp_max = Lanes<2>::Zero(), rsig_max = Lanes<2>::Zero(), comp = Lanes<2>::Zero();
+  double y_lo = 0.0;
+  auto body = [&](auto lanes, auto elastic, int p) {
+    constexpr int W = decltype(lanes)::value;
+    using A = Lanes<W>;
+    const A sgn = at<W>(sgn_, p), t = at<W>(t_, p), lam = at<W>(lam_, p);
+    const A e = sgn * gather<W>(v_, src_, p) - at<W>(beta_, p);
+    A rp;
+    if constexpr (decltype(elastic)::value) {
+      const A sig = at<W>(sig_, p), mu = at<W>(mu_, p);
+      rp = e + sig - t;
+      const A rsig = at<W>(w_, p) - lam - mu;
+      put<W>(&rsig_, p, rsig);
+      rsig_max.head<W>() = rsig_max.head<W>().max(rsig.abs());
+      comp.head<W>() += t * lam + sig * mu;
+    } else {
+      rp = e - t;
+      comp.head<W>() += t * lam;
     }
-  }
-  const int nv = kB * N_ + 1;
-  for (int i = 0; i < nv; ++i) {
-    const double xi = i < kB * N_ ? x[i / kB][i % kB] : s;
-    const double lo = i < kB * N_ ? x_lo[i / kB][i % kB] : s_lo;
-    const double hi = i < kB * N_ ? x_hi[i / kB][i % kB] : s_hi;
-    if (bs_[2 * i].on) bp_[2 * i] = xi - lo - bs_[2 * i].t;
-    if (bs_[2 * i + 1].on) bp_[2 * i + 1] = hi - xi - bs_[2 * i + 1].t;
-  }
+    put<W>(&rp_, p, rp);
+    rp_max.head<W>() = rp_max.head<W>().max(rp.abs());
+    // y_r = lam_lo - lam_hi per row, z_i likewise per variable.
+    scatter<W>(sgn * lam, src_, pair_, p, &y_lo, &sum_y_);
+  };
+  for_sides<true>(0, ne_, body);
+  for_sides<false>(ne_, n_, body);
+  ResidualSums sums;
+  sums.rp = rp_max.maxCoeff();
+  sums.rsig = rsig_max.maxCoeff();
+  sums.comp = comp.sum();
   // r_d = H x + g - sum_r y_r a_r - (z_lo - z_hi).
   for (int k = 0; k < N_; ++k) {
     rd_[k] = H_diag[k] * x[k] + g[k];
@@ -164,8 +230,7 @@ void BlockTridiagonalQp::residuals(const QpOptions&) {
   rd_s_ = H_ss * s + g_s;
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
-    const double yr = (rs_[2 * r].on ? rs_[2 * r].lam : 0.0) -
-                      (rs_[2 * r + 1].on ? rs_[2 * r + 1].lam : 0.0);
+    const double yr = sum_y_[r];
     y[r] = yr;
     if (yr == 0.0) continue;
     const int j = sparse_j_[r];
@@ -178,41 +243,58 @@ void BlockTridiagonalQp::residuals(const QpOptions&) {
     if (R.next) rd_[R.block + 1] -= yr * R.b;
     rd_s_ -= yr * R.c;
   }
-  for (int i = 0; i < nv; ++i) {
-    const double z = (bs_[2 * i].on ? bs_[2 * i].lam : 0.0) -
-                     (bs_[2 * i + 1].on ? bs_[2 * i + 1].lam : 0.0);
-    if (i < kB * N_)
-      rd_[i / kB][i % kB] -= z;
-    else
-      rd_s_ -= z;
-  }
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < kB; ++j) rd_[k][j] -= sum_y_[m + kB * k + j];
+  rd_s_ -= sum_y_[m + kB * N_];
+  return sums;
 }
 
 // For every side: D = t/lam + sig/mu and the reduced right-hand side
 // rho = -r_p + (sig/mu) r_sig + r_mu/mu - r_t/lam, with r_t = t lam - tau (+ dt_aff dlam_aff in
-// the corrector) and r_mu likewise.
+// the corrector) and r_mu likewise; and, per row and variable, the sums of 1/D and sgn rho/D
+// that build_matrix() and build_rhs() take.
 void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
-  // The predictor sets D and the reciprocals; the corrector (same iterate) reuses them.
-  auto one = [&](Side& S, double rp, double rsig) {
+  double q_lo = 0.0, w_lo = 0.0;
+  auto body = [&](auto lanes, auto elastic, int p) {
+    constexpr int W = decltype(lanes)::value;
+    using A = Lanes<W>;
+    const A t = at<W>(t_, p), lam = at<W>(lam_, p);
+    // The predictor sets D and the reciprocals; the corrector (same iterate) reuses them.
+    A ilam, iD;
     if (!corrector) {
-      S.ilam = 1.0 / S.lam;
-      S.D = S.t * S.ilam;
-      if (S.elastic) {
-        S.imu = 1.0 / S.mu;
-        S.D += S.sig * S.imu;
+      ilam = lam.inverse();
+      A D = t * ilam;
+      if constexpr (decltype(elastic)::value) {
+        const A sig = at<W>(sig_, p), imu = at<W>(mu_, p).inverse();
+        put<W>(&isig_, p, sig.inverse());
+        put<W>(&imu_, p, imu);
+        D += sig * imu;
       }
-      S.iD = 1.0 / S.D;
+      iD = D.inverse();
+      put<W>(&it_, p, t.inverse());
+      put<W>(&ilam_, p, ilam);
+      put<W>(&iD_, p, iD);
+    } else {
+      ilam = at<W>(ilam_, p);
+      iD = at<W>(iD_, p);
     }
-    S.rt = S.t * S.lam - tau + (corrector ? S.dt * S.dlam : 0.0);
-    S.rho = -rp - S.rt * S.ilam;
-    if (S.elastic) {
-      S.rmu = S.sig * S.mu - tau + (corrector ? S.dsig * S.dmu : 0.0);
-      S.rsig = rsig;
-      S.rho += S.sig * S.imu * rsig + S.rmu * S.imu;
+    A rt = t * lam - tau;
+    if (corrector) rt += at<W>(dt_, p) * at<W>(dlam_, p);
+    put<W>(&rt_, p, rt);
+    A rho = -at<W>(rp_, p) - rt * ilam;
+    if constexpr (decltype(elastic)::value) {
+      const A sig = at<W>(sig_, p), imu = at<W>(imu_, p);
+      A rmu = sig * at<W>(mu_, p) - tau;
+      if (corrector) rmu += at<W>(dsig_, p) * at<W>(dmu_, p);
+      put<W>(&rmu_, p, rmu);
+      rho += sig * imu * at<W>(rsig_, p) + rmu * imu;
     }
+    put<W>(&rho_, p, rho);
+    scatter<W>(at<W>(sgn_, p) * rho * iD, src_, pair_, p, &q_lo, &sum_q_);
+    if (!corrector) scatter<W>(iD, src_, pair_, p, &w_lo, &sum_w_);
   };
-  for (int i : act_r_) one(rs_[i], rp_[i], rsig_[i]);
-  for (int i : act_b_) one(bs_[i], bp_[i], 0.0);
+  for_sides<true>(0, ne_, body);
+  for_sides<false>(ne_, n_, body);
 }
 
 // Normal matrix M = H + sum_sides a a^T / D, assembled in M_* (factor() overwrites it).
@@ -226,10 +308,7 @@ void BlockTridiagonalQp::build_matrix() {
   m_ss_ = H_ss;
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
-    const Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
-    double w = 0.0;
-    if (lo.on) w += lo.iD;
-    if (hi.on) w += hi.iD;
+    const double w = sum_w_[r];
     if (w == 0.0) continue;
     const int k = R.block;
     const int j = sparse_j_[r];
@@ -252,17 +331,9 @@ void BlockTridiagonalQp::build_matrix() {
       m_ss_ += w * R.c * R.c;
     }
   }
-  const int nv = kB * N_ + 1;
-  for (int i = 0; i < nv; ++i) {
-    const Side &lo = bs_[2 * i], &hi = bs_[2 * i + 1];
-    double w = 0.0;
-    if (lo.on) w += lo.iD;
-    if (hi.on) w += hi.iD;
-    if (i < kB * N_)
-      M_diag_[i / kB](i % kB, i % kB) += w;
-    else
-      m_ss_ += w;
-  }
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < kB; ++j) M_diag_[k](j, j) += sum_w_[m + kB * k + j];
+  m_ss_ += sum_w_[m + kB * N_];
 }
 
 // Right-hand side of the normal equations: -r_d + sum_sides sgn a rho / D.
@@ -272,10 +343,7 @@ void BlockTridiagonalQp::build_rhs() {
   rhs_s_ = -rd_s_;
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
-    const Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
-    double q = 0.0;
-    if (lo.on) q += lo.rho * lo.iD;
-    if (hi.on) q -= hi.rho * hi.iD;
+    const double q = sum_q_[r];
     if (q == 0.0) continue;
     const int j = sparse_j_[r];
     if (j >= 0) {
@@ -287,17 +355,9 @@ void BlockTridiagonalQp::build_rhs() {
     if (R.next) rhs_[R.block + 1] += q * R.b;
     rhs_s_ += q * R.c;
   }
-  const int nv = kB * N_ + 1;
-  for (int i = 0; i < nv; ++i) {
-    const Side &lo = bs_[2 * i], &hi = bs_[2 * i + 1];
-    double q = 0.0;
-    if (lo.on) q += lo.rho * lo.iD;
-    if (hi.on) q -= hi.rho * hi.iD;
-    if (i < kB * N_)
-      rhs_[i / kB][i % kB] += q;
-    else
-      rhs_s_ += q;
-  }
+  for (int k = 0; k < N_; ++k)
+    for (int j = 0; j < kB; ++j) rhs_[k][j] += sum_q_[m + kB * k + j];
+  rhs_s_ += sum_q_[m + kB * N_];
 }
 
 // Block Cholesky of the block-tridiagonal part T = L L^T; the border by its Schur complement.
@@ -342,72 +402,63 @@ void BlockTridiagonalQp::solve_normal() {
   for (int k = 0; k < N_; ++k) dx_[k] -= ds_ * z_border_[k];
 }
 
-// Side steps from the primal step: dlam = (rho - sgn a^T dx) / D, then dt, dsig, dmu.
-void BlockTridiagonalQp::recover() {
+
+// Side steps from the primal step: dlam = (rho - sgn a^T dx) / D, then dt, dsig, dmu; with the
+// sums that give the step length and the complementarity along the step.
+BlockTridiagonalQp::StepSums BlockTridiagonalQp::recover() {
   row_values(dx_, ds_, &dv_);
-  auto one = [](Side& S, double sgn_adx) {
-    S.dlam = (S.rho - sgn_adx) * S.iD;
-    S.dt = (-S.rt - S.t * S.dlam) * S.ilam;
-    if (S.elastic) {
-      S.dsig = S.sig * S.imu * (S.dlam - S.rsig) - S.rmu * S.imu;
-      S.dmu = (-S.rmu - S.mu * S.dsig) / S.sig;
+  Lanes<2> fall = Lanes<2>::Zero(), lin = Lanes<2>::Zero(), quad = Lanes<2>::Zero();
+  auto body = [&](auto lanes, auto elastic, int p) {
+    constexpr int W = decltype(lanes)::value;
+    using A = Lanes<W>;
+    const A t = at<W>(t_, p), lam = at<W>(lam_, p);
+    const A dlam = (at<W>(rho_, p) - at<W>(sgn_, p) * gather<W>(dv_, src_, p)) * at<W>(iD_, p);
+    const A dt = (-at<W>(rt_, p) - t * dlam) * at<W>(ilam_, p);
+    put<W>(&dlam_, p, dlam);
+    put<W>(&dt_, p, dt);
+    // -dv / v for every slack and multiplier v.
+    fall.head<W>() = fall.head<W>().max(-dt * at<W>(it_, p)).max(-dlam * at<W>(ilam_, p));
+    lin.head<W>() += t * dlam + dt * lam;
+    quad.head<W>() += dt * dlam;
+    if constexpr (decltype(elastic)::value) {
+      const A sig = at<W>(sig_, p), mu = at<W>(mu_, p), imu = at<W>(imu_, p);
+      const A isig = at<W>(isig_, p), rmu = at<W>(rmu_, p);
+      const A dsig = sig * imu * (dlam - at<W>(rsig_, p)) - rmu * imu;
+      const A dmu = (-rmu - mu * dsig) * isig;
+      put<W>(&dsig_, p, dsig);
+      put<W>(&dmu_, p, dmu);
+      fall.head<W>() = fall.head<W>().max(-dsig * isig).max(-dmu * imu);
+      lin.head<W>() += sig * dmu + dsig * mu;
+      quad.head<W>() += dsig * dmu;
     }
   };
-  const int m = num_rows();
-  for (int r = 0; r < m; ++r) {
-    if (rs_[2 * r].on) one(rs_[2 * r], dv_[r]);
-    if (rs_[2 * r + 1].on) one(rs_[2 * r + 1], -dv_[r]);
-  }
-  const int nv = kB * N_ + 1;
-  for (int i = 0; i < nv; ++i) {
-    const double d = i < kB * N_ ? dx_[i / kB][i % kB] : ds_;
-    if (bs_[2 * i].on) one(bs_[2 * i], d);
-    if (bs_[2 * i + 1].on) one(bs_[2 * i + 1], -d);
-  }
+  for_sides<true>(0, ne_, body);
+  for_sides<false>(ne_, n_, body);
+  StepSums sums;
+  sums.fall = fall.maxCoeff();
+  sums.lin = lin.sum();
+  sums.quad = quad.sum();
+  return sums;
 }
 
-// Largest alpha in (0, 1] keeping every slack and multiplier above (1 - frac) of its value.
-double BlockTridiagonalQp::max_step(double frac) const {
-  double a = 1.0;
-  auto lim = [&](double v, double dv) {
-    if (dv < 0.0) a = std::min(a, -frac * v / dv);
-  };
-  auto one = [&](const Side& S) {
-    if (!S.on) return;
-    lim(S.t, S.dt);
-    lim(S.lam, S.dlam);
-    if (S.elastic) {
-      lim(S.sig, S.dsig);
-      lim(S.mu, S.dmu);
-    }
-  };
-  for (int i : act_r_) one(rs_[i]);
-  for (int i : act_b_) one(bs_[i]);
-  return a;
-}
-
-double BlockTridiagonalQp::mean_complementarity(double alpha) const {
-  double sum = 0.0;
-  int n = 0;
-  auto one = [&](const Side& S) {
-    if (!S.on) return;
-    sum += (S.t + alpha * S.dt) * (S.lam + alpha * S.dlam);
-    ++n;
-    if (S.elastic) {
-      sum += (S.sig + alpha * S.dsig) * (S.mu + alpha * S.dmu);
-      ++n;
-    }
-  };
-  for (int i : act_r_) one(rs_[i]);
-  for (int i : act_b_) one(bs_[i]);
-  return n ? sum / n : 0.0;
+void BlockTridiagonalQp::step(double alpha) {
+  for (int k = 0; k < N_; ++k) x[k] += alpha * dx_[k];
+  s += alpha * ds_;
+  for (int p = 0; p < n_; ++p) {
+    t_[p] += alpha * dt_[p];
+    lam_[p] += alpha * dlam_[p];
+  }
+  for (int p = 0; p < ne_; ++p) {
+    sig_[p] += alpha * dsig_[p];
+    mu_[p] += alpha * dmu_[p];
+  }
 }
 
 void BlockTridiagonalQp::initialise(const QpOptions& o) {
   const double inf = o.infinity;
   for (int k = 0; k < N_; ++k) x[k] = Vec6::Zero().cwiseMax(x_lo[k]).cwiseMin(x_hi[k]);
   s = std::min(std::max(0.0, s_lo), s_hi);
-  const int m = num_rows();
+  const int m = num_rows(), nv = kB * N_ + 1;
   for (int r = 0; r < m; ++r) {
     // A row on a single joint index j in its block(s) and not on s takes a scalar path.
     const Row& R = rows[r];
@@ -416,62 +467,79 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
       if (R.a[i] != 0.0 || (R.next && R.b[i] != 0.0)) j = i, ++count;
     sparse_j_[r] = count == 1 && R.c == 0.0 ? j : -1;
   }
-  row_values(x, s, &rv_);
   const bool warm = o.warm_start && warm_valid_;
-  auto start = [&](Side& S, double e, double weight) {
-    if (warm && S.on) {
-      // From the last solve's multipliers, kept away from zero so the method can re-centre.
-      S.t = std::max(e, o.warm_floor);
-      S.lam = std::max(S.lam, o.warm_floor);
-      S.dt = S.dlam = S.dsig = S.dmu = 0.0;
-      if (S.elastic) {
-        S.lam = std::min(S.lam, 0.5 * weight);
-        S.mu = weight - S.lam;
-        S.sig = std::max(o.warm_floor - e, std::max(S.sig, o.warm_floor));
-      }
-      return;
-    }
-    S.t = std::max(e, o.init_slack);
-    S.lam = o.init_dual / S.t;
-    S.dt = S.dlam = S.dsig = S.dmu = 0.0;
-    if (S.elastic) {
-      // Dual feasible for the elastic variable (lam + mu = w), and e + sig - t = 0 where the
-      // side is violated.
-      S.lam = std::min(S.lam, 0.5 * weight);
-      S.mu = weight - S.lam;
-      S.sig = std::max(o.init_slack - e, o.init_dual / S.mu);
-    }
-  };
-
+  // A row whose sides changed has no usable warm multipliers.
   for (int r = 0; r < m; ++r) {
-    const Row& R = rows[r];
-    Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
-    const bool was_lo = lo.on, was_hi = hi.on;
-    lo.on = R.lo > -inf;
-    hi.on = R.hi < inf;
-    if (lo.on != was_lo || hi.on != was_hi) lo.lam = hi.lam = 0.0;  // no usable warm value
-    lo.elastic = hi.elastic = R.weight > 0.0;
-    if (lo.on) start(lo, rv_[r] - R.lo, R.weight);
-    if (hi.on) start(hi, R.hi - rv_[r], R.weight);
+    const bool lo = rows[r].lo > -inf, hi = rows[r].hi < inf;
+    if (lo != bool(on_[2 * r]) || hi != bool(on_[2 * r + 1]))
+      warm_lam_[2 * r] = warm_lam_[2 * r + 1] = 0.0;
+    on_[2 * r] = lo;
+    on_[2 * r + 1] = hi;
   }
-  const int nv = kB * N_ + 1;
   for (int i = 0; i < nv; ++i) {
-    const double xi = i < kB * N_ ? x[i / kB][i % kB] : s;
     const double lo = i < kB * N_ ? x_lo[i / kB][i % kB] : s_lo;
     const double hi = i < kB * N_ ? x_hi[i / kB][i % kB] : s_hi;
-    Side &L = bs_[2 * i], &U = bs_[2 * i + 1];
-    L.on = lo > -inf;
-    U.on = hi < inf;
-    L.elastic = U.elastic = false;
-    if (L.on) start(L, xi - lo, 0.0);
-    if (U.on) start(U, hi - xi, 0.0);
+    on_[2 * m + 2 * i] = lo > -inf;
+    on_[2 * m + 2 * i + 1] = hi < inf;
   }
-  act_r_.clear();
-  act_b_.clear();
-  for (int r = 0; r < 2 * m; ++r)
-    if (rs_[r].on) act_r_.push_back(r);
-  for (int b = 0; b < 2 * nv; ++b)
-    if (bs_[b].on) act_b_.push_back(b);
+  // The layout: elastic row sides, hard row sides, bound sides.
+  int p = 0;
+  auto add = [&](int src, double sgn, double beta, int orig, double weight) {
+    src_[p] = src;
+    pair_[p] = sgn < 0.0 && p > 0 && src_[p - 1] == src;
+    sgn_[p] = sgn;
+    beta_[p] = beta;
+    orig_[p] = orig;
+    if (weight > 0.0) w_[p] = weight;
+    ++p;
+  };
+  for (int pass = 0; pass < 2; ++pass) {
+    for (int r = 0; r < m; ++r) {
+      const Row& R = rows[r];
+      if ((R.weight > 0.0) != (pass == 0)) continue;
+      if (on_[2 * r]) add(r, 1.0, R.lo, 2 * r, R.weight);
+      if (on_[2 * r + 1]) add(r, -1.0, -R.hi, 2 * r + 1, R.weight);
+    }
+    if (pass == 0) ne_ = p;
+  }
+  for (int i = 0; i < nv; ++i) {
+    const double lo = i < kB * N_ ? x_lo[i / kB][i % kB] : s_lo;
+    const double hi = i < kB * N_ ? x_hi[i / kB][i % kB] : s_hi;
+    if (on_[2 * m + 2 * i]) add(m + i, 1.0, lo, 2 * m + 2 * i, 0.0);
+    if (on_[2 * m + 2 * i + 1]) add(m + i, -1.0, -hi, 2 * m + 2 * i + 1, 0.0);
+  }
+  n_ = p;
+  // The per-side passes write the sums of the rows and variables that have sides; the others
+  // stay zero.
+  for (std::vector<double>* a : {&sum_y_, &sum_w_, &sum_q_}) std::fill(a->begin(), a->end(), 0.0);
+
+  row_values(x, s, &v_);
+  for (p = 0; p < n_; ++p) {
+    const double e = sgn_[p] * v_[src_[p]] - beta_[p];
+    const bool elastic = p < ne_;
+    double& t = t_[p];
+    double& lam = lam_[p];
+    if (warm) {
+      // From the last solve's multipliers, kept away from zero so the method can re-centre.
+      t = std::max(e, o.warm_floor);
+      lam = std::max(warm_lam_[orig_[p]], o.warm_floor);
+      if (elastic) {
+        lam = std::min(lam, 0.5 * w_[p]);
+        mu_[p] = w_[p] - lam;
+        sig_[p] = std::max(o.warm_floor - e, std::max(warm_sig_[orig_[p]], o.warm_floor));
+      }
+      continue;
+    }
+    t = std::max(e, o.init_slack);
+    lam = o.init_dual / t;
+    if (elastic) {
+      // Dual feasible for the elastic variable (lam + mu = w), and e + sig - t = 0 where the
+      // side is violated.
+      lam = std::min(lam, 0.5 * w_[p]);
+      mu_[p] = w_[p] - lam;
+      sig_[p] = std::max(o.init_slack - e, o.init_dual / mu_[p]);
+    }
+  }
 }
 
 QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
@@ -481,19 +549,16 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
   for (int k = 0; k < N_; ++k) gnorm = std::max(gnorm, g[k].lpNorm<Eigen::Infinity>());
   double wmax = 0.0;
   for (const Row& R : rows) wmax = std::max(wmax, R.weight);
+  const int nc = n_ + ne_;  // complementarity pairs
   sum.status = QpStatus::kMaxIterations;
   for (int it = 0; it <= o.max_iterations; ++it) {
-    residuals(o);
+    const ResidualSums res = residuals();
     // Convergence test on the current iterate.
-    double rp = 0.0, rdual = 0.0;
-    for (int i : act_r_) {
-      rp = std::max(rp, std::abs(rp_[i]));
-      if (rs_[i].elastic) rdual = std::max(rdual, std::abs(rsig_[i]) / (1.0 + wmax));
-    }
-    for (int i : act_b_) rp = std::max(rp, std::abs(bp_[i]));
+    const double rp = res.rp;
+    double rdual = res.rsig / (1.0 + wmax);
     for (int k = 0; k < N_; ++k) rdual = std::max(rdual, rd_[k].lpNorm<Eigen::Infinity>() / (1.0 + gnorm));
     rdual = std::max(rdual, std::abs(rd_s_) / (1.0 + gnorm));
-    const double mu = mean_complementarity(0.0);
+    const double mu = nc ? res.comp / nc : 0.0;
     sum.iterations = it;
     sum.primal_residual = rp;
     sum.dual_residual = rdual;
@@ -516,40 +581,32 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
       break;
     }
     solve_normal();
-    recover();
-    const double a_aff = max_step(1.0);
-    const double mu_aff = mean_complementarity(a_aff);
+    const StepSums aff = recover();
+    // The largest step keeping every slack and multiplier positive, and the complementarity
+    // there: sum (t + a dt)(lam + a dlam) expanded in a.
+    const double a_aff = aff.fall > 1.0 ? 1.0 / aff.fall : 1.0;
+    const double mu_aff = nc ? (res.comp + a_aff * (aff.lin + a_aff * aff.quad)) / nc : 0.0;
     const double ratio = mu > 0.0 ? mu_aff / mu : 0.0;
     const double sigma = ratio * ratio * ratio;
     // Corrector with centring sigma mu and Mehrotra's second-order term; same factor.
     side_rhs(sigma * mu, true);
     build_rhs();
     solve_normal();
-    recover();
-    const double a = max_step(o.step_to_boundary);
-    for (int k = 0; k < N_; ++k) x[k] += a * dx_[k];
-    s += a * ds_;
-    auto step = [a](Side& S) {
-      if (!S.on) return;
-      S.t += a * S.dt;
-      S.lam += a * S.dlam;
-      if (S.elastic) {
-        S.sig += a * S.dsig;
-        S.mu += a * S.dmu;
-      }
-    };
-    for (int i : act_r_) step(rs_[i]);
-    for (int i : act_b_) step(bs_[i]);
+    // Fraction to the boundary: every slack and multiplier keeps 1 - step_to_boundary of itself.
+    const double fall = recover().fall, frac = o.step_to_boundary;
+    step(fall > frac ? frac / fall : 1.0);
   }
   const int m = num_rows();
+  std::fill(elastic.begin(), elastic.end(), 0.0);
+  for (int p = 0; p < ne_; ++p) elastic[src_[p]] += sig_[p];
   sum.elastic_sum = 0.0;
   for (int r = 0; r < m; ++r) {
-    const Side &lo = rs_[2 * r], &hi = rs_[2 * r + 1];
-    elastic[r] = (lo.on && lo.elastic ? lo.sig : 0.0) + (hi.on && hi.elastic ? hi.sig : 0.0);
     sum.elastic_sum += elastic[r];
     sum.objective += rows[r].weight * elastic[r];
   }
   sum.objective += quadratic_objective();
+  for (int p = 0; p < n_; ++p) warm_lam_[orig_[p]] = lam_[p];
+  for (int p = 0; p < ne_; ++p) warm_sig_[orig_[p]] = sig_[p];
   warm_valid_ = sum.status != QpStatus::kNumericalFailure;
   return sum;
 }

@@ -110,36 +110,51 @@ class BlockTridiagonalQp {
  private:
   // One side of a row or bound: e = sgn (a^T x) - beta, with e + sigma - t = 0, slack t >= 0 and
   // multiplier lam >= 0; elastic sides also carry sigma >= 0 with multiplier mu (lam + mu = w).
-  struct Side {
-    bool on = false, elastic = false;
-    double t = 0, lam = 0, sig = 0, mu = 0;
-    double dt = 0, dlam = 0, dsig = 0, dmu = 0;
-    double D = 1, rho = 0, rt = 0, rmu = 0, rsig = 0;  // reduced-system quantities
-    double iD = 1, ilam = 1, imu = 1;                  // reciprocals, once per iteration
+  // Only the sides that exist (finite bound) are stored, as a structure of arrays in the order:
+  // elastic row sides [0, ne_), then hard row sides, then bound sides up to n_, a row's or
+  // variable's lower side just before its upper. Elastic quantities exist for [0, ne_) only.
+  // Each pass over the sides is one loop that reads every array it needs once, two sides at a
+  // time in one SIMD register.
+  struct ResidualSums {
+    double rp = 0, rsig = 0;  // largest |e + sigma - t| and |w - lam - mu|
+    double comp = 0;          // sum of t lam + sigma mu
+  };
+  struct StepSums {
+    double fall = 0;           // largest -dv / v over the slacks and multipliers v
+    double lin = 0, quad = 0;  // sums of t dlam + dt lam and of dt dlam, elastic pairs too
   };
   void initialise(const QpOptions& o);
   void row_values(const std::vector<Vec6>& xx, double ss, std::vector<double>* v) const;
-  void residuals(const QpOptions& o);
+  ResidualSums residuals();
   void side_rhs(double tau, bool corrector);
   void build_matrix();
   void build_rhs();
   bool factor();
   void solve_tridiagonal(std::vector<Vec6>* v) const;
   void solve_normal();
-  void recover();
-  double max_step(double frac) const;
-  double mean_complementarity(double alpha) const;
+  StepSums recover();
+  void step(double alpha);
 
   int N_;
   bool warm_valid_ = false;
-  std::vector<Side> rs_;  // 2 per row: lower, upper
-  std::vector<Side> bs_;  // 2 per variable (6N + 1): lower, upper
-  std::vector<int> act_r_, act_b_;  // the sides that exist (finite bound), by index
-  std::vector<double> rv_, dv_;  // row values of x and of the step
-  std::vector<double> rp_;    // per row side: e + sigma - t
-  std::vector<double> rsig_;  // per elastic side: w - lam - mu
-  std::vector<double> bp_;    // per bound side: e - t
-  std::vector<Vec6> rd_;      // dual residual blocks
+  int n_ = 0, ne_ = 0;
+  std::vector<int> src_;     // per side: its row r, or m + its variable, in v_ and dv_
+  std::vector<int> orig_;    // per side: 2 r + upper, or 2 m + 2 i + upper (warm store, on_)
+  std::vector<char> pair_;   // per side: the upper side of a row or variable whose lower exists
+  std::vector<double> sgn_, beta_;  // e = sgn_ v_[src_] - beta_ (sgn_ = +1 lower, -1 upper)
+  std::vector<double> t_, lam_, dt_, dlam_;
+  std::vector<double> rp_;                          // e + sigma - t
+  std::vector<double> it_, ilam_, iD_, rt_, rho_;   // 1/t, 1/lam, 1/D, r_t, rho (see side_rhs)
+  std::vector<double> sig_, mu_, dsig_, dmu_, w_;   // elastic sides only
+  std::vector<double> rsig_, isig_, imu_, rmu_;     // elastic: w - lam - mu, 1/sig, 1/mu, r_mu
+  // Per row r, then per variable (m + i): row values of x and of the step (then x and the
+  // step themselves), and the sums over the item's sides of sgn lam, 1/D and sgn rho / D.
+  std::vector<double> v_, dv_, sum_y_, sum_w_, sum_q_;
+  // Warm-start store across solves, by orig_ index: the last multipliers and elastic
+  // violations, and which sides existed.
+  std::vector<double> warm_lam_, warm_sig_;
+  std::vector<char> on_;
+  std::vector<Vec6> rd_;  // dual residual blocks
   double rd_s_ = 0;
   // Normal matrix (overwritten by its factor), border, right-hand side, step.
   std::vector<Mat6> M_diag_, M_sub_, L_diag_, L_sub_;
