@@ -38,7 +38,8 @@ TEST(Camera, ProjectionJacobianMatchesFiniteDifferences) {
   std::mt19937 rng(test::test_seed());
   std::uniform_real_distribution<double> u(-0.5, 0.5), d(0.3, 3.0);
   for (int trial = 0; trial < 300; ++trial) {
-    const Vec3 p(u(rng), u(rng), d(rng));
+    Vec3 p;
+    p << u(rng), u(rng), d(rng);  // sequenced left to right, unlike a call's arguments
     Mat23 num;
     for (int i = 0; i < 3; ++i) {
       Vec3 a = p, b = p;

@@ -35,7 +35,11 @@ TEST(Contact, SegmentDistanceKnownCases) {
 TEST(Contact, SegmentDistanceMatchesBruteForce) {
   std::mt19937 rng(test::test_seed());
   std::uniform_real_distribution<double> u(-1, 1);
-  auto p = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  auto p = [&] {
+    Vec3 v;
+    v << u(rng), u(rng), u(rng);  // sequenced left to right, unlike a call's arguments
+    return v;
+  };
   for (int i = 0; i < 200; ++i) {
     const BladeSegment a{p(), p()}, b{p(), p()};
     // Sampling at 1/400 of each segment over-estimates by at most ~ |segment| / 400.

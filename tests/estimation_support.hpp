@@ -32,8 +32,12 @@ inline std::vector<Frame> record(const Scenario& s, double t_begin, double t_end
     f.q_defender = s.defender_q0;
     f.pixels = observe_attacker(s.scene, s.defender_q0, s.attacker_q(t));
     if (noise_px > 0.0) {
-      f.pixels.tip += noise_px * Vec2(n01(rng), n01(rng));
-      f.pixels.base += noise_px * Vec2(n01(rng), n01(rng));
+      // One draw per statement: the order of a call's arguments is unspecified (GCC and clang
+      // differ), and the same seed must give the same frames with every compiler.
+      double n[4];
+      for (double& v : n) v = n01(rng);
+      f.pixels.tip += noise_px * Vec2(n[0], n[1]);
+      f.pixels.base += noise_px * Vec2(n[2], n[3]);
     }
     out.push_back(f);
   }

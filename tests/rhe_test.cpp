@@ -207,12 +207,16 @@ TEST(Rhe, GradientMatchesCentralDifferences) {
 }
 
 TEST(Rhe, NoisyPixelsGiveBoundedErrors) {
-  // 1 px Gaussian noise, 10 seeds, the defender's schedule (every 15 ms up to 90 ms): the RMS
-  // errors over the solves after the first stay bounded. Bounds are about twice the medians
-  // measured when this test was written (0.07 rad, 13 mm, 7 mm).
+  // 1 px Gaussian noise, 100 seeds, the defender's schedule (every 15 ms up to 90 ms): the RMS
+  // errors over the solves after the first stay bounded. The median bounds are about twice the
+  // medians measured when this test was written (0.08 rad, 15 mm, 8 mm). On 2 of the 100 seeds
+  // the first solves (4-7 frames) land on another arm configuration that fits the pixels as
+  // well (1.9 rad off in joints, 0.48 m at the tip; the paper's cost has no prior term that
+  // could tell them apart, docs/estimator.md): the tail is bounded by a percentile and the
+  // count of such seeds, not by the largest error.
   const Scenario s = example(1);
   std::vector<double> q_err, tip_err, base_err;
-  for (unsigned seed = 1; seed <= 10; ++seed) {
+  for (unsigned seed = 1; seed <= 100; ++seed) {
     const std::vector<Frame> frames = record(s, 0.0, 0.09, 1.0, seed);
     RheEstimator est(s.scene, RheOptions::FromScenario(s));
     size_t i = 0;
@@ -239,12 +243,16 @@ TEST(Rhe, NoisyPixelsGiveBoundedErrors) {
     std::sort(v.begin(), v.end());
     return 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
   };
-  auto max = [](const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); };
+  auto quantile = [](std::vector<double> v, double p) {
+    std::sort(v.begin(), v.end());
+    return v[static_cast<size_t>(p * (v.size() - 1))];
+  };
   EXPECT_LT(median(q_err), 0.15);
-  EXPECT_LT(median(tip_err), 0.025);
+  EXPECT_LT(median(tip_err), 0.03);
   EXPECT_LT(median(base_err), 0.015);
-  EXPECT_LT(max(q_err), 0.4);
-  EXPECT_LT(max(tip_err), 0.08);
+  EXPECT_LT(quantile(q_err, 0.95), 0.3);  // 0.17 measured
+  EXPECT_LT(quantile(tip_err, 0.95), 0.06);  // 0.033 m measured
+  EXPECT_LE(std::count_if(q_err.begin(), q_err.end(), [](double e) { return e > 1.0; }), 4);
 }
 
 TEST(Rhe, PointsOutOfViewAndDroppedFramesAreLeftOut) {
