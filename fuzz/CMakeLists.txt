@@ -1,12 +1,21 @@
-# libFuzzer targets (clang only), built by scripts/fuzz.sh into build-fuzz/:
+# libFuzzer targets (clang only), built in the sanitizer tree build-asan/ by scripts/sanitize.sh:
 #   scenario_fuzzer  load_scenario_text on arbitrary bytes: only ScenarioError may come out.
 #   frames_fuzzer    arbitrary bytes as a sequence of Frames into both estimators: no crash,
 #                    every estimate finite.
-# The library itself is compiled with -fsanitize=fuzzer-no-link (coverage) plus ASan and UBSan
-# through the flags scripts/fuzz.sh passes; the targets add libFuzzer's main.
+# The tree is compiled with ASan and UBSan (ENGARDE_SANITIZE); the targets add libFuzzer's main.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "ENGARDE_BUILD_FUZZERS needs clang (CMAKE_CXX_COMPILER=clang++)")
 endif()
+
+# libFuzzer's coverage instrumentation on the library sources the targets exercise (the model,
+# the scenario loader, the estimators), leaving out Eigen's templates (coverage_ignorelist.txt
+# says why). The rest of the library, which the tests in the same tree run for minutes, stays
+# uninstrumented: its comparisons would each call a coverage hook that nothing reads.
+file(GLOB ENGARDE_FUZZED_SOURCES CONFIGURE_DEPENDS
+  ${PROJECT_SOURCE_DIR}/src/model/*.cpp ${PROJECT_SOURCE_DIR}/src/estimation/*.cpp
+  ${PROJECT_SOURCE_DIR}/src/io/scenario.cpp)
+set_source_files_properties(${ENGARDE_FUZZED_SOURCES} TARGET_DIRECTORY engarde PROPERTIES
+  COMPILE_OPTIONS "-fsanitize=fuzzer-no-link;-fsanitize-coverage-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/coverage_ignorelist.txt")
 
 foreach(name scenario_fuzzer frames_fuzzer)
   add_executable(${name} ${name}.cpp)

@@ -1,20 +1,16 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (fuzz/) with clang, ASan and UBSan into build-fuzz/ and runs each
-# for SECONDS (default 30) on a copy of its seed corpus (fuzz/corpus/<target>/; the copy, with
-# what the run adds, stays in build-fuzz/corpus/). A crash leaves its input in build-fuzz/ and
-# makes the script fail. Needs clang and libclang-rt-14-dev (Debian 12).
+# Runs the libFuzzer targets (fuzz/) for SECONDS each (default 30) on a copy of its seed corpus
+# (fuzz/corpus/<target>/; the copy, with what the run adds, stays in build-asan/corpus/). The
+# targets are built with clang, ASan and UBSan in the sanitizer tree build-asan/ by
+# scripts/sanitize.sh, called here without its tests (nothing is rebuilt when it is current).
+# A crash leaves its input in build-asan/ and makes the script fail.
 #   scripts/fuzz.sh [SECONDS]            FUZZ_JOBS=N sets the build's parallel jobs (default: cores)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-30}
-build=build-fuzz
+build=build-asan
 
-# Coverage everywhere but in Eigen's templates (fuzz/coverage_ignorelist.txt says why).
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
-  -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link -fsanitize-coverage-ignorelist=$PWD/fuzz/coverage_ignorelist.txt" \
-  -DENGARDE_SANITIZE=ON \
-  -DENGARDE_BUILD_FUZZERS=ON -DENGARDE_BUILD_TESTS=OFF -DENGARDE_BUILD_BENCHMARKS=OFF >/dev/null
-cmake --build "$build" -j"${FUZZ_JOBS:-$(nproc 2>/dev/null || echo 2)}" --target scenario_fuzzer frames_fuzzer
+JOBS=${FUZZ_JOBS:-$(nproc 2>/dev/null || echo 2)} scripts/sanitize.sh --no-tests
 
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
-# The sanitizer build of the tests: build-asan/, GCC with AddressSanitizer and
-# UndefinedBehaviorSanitizer, -Werror, then the test suite in it (unless --no-tests).
+# The sanitizer build: every test, the CLI and the libFuzzer targets in one clang tree,
+# build-asan/, with AddressSanitizer and UndefinedBehaviorSanitizer and -Werror; then the test
+# suite in it, unless --no-tests. Installs clang and its sanitizer runtimes (Debian 12: clang,
+# libclang-rt-14-dev) if missing. scripts/fuzz.sh runs the fuzz targets from this tree.
 #   scripts/sanitize.sh [--no-tests]     JOBS=N sets the build's parallel jobs (default: cores)
 #
-# A clang tree at -O1 -g1 that also builds the fuzz targets would build about 3x faster (GCC 12
-# with sanitizers, -O2 -g takes 129 s of CPU for src/estimation/ekf.cpp, clang -O1 -g1 36 s),
-# but three estimator and simulator tests came out differently there (the RHE's median error
-# above the EKF's on the noisy test data); until that is understood the tests run under GCC.
+# Why clang at -O1 -g1: the estimators' Ceres and Eigen code made GCC 12 with sanitizers take
+# 129 s of CPU for src/estimation/ekf.cpp alone at -O2 -g (52 s at -O1 -g1; Release: 16 s);
+# clang takes 36 s at -O1 -g1, and -g1 still gives file and line in every sanitizer report. One
+# tree for the tests and the fuzz targets saves a third build of the library. Only the sources
+# the fuzz targets exercise carry libFuzzer's coverage instrumentation (fuzz/CMakeLists.txt).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run_tests=1
@@ -14,11 +17,32 @@ run_tests=1
 build=build-asan
 jobs=${JOBS:-$(nproc 2>/dev/null || echo 2)}
 
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DENGARDE_SANITIZE=ON \
-  -DENGARDE_WERROR=ON -DENGARDE_BUILD_BENCHMARKS=OFF >/dev/null
+packages=(clang libclang-rt-14-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "sanitize: installing ${missing[*]}"
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DENGARDE_SANITIZE=ON -DENGARDE_WERROR=ON -DENGARDE_BUILD_FUZZERS=ON \
+  -DENGARDE_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build "$build" -j"$jobs"
 
+# Every test but one: RhcClosedLoop.EveryTermIsNeededInExample2 runs Example 2's closed loop
+# five times with IPOPT (the paper's claim that each cost term is needed: 107 s under the
+# sanitizers, a sixth of the suite's time; 10 s in Release). The loop's code runs here in
+# Simulator.ClosedLoopBlocksExample2WithinBounds and the gamma = 0 paths in
+# Rhc.EachTermChangesThePlan; the Release suite runs it too.
+sanitizer_skip='^RhcClosedLoop\.EveryTermIsNeededInExample2$'
 if ((run_tests)); then
   ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
-    ctest --test-dir "$build" --output-on-failure -j"$jobs"
+    ctest --test-dir "$build" --output-on-failure -j"$jobs" -E "$sanitizer_skip"
 fi

@@ -243,6 +243,13 @@ struct Rhc::Impl {
     ol->SetStringValue("mu_strategy", o.mu_strategy);
     if (o.timing_statistics) ol->SetStringValue("print_timing_statistics", "yes");
     ol->SetNumericValue("bound_relax_factor", o.bound_relax_factor);
+    // MUMPS allocates its factorisation workspace at every factorisation, sized from its own
+    // estimate plus this percentage (IPOPT's default 1000: eleven times the estimate). For
+    // these ~400-variable KKT systems 20 % is enough, and IPOPT doubles it and refactorises if
+    // MUMPS ever reports too little (error -9). Measured: Rhc.ReoptimizeGivesTheSamePlansAs-
+    // Rebuilding 4.45 -> 4.2 s in Release, 33 -> 24 s under ASan, whose allocator maps and
+    // poisons every large block afresh.
+    ol->SetIntegerValue("mumps_mem_percent", 20);
     return app.Initialize();
   }
 
