@@ -34,7 +34,7 @@
 namespace engarde {
 namespace {
 
-// Sanitizer builds run about three times slower: fewer cases keep them within a minute. GCC
+// Sanitizer builds run 3-10 times slower: fewer cases (8 of them long) keep them within a minute. GCC
 // says ASan with __SANITIZE_ADDRESS__, clang (the CI's sanitizer build) with __has_feature.
 #if defined(__SANITIZE_ADDRESS__)
 #define ENGARDE_PROPERTY_ASAN 1
@@ -44,7 +44,7 @@ namespace {
 #endif
 #endif
 #if defined(ENGARDE_PROPERTY_ASAN)
-constexpr int kDefaultCases = 60;
+constexpr int kDefaultCases = 40;
 #else
 constexpr int kDefaultCases = 160;
 #endif
@@ -206,7 +206,7 @@ TEST(Property, RandomScenariosStayFiniteAndWithinBounds) {
               "a hit, %.1f s\n",
               long_cases, long_cycles, long_ok, long_ended, long_secs);
   // The long cases must reach what the short ones cannot: the blades meeting or a hit.
-  if (long_cases >= 10) {
+  if (long_cases >= 8) {
     EXPECT_GT(long_ended, 0);
   }
 }
