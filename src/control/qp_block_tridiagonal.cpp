@@ -8,7 +8,8 @@ namespace engarde {
 namespace {
 
 // 6x6 Cholesky and triangular solves written out: Eigen's generic triangular solvers take a
-// blocked path that costs several times more than these loops at this size.
+// blocked path that costs several times more than these loops at this size. Each reads and
+// writes the lower triangles only (M's upper triangle may be stale, L's is left as it was).
 bool chol6(const Mat6& M, Mat6* Lp) {
   Mat6& L = *Lp;
   for (int j = 0; j < 6; ++j) {
@@ -22,7 +23,6 @@ bool chol6(const Mat6& M, Mat6* Lp) {
       for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
       L(i, j) = v * inv;
     }
-    for (int i = 0; i < j; ++i) L(i, j) = 0.0;
   }
   return true;
 }
@@ -43,6 +43,35 @@ inline void bwd6(const Mat6& L, double* v) {
     for (int k = i + 1; k < 6; ++k) x -= L(k, i) * v[k];
     v[i] = x / L(i, i);
   }
+}
+
+// The diagonal blocks of the normal matrix are updated on their lower triangle only: chol6 reads
+// nothing else. Columns S and S + 1 take rows S..5, an even start, so each update is whole SSE2
+// pairs (12 instead of 18 for a full block); the entry (S, S + 1) above the diagonal comes along
+// and is never read. Here M += u v^T.
+template <int S>
+inline void add_outer_lower_cols(const Vec6& u, const Vec6& v, Mat6* M) {
+  M->col(S).template tail<6 - S>() += u.template tail<6 - S>() * v[S];
+  M->col(S + 1).template tail<6 - S>() += u.template tail<6 - S>() * v[S + 1];
+}
+inline void add_outer_lower(const Vec6& u, const Vec6& v, Mat6* M) {
+  add_outer_lower_cols<0>(u, v, M);
+  add_outer_lower_cols<2>(u, v, M);
+  add_outer_lower_cols<4>(u, v, M);
+}
+
+// M -= L L^T on the lower triangle, as above.
+template <int S>
+inline void sub_gram_lower_cols(const Mat6& L, Mat6* M) {
+  M->col(S).template tail<6 - S>().noalias() -=
+      L.template bottomRows<6 - S>() * L.row(S).transpose();
+  M->col(S + 1).template tail<6 - S>().noalias() -=
+      L.template bottomRows<6 - S>() * L.row(S + 1).transpose();
+}
+inline void sub_gram_lower(const Mat6& L, Mat6* M) {
+  sub_gram_lower_cols<0>(L, M);
+  sub_gram_lower_cols<2>(L, M);
+  sub_gram_lower_cols<4>(L, M);
 }
 
 // The per-side passes take the sides [begin, end) two at a time: with W = 2 each operation of
@@ -252,7 +281,7 @@ BlockTridiagonalQp::ResidualSums BlockTridiagonalQp::residuals() {
 // For every side: D = t/lam + sig/mu and the reduced right-hand side
 // rho = -r_p + (sig/mu) r_sig + r_mu/mu - r_t/lam, with r_t = t lam - tau (+ dt_aff dlam_aff in
 // the corrector) and r_mu likewise; and, per row and variable, the sums of 1/D and sgn rho/D
-// that build_matrix() and build_rhs() take.
+// that build_normal() takes.
 void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
   double q_lo = 0.0, w_lo = 0.0;
   auto body = [&](auto lanes, auto elastic, int p) {
@@ -297,79 +326,87 @@ void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
   for_sides<false>(ne_, n_, body);
 }
 
-// Normal matrix M = H + sum_sides a a^T / D, assembled in M_* (factor() overwrites it).
-void BlockTridiagonalQp::build_matrix() {
+// The normal equations M [dx; ds] = r in one pass over the rows: r = -r_d + sum_sides sgn a rho / D
+// and, when Matrix (the predictor; the corrector reuses its factor), M = H + sum_sides a a^T / D
+// in M_* (factor() overwrites it; the diagonal blocks' upper triangles are not kept up to date).
+template <bool Matrix>
+void BlockTridiagonalQp::build_normal() {
   const int m = num_rows();
   for (int k = 0; k < N_; ++k) {
-    M_diag_[k] = H_diag[k];
-    if (k + 1 < N_) M_sub_[k] = H_sub[k];
-    m_border_[k].setZero();
-  }
-  m_ss_ = H_ss;
-  for (int r = 0; r < m; ++r) {
-    const Row& R = rows[r];
-    const double w = sum_w_[r];
-    if (w == 0.0) continue;
-    const int k = R.block;
-    const int j = sparse_j_[r];
-    if (j >= 0) {  // a row on one joint (speed rows): three scalars
-      M_diag_[k](j, j) += w * R.a[j] * R.a[j];
-      if (R.next) {
-        M_diag_[k + 1](j, j) += w * R.b[j] * R.b[j];
-        M_sub_[k](j, j) += w * R.b[j] * R.a[j];
-      }
-      continue;
-    }
-    M_diag_[k].noalias() += (w * R.a) * R.a.transpose();
-    if (R.next) {
-      M_diag_[k + 1].noalias() += (w * R.b) * R.b.transpose();
-      M_sub_[k].noalias() += (w * R.b) * R.a.transpose();
-    }
-    if (R.c != 0.0) {
-      m_border_[k] += (w * R.c) * R.a;
-      if (R.next) m_border_[k + 1] += (w * R.c) * R.b;
-      m_ss_ += w * R.c * R.c;
+    rhs_[k] = -rd_[k];
+    if constexpr (Matrix) {
+      M_diag_[k] = H_diag[k];
+      if (k + 1 < N_) M_sub_[k] = H_sub[k];
+      m_border_[k].setZero();
     }
   }
-  for (int k = 0; k < N_; ++k)
-    for (int j = 0; j < kB; ++j) M_diag_[k](j, j) += sum_w_[m + kB * k + j];
-  m_ss_ += sum_w_[m + kB * N_];
-}
-
-// Right-hand side of the normal equations: -r_d + sum_sides sgn a rho / D.
-void BlockTridiagonalQp::build_rhs() {
-  const int m = num_rows();
-  for (int k = 0; k < N_; ++k) rhs_[k] = -rd_[k];
   rhs_s_ = -rd_s_;
+  if constexpr (Matrix) m_ss_ = H_ss;
   for (int r = 0; r < m; ++r) {
     const Row& R = rows[r];
     const double q = sum_q_[r];
-    if (q == 0.0) continue;
+    // The matrix takes every row with sides (w > 0), the right-hand side alone those with
+    // q != 0; a row without sides has w = q = 0.
+    const double w = Matrix ? sum_w_[r] : q;
+    if (w == 0.0) continue;
+    const int k = R.block;
     const int j = sparse_j_[r];
-    if (j >= 0) {
-      rhs_[R.block][j] += q * R.a[j];
-      if (R.next) rhs_[R.block + 1][j] += q * R.b[j];
+    if (j >= 0) {  // a row on one joint (speed rows): scalars
+      rhs_[k][j] += q * R.a[j];
+      if (R.next) rhs_[k + 1][j] += q * R.b[j];
+      if constexpr (Matrix) {
+        M_diag_[k](j, j) += w * R.a[j] * R.a[j];
+        if (R.next) {
+          M_diag_[k + 1](j, j) += w * R.b[j] * R.b[j];
+          M_sub_[k](j, j) += w * R.b[j] * R.a[j];
+        }
+      }
       continue;
     }
-    rhs_[R.block] += q * R.a;
-    if (R.next) rhs_[R.block + 1] += q * R.b;
+    rhs_[k] += q * R.a;
+    if (R.next) rhs_[k + 1] += q * R.b;
     rhs_s_ += q * R.c;
+    if constexpr (Matrix) {
+      const Vec6 wa = w * R.a;
+      add_outer_lower(wa, R.a, &M_diag_[k]);
+      if (R.next) {
+        const Vec6 wb = w * R.b;
+        add_outer_lower(wb, R.b, &M_diag_[k + 1]);
+        M_sub_[k].noalias() += wb * R.a.transpose();
+      }
+      if (R.c != 0.0) {
+        m_border_[k] += (w * R.c) * R.a;
+        if (R.next) m_border_[k + 1] += (w * R.c) * R.b;
+        m_ss_ += w * R.c * R.c;
+      }
+    }
   }
   for (int k = 0; k < N_; ++k)
-    for (int j = 0; j < kB; ++j) rhs_[k][j] += sum_q_[m + kB * k + j];
+    for (int j = 0; j < kB; ++j) {
+      rhs_[k][j] += sum_q_[m + kB * k + j];
+      if constexpr (Matrix) M_diag_[k](j, j) += sum_w_[m + kB * k + j];
+    }
   rhs_s_ += sum_q_[m + kB * N_];
+  if constexpr (Matrix) m_ss_ += sum_w_[m + kB * N_];
 }
 
 // Block Cholesky of the block-tridiagonal part T = L L^T; the border by its Schur complement.
 bool BlockTridiagonalQp::factor() {
   for (int k = 0; k < N_; ++k) {
-    if (k > 0) M_diag_[k].noalias() -= L_sub_[k - 1] * L_sub_[k - 1].transpose();
+    if (k > 0) sub_gram_lower(L_sub_[k - 1], &M_diag_[k]);
     if (!chol6(M_diag_[k], &L_diag_[k])) return false;
     if (k + 1 < N_) {
-      // L_sub = M_sub L_k^{-T}: row i of L_sub solves L_k l = (row i of M_sub)^T.
-      Mat6 t = M_sub_[k].transpose();
-      for (int i = 0; i < 6; ++i) fwd6(L_diag_[k], t.col(i).data());
-      L_sub_[k] = t.transpose();
+      // L_sub = M_sub L_k^{-T}, i.e. L_sub L_k^T = M_sub, one column c at a time:
+      // L_sub(:, c) = (M_sub(:, c) - sum_{i<c} L_k(c, i) L_sub(:, i)) / L_k(c, c), the same
+      // operations in the same order as fwd6 on each row, but on whole columns (three SSE2 pairs)
+      // and without transposing.
+      const Mat6& L = L_diag_[k];
+      Mat6& S = L_sub_[k];
+      for (int c = 0; c < 6; ++c) {
+        Vec6 v = M_sub_[k].col(c);
+        for (int i = 0; i < c; ++i) v -= L(c, i) * S.col(i);
+        S.col(c) = v / L(c, c);
+      }
     }
   }
   for (int k = 0; k < N_; ++k) z_border_[k] = m_border_[k];
@@ -574,8 +611,7 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     if (it == o.max_iterations) break;
     // Predictor (affine scaling, tau = 0).
     side_rhs(0.0, false);
-    build_matrix();
-    build_rhs();
+    build_normal<true>();
     if (!factor()) {
       sum.status = QpStatus::kNumericalFailure;
       break;
@@ -590,7 +626,7 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     const double sigma = ratio * ratio * ratio;
     // Corrector with centring sigma mu and Mehrotra's second-order term; same factor.
     side_rhs(sigma * mu, true);
-    build_rhs();
+    build_normal<false>();
     solve_normal();
     // Fraction to the boundary: every slack and multiplier keeps 1 - step_to_boundary of itself.
     const double fall = recover().fall, frac = o.step_to_boundary;

@@ -127,8 +127,8 @@ class BlockTridiagonalQp {
   void row_values(const std::vector<Vec6>& xx, double ss, std::vector<double>* v) const;
   ResidualSums residuals();
   void side_rhs(double tau, bool corrector);
-  void build_matrix();
-  void build_rhs();
+  template <bool Matrix>
+  void build_normal();
   bool factor();
   void solve_tridiagonal(std::vector<Vec6>* v) const;
   void solve_normal();
