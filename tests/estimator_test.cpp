@@ -119,9 +119,8 @@ double median(std::vector<double> v) {
   return 0.5 * (v[(v.size() - 1) / 2] + v[v.size() / 2]);
 }
 
-// Over the attack's course (0-240 ms; the attacker's arm moves up to ~1.5 rad from its guard)
-// on 300 seeds, the RHE's median errors are below the EKF's: 0.15 against 0.17 rad and 44
-// against 52 mm when this was written. Over only the first 90 ms, while the arm is still near
+// Over the attack's course (0-240 ms) on 300 seeds, the RHE's median errors are below the
+// EKF's: 0.148 against 0.169 rad and 44.0 against 51.4 mm when this was written. Over only the first 90 ms, while the arm is still near
 // its guard (the EKF's prior), the EKF is better (0.064 against 0.082 rad over 100 seeds): the
 // paper's RHE cost has no prior term, and with few frames a monocular fit of 5 joints can pick
 // another arm configuration that fits the pixels as well (docs/estimator.md). On 10 seeds the

@@ -34,8 +34,9 @@
 namespace engarde {
 namespace {
 
-// Sanitizer builds run 3-10 times slower: fewer cases (8 of them long) keep them within a minute. GCC
-// says ASan with __SANITIZE_ADDRESS__, clang (the CI's sanitizer build) with __has_feature.
+// Sanitizer builds run 3-10 times slower: fewer cases (8 of them long) keep them within a
+// minute. GCC says ASan with __SANITIZE_ADDRESS__, clang (the CI's sanitizer build) with
+// __has_feature.
 #if defined(__SANITIZE_ADDRESS__)
 #define ENGARDE_PROPERTY_ASAN 1
 #elif defined(__has_feature)

@@ -209,7 +209,7 @@ TEST(Rhe, GradientMatchesCentralDifferences) {
 TEST(Rhe, NoisyPixelsGiveBoundedErrors) {
   // 1 px Gaussian noise, 100 seeds, the defender's schedule (every 15 ms up to 90 ms): the RMS
   // errors over the solves after the first stay bounded. The median bounds are about twice the
-  // medians measured when this test was written (0.08 rad, 15 mm, 8 mm). On 2 of the 100 seeds
+  // medians measured when this test was written (0.082 rad, 16.5 mm, 9 mm). On 2 of the 100 seeds
   // the first solves (4-7 frames) land on another arm configuration that fits the pixels as
   // well (1.9 rad off in joints, 0.48 m at the tip; the paper's cost has no prior term that
   // could tell them apart, docs/estimator.md): the tail is bounded by a percentile and the
@@ -250,7 +250,7 @@ TEST(Rhe, NoisyPixelsGiveBoundedErrors) {
   EXPECT_LT(median(q_err), 0.15);
   EXPECT_LT(median(tip_err), 0.03);
   EXPECT_LT(median(base_err), 0.015);
-  EXPECT_LT(quantile(q_err, 0.95), 0.3);  // 0.17 measured
+  EXPECT_LT(quantile(q_err, 0.95), 0.3);  // 0.18 measured
   EXPECT_LT(quantile(tip_err, 0.95), 0.06);  // 0.033 m measured
   EXPECT_LE(std::count_if(q_err.begin(), q_err.end(), [](double e) { return e > 1.0; }), 4);
 }
