@@ -186,6 +186,42 @@ TEST(ControllerSqpIterations, CapsTheSqpRuns) {
   }
 }
 
+// controller.sqp_retry = "none" with one SQP iteration is a real-time iteration: every solve of
+// the oracle loop's states is exactly one QP, and still a plan within bounds; with the cold retry
+// some states (the infeasible warm starts) take two. Read, written back, and a bad value named.
+TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
+  const Scenario rti = load_scenario(
+      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
+                                 {"controller.sqp_retry", "\"none\""}});
+  EXPECT_FALSE(rti.controller.sqp_cold_retry);
+  EXPECT_FALSE(load_scenario_text(to_toml(rti), "roundtrip.toml").controller.sqp_cold_retry);
+  EXPECT_TRUE(load_scenario("examples/example1.toml").controller.sqp_cold_retry);
+  ControllerSettings retry = rti.controller;
+  retry.sqp_cold_retry = true;
+  Rhc one(rti.scene, rti.controller, rti.defender.t_int);
+  Rhc two(rti.scene, retry, rti.defender.t_int);
+  int max_one = 0, max_two = 0;
+  for (int i = 0; i < 10; ++i) {
+    const RhcInput in = oracle_input(rti, i * rti.defender.t_int, rti.defender_q0);
+    RhcSummary a, b;
+    const Plan& plan = one.solve(in, &a);
+    two.solve(in, &b);
+    max_one = std::max(max_one, a.iterations);
+    max_two = std::max(max_two, b.iterations);
+    EXPECT_NE(a.status, RhcStatus::kStopped) << a.BriefReport();
+    for (const Vec6& u : plan.u)
+      EXPECT_TRUE(((u.cwiseAbs() - rti.scene.defender.model.qdot_max).array() <= 1e-9).all());
+  }
+  EXPECT_EQ(max_one, 1);
+  EXPECT_EQ(max_two, 2);
+  try {
+    load_scenario("examples/example1.toml", {{"controller.sqp_retry", "\"warm\""}});
+    FAIL() << "no error for controller.sqp_retry = warm";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("controller.sqp_retry"), std::string::npos) << e.what();
+  }
+}
+
 // gamma1 = 0 leaves the epigraph variable s without cost or curvature; the SQP's QP must still
 // be regular (it failed numerically on every state before the H_ss floor) and match IPOPT.
 TEST(RhcSqp, Gamma1ZeroStillSolves) {

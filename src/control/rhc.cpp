@@ -387,7 +387,7 @@ struct Rhc::Impl {
         const bool warm_failed = !got || ss.max_violation > kAcceptViolation;
         if (mode == Mode::kWarm && warm_failed && Clock::now() >= deadline) {
           s.limit = RhcLimit::kTime;  // the cold retry is skipped
-        } else if (mode == Mode::kWarm && warm_failed) {
+        } else if (mode == Mode::kWarm && warm_failed && settings.sqp_cold_retry) {
           // The warm start led to an infeasible stationary point of the L1 merit (the
           // constraints are not convex) or failed: start again from standing still, as the
           // reference does, and keep the better of the two.

@@ -202,6 +202,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.phi2_running = choice(c, ks, "controller", "phi2", k.phi2_running ? "running" : "terminal",
                           {"terminal", "running"}) == "running";
   k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
+  k.sqp_cold_retry = choice(c, ks, "controller", "sqp_retry", k.sqp_cold_retry ? "cold" : "none",
+                            {"cold", "none"}) == "cold";
   k.solver = choice(c, ks, "controller", "solver", k.solver == RhcSolver::kSqp ? "sqp" : "ipopt",
                     {"sqp", "ipopt"}) == "sqp"
                  ? RhcSolver::kSqp
@@ -557,7 +559,8 @@ std::string to_toml(const Scenario& s) {
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""
-     << "\nsqp_iterations = " << k.sqp_iterations << "\n";
+     << "\nsqp_iterations = " << k.sqp_iterations
+     << "\nsqp_retry = \"" << (k.sqp_cold_retry ? "cold" : "none") << "\"\n";
   const char* modes[] = {"rhc", "static", "oracle"};
   os << "\n[defender]\nmode = \"" << modes[static_cast<int>(s.defender.mode)]
      << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\n";

@@ -65,10 +65,13 @@ struct ControllerSettings {
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
   RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
-  /// SQP iterations per SQP run (`controller.sqp_iterations`); 1 is one QP per run, a
-  /// real-time iteration scheme (a warm run that ends infeasible adds one cold run;
-  /// docs/performance.md measures the trade-off).
+  /// SQP iterations per SQP run (`controller.sqp_iterations`); 1 is one QP per run
+  /// (docs/performance.md measures the trade-off).
   int sqp_iterations = 20;
+  /// `controller.sqp_retry`: when the SQP's warm run ends infeasible, run it again from standing
+  /// still and keep the better plan ("cold", true), or keep the warm run's plan ("none", false).
+  /// With sqp_iterations = 1 and "none" every cycle solves exactly one QP: a real-time iteration.
+  bool sqp_cold_retry = true;
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
 
