@@ -12,6 +12,7 @@
 
 #include "engarde/control/rhc.hpp"
 #include "engarde/control/rhc_problem.hpp"
+#include "engarde/control/sqp_rhc.hpp"
 #include "rhc_support.hpp"
 
 namespace engarde::test {
@@ -235,6 +236,31 @@ TEST(RhcSqp, Gamma1ZeroStillSolves) {
   ASSERT_EQ(a.status, RhcStatus::kOptimal) << a.BriefReport();
   ASSERT_EQ(b.status, RhcStatus::kOptimal) << b.BriefReport();
   EXPECT_LE((a.cost - b.cost) / std::abs(b.cost), 0.01) << a.cost << " vs " << b.cost;
+}
+
+// A QP whose factorisation broke down at a nearly optimal iterate is used; one that broke down
+// far from it, or on a non-finite value, is not.
+TEST(SqpOptions, QpFailureUsableOnlyAtTheAcceptableLevel) {
+  const SqpOptions o;
+  QpSummary s;
+  s.status = QpStatus::kSolved;
+  s.dual_residual = 1.0;
+  EXPECT_TRUE(qp_usable(s, o));
+  s.status = QpStatus::kNumericalFailure;
+  s.primal_residual = 2e-13;
+  s.dual_residual = 1.6e-5;  // as measured on the baselines' failures
+  s.complementarity = 1e-10;
+  EXPECT_TRUE(qp_usable(s, o));
+  s.dual_residual = 1e-2;
+  EXPECT_FALSE(qp_usable(s, o));
+  s.dual_residual = 1e-6;
+  s.primal_residual = 1e-3;
+  EXPECT_FALSE(qp_usable(s, o));
+  s.primal_residual = std::nan("");
+  EXPECT_FALSE(qp_usable(s, o));
+  s.primal_residual = 0.0;
+  s.complementarity = 1e-3;
+  EXPECT_FALSE(qp_usable(s, o));
 }
 
 TEST(SqpOptions, IsValid) {

@@ -32,6 +32,8 @@ bool SqpOptions::IsValid(std::string* error) const {
   if (!(min_curvature > 0)) return fail("min_curvature must be > 0");
   if (!(armijo > 0 && armijo < 0.5)) return fail("armijo must be in (0, 0.5)");
   if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
+  if (!(qp_acceptable_dual > 0 && qp_acceptable_complementarity > 0))
+    return fail("qp_acceptable_dual and qp_acceptable_complementarity must be > 0");
   return qp.IsValid(error);
 }
 
@@ -104,6 +106,18 @@ double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
     if (merit_row_[r]) v += std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
   *viol = v;
   return *f + nu_ * v;
+}
+
+// A QP that stopped with a numerical failure can still have reached a usable point: near the end
+// of an interior-point run the normal matrix's diagonal spans ~1e20 (lam / t of active and
+// inactive sides) and its factorisation can break down while the dual residual is still above
+// 1e-8. Measured on 30 baselines attacks: every such failure had primal residual ~1e-13 and
+// complementarity < 1e-6, dual residual 1e-8 .. 2e-5; counting them as failures sent 15 solves
+// to the shifted fallback.
+bool qp_usable(const QpSummary& s, const SqpOptions& o) {
+  if (s.status != QpStatus::kNumericalFailure) return true;
+  return s.primal_residual <= o.qp.primal_tol && s.dual_residual <= o.qp_acceptable_dual &&
+         s.complementarity <= o.qp_acceptable_complementarity;
 }
 
 // Clip the eigenvalues of a symmetric 6x6 block from below. Cheap test first: most blocks are
@@ -215,7 +229,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     const QpSummary qs = qp_.solve(opt_.qp);
     ++sum.iterations;
     sum.qp_iterations += qs.iterations;
-    if (qs.status == QpStatus::kNumericalFailure) {
+    if (!qp_usable(qs, opt_)) {
       sum.status = SqpStatus::kQpFailed;
       break;
     }
@@ -279,7 +293,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
         }
         const QpSummary qc = qp_.solve(opt_.qp);
         sum.qp_iterations += qc.iterations;
-        if (qc.status != QpStatus::kNumericalFailure) {
+        if (qp_usable(qc, opt_)) {
           for (int k = 0; k < N_; ++k)
             for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] + qp_.x[k][j];
           xt_[p_->s_index()] = x[p_->s_index()] + qp_.s;

@@ -58,6 +58,11 @@ struct SqpOptions {
   /// second-order error at the trial point, and try that step.
   bool second_order_correction = true;
   QpOptions qp;
+  /// A QP that fails numerically (its normal matrix no longer factorises) is used anyway when
+  /// its last iterate is primal feasible to qp.primal_tol, with a relative dual residual and a
+  /// mean complementarity below these (IPOPT's "acceptable level", for the QP).
+  double qp_acceptable_dual = 1e-4;
+  double qp_acceptable_complementarity = 1e-6;
   bool verbose = false;  ///< print one line per iteration (debugging)
   bool IsValid(std::string* error) const;
 };
@@ -71,6 +76,10 @@ enum class SqpStatus {
   kEvaluationFailed,  ///< the NLP is undefined at the starting point
 };
 const char* to_string(SqpStatus s);
+
+/// @brief Whether the SQP takes a QP's result: solved or at its iteration limit, or failed
+/// numerically at an iterate within SqpOptions' acceptable level (qp_acceptable_dual, ...).
+bool qp_usable(const QpSummary& s, const SqpOptions& o);
 
 struct SqpSummary {
   SqpStatus status = SqpStatus::kEvaluationFailed;
