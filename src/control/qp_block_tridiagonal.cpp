@@ -1,47 +1,48 @@
 #include "engarde/control/qp_block_tridiagonal.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <type_traits>
 
 namespace engarde {
 namespace {
 
-// 6x6 Cholesky and triangular solves written out: Eigen's generic triangular solvers take a
-// blocked path that costs several times more than these loops at this size. Each reads and
-// writes the lower triangles only (M's upper triangle may be stale, L's is left as it was).
-bool chol6(const Mat6& M, Mat6* Lp) {
+// 6x6 Cholesky written out: Eigen's generic one takes a blocked path that costs several times
+// more than these loops at this size. It reads the lower triangle of M only (its upper triangle
+// may be stale), writes the lower triangle of L and the reciprocals of its diagonal, inv, which
+// the rest of the factor multiplies by instead of dividing.
+bool chol6(const Mat6& M, Mat6* Lp, Vec6* inv) {
   Mat6& L = *Lp;
   for (int j = 0; j < 6; ++j) {
     double d = M(j, j);
     for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
     if (!(d > 0.0)) return false;
-    const double ljj = std::sqrt(d), inv = 1.0 / ljj;
+    // 1 / sqrt(d) as sqrt(d) (1 / d), so that the square root and the division run side by
+    // side: each column waits for the one before, so this is on the factor's serial path.
+    const double ljj = std::sqrt(d), inv_j = ljj * (1.0 / d);
     L(j, j) = ljj;
+    (*inv)[j] = inv_j;
     for (int i = j + 1; i < 6; ++i) {
       double v = M(i, j);
       for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
-      L(i, j) = v * inv;
+      L(i, j) = v * inv_j;
     }
   }
   return true;
 }
 
-// v <- L^{-1} v
-inline void fwd6(const Mat6& L, double* v) {
-  for (int i = 0; i < 6; ++i) {
-    double x = v[i];
-    for (int k = 0; k < i; ++k) x -= L(i, k) * v[k];
-    v[i] = x / L(i, i);
-  }
-}
-
-// v <- L^{-T} v
-inline void bwd6(const Mat6& L, double* v) {
-  for (int i = 5; i >= 0; --i) {
-    double x = v[i];
-    for (int k = i + 1; k < 6; ++k) x -= L(k, i) * v[k];
-    v[i] = x / L(i, i);
+// S = B L^{-T} for a Cholesky factor L (lower triangle, inv the reciprocals of its diagonal),
+// i.e. S L^T = B, one column c at a time:
+//   S(:, c) = (B(:, c) - sum_{i<c} L(c, i) S(:, i)) / L(c, c),
+// the operations of a forward substitution on each row of B, on whole columns (three SSE2
+// pairs) and without transposing.
+inline void solve_right_lt(const Mat6& L, const Vec6& inv, const Mat6& B, Mat6* Sp) {
+  Mat6& S = *Sp;
+  for (int c = 0; c < 6; ++c) {
+    Vec6 v = B.col(c);
+    for (int i = 0; i < c; ++i) v -= L(c, i) * S.col(i);
+    S.col(c) = v * inv[c];
   }
 }
 
@@ -74,14 +75,78 @@ inline void sub_gram_lower(const Mat6& L, Mat6* M) {
   sub_gram_lower_cols<4>(L, M);
 }
 
+// The block triangular solves run along a serial chain (see solve_tridiagonal), so what counts
+// in them is latency, not arithmetic. A v and A^T v for a full A, the terms of A v summed as a
+// tree (one multiplication and three additions deep instead of six):
+inline Vec6 mul6(const Mat6& A, const Vec6& v) {
+  return (A.col(0) * v[0] + A.col(1) * v[1]) + (A.col(2) * v[2] + A.col(3) * v[3]) +
+         (A.col(4) * v[4] + A.col(5) * v[5]);
+}
+inline Vec6 mul6t(const Mat6& A, const Vec6& v) {
+  Vec6 y;
+  for (int i = 0; i < 6; ++i) y[i] = A.col(i).dot(v);  // independent dot products
+  return y;
+}
+
+// x = L^{-1} u and x = L^{-T} u by substitution, inv the reciprocals of L's diagonal (a division
+// per row would add ~13 cycles each to the chain). Two rows at a time: the pair's 2x2 diagonal
+// block, then the pair's terms out of the rows still to solve on whole SSE2 pairs, so that each
+// row waits for one pair update rather than for a sum over all the rows before it. (Explicit
+// inverses of the L_k would shorten the chain further, but are less accurate once the normal
+// matrix is ill-conditioned, late in the interior-point iterations: over QP_TEST_SEED 1..1000,
+// qp_block_tridiagonal_test's QPs then end in a numerical failure for 115 seeds instead of 46.)
+inline void fwd6(const Mat6& L, const Vec6& inv, Vec6 u, Vec6* xp) {
+  Vec6& x = *xp;
+  x[0] = u[0] * inv[0];
+  x[1] = (u[1] - L(1, 0) * x[0]) * inv[1];
+  u.tail<4>() -= L.col(0).tail<4>() * x[0] + L.col(1).tail<4>() * x[1];
+  x[2] = u[2] * inv[2];
+  x[3] = (u[3] - L(3, 2) * x[2]) * inv[3];
+  u.tail<2>() -= L.col(2).tail<2>() * x[2] + L.col(3).tail<2>() * x[3];
+  x[4] = u[4] * inv[4];
+  x[5] = (u[5] - L(5, 4) * x[4]) * inv[5];
+}
+inline void bwd6(const Mat6& L, const Vec6& inv, Vec6 u, Vec6* xp) {
+  Vec6& x = *xp;
+  x[5] = u[5] * inv[5];
+  x[4] = (u[4] - L(5, 4) * x[5]) * inv[4];
+  u.head<4>() -= L.row(4).head<4>().transpose() * x[4] + L.row(5).head<4>().transpose() * x[5];
+  x[3] = u[3] * inv[3];
+  x[2] = (u[2] - L(3, 2) * x[3]) * inv[2];
+  u.head<2>() -= L.row(2).head<2>().transpose() * x[2] + L.row(3).head<2>().transpose() * x[3];
+  x[1] = u[1] * inv[1];
+  x[0] = (u[0] - L(1, 0) * x[1]) * inv[0];
+}
+
+// T v = r for R right-hand sides at once (v holds r on entry), with the block Cholesky factor
+// T = L L^T given by L[k] = L_k, inv[k] the reciprocals of its diagonal and S[k] = L(k + 1, k):
+// forward y_k = L_k^{-1} (r_k - S_{k-1} y_{k-1}), then back v_k = L_k^{-T} (y_k - S_k^T v_{k+1}).
+// Each right-hand side is one serial chain through the blocks (block k waits for block k - 1
+// going forward, for k + 1 going back) and through the rows of each block, so one alone leaves
+// most of the arithmetic units idle. Two independent right-hand sides taken in the same block
+// step overlap their chains and cost little more than one.
+template <int R>
+void solve_tridiagonal(const Mat6* L, const Vec6* inv, const Mat6* S, int N,
+                       std::array<Vec6*, R> v) {
+  for (int i = 0; i < R; ++i) fwd6(L[0], inv[0], v[i][0], &v[i][0]);
+  for (int k = 1; k < N; ++k)
+    for (int i = 0; i < R; ++i)
+      fwd6(L[k], inv[k], v[i][k] - mul6(S[k - 1], v[i][k - 1]), &v[i][k]);
+  for (int i = 0; i < R; ++i) bwd6(L[N - 1], inv[N - 1], v[i][N - 1], &v[i][N - 1]);
+  for (int k = N - 2; k >= 0; --k)
+    for (int i = 0; i < R; ++i)
+      bwd6(L[k], inv[k], v[i][k] - mul6t(S[k], v[i][k + 1]), &v[i][k]);
+}
+
 // The per-side passes take the sides [begin, end) two at a time: with W = 2 each operation of
 // the fixed-size Eigen expressions is one SSE2 instruction, without a loop; an odd last side
 // goes alone (W = 1). Elastic tells the body whether the sides are elastic, at compile time.
 template <int W>
 using Lanes = Eigen::Array<double, W, 1>;
 
+// Always inlined, so that a body inlined too keeps the pass's running sums in registers.
 template <bool Elastic, class Body>
-void for_sides(int begin, int end, Body&& body) {
+__attribute__((always_inline)) inline void for_sides(int begin, int end, Body&& body) {
   int p = begin;
   constexpr std::bool_constant<Elastic> elastic;
   for (; p + 2 <= end; p += 2) body(std::integral_constant<int, 2>{}, elastic, p);
@@ -170,6 +235,7 @@ BlockTridiagonalQp::BlockTridiagonalQp(int blocks, int rows_) : N_(std::max(1, b
   M_sub_.assign(N_ - 1, Mat6::Zero());
   L_sub_.assign(N_ - 1, Mat6::Zero());
   L_diag_.assign(N_, Mat6::Zero());
+  L_inv_diag_.assign(N_, Vec6::Zero());
   sparse_j_.assign(rows_, -1);
   m_border_.assign(N_, Vec6::Zero());
   z_border_.assign(N_, Vec6::Zero());
@@ -281,26 +347,31 @@ BlockTridiagonalQp::ResidualSums BlockTridiagonalQp::residuals() {
 // For every side: D = t/lam + sig/mu and the reduced right-hand side
 // rho = -r_p + (sig/mu) r_sig + r_mu/mu - r_t/lam, with r_t = t lam - tau (+ dt_aff dlam_aff in
 // the corrector) and r_mu likewise; and, per row and variable, the sums of 1/D and sgn rho/D
-// that build_normal() takes.
-void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
+// that build_normal() takes. Corrector is a template parameter so that each pass is compiled
+// without the other's branches and loads.
+template <bool Corrector>
+void BlockTridiagonalQp::side_rhs(double tau) {
   double q_lo = 0.0, w_lo = 0.0;
   auto body = [&](auto lanes, auto elastic, int p) {
     constexpr int W = decltype(lanes)::value;
     using A = Lanes<W>;
     const A t = at<W>(t_, p), lam = at<W>(lam_, p);
-    // The predictor sets D and the reciprocals; the corrector (same iterate) reuses them.
+    // The predictor sets the reciprocals; the corrector (same iterate) reuses them. Divisions
+    // bound this pass: a hard side takes two (1/D = lam/t) instead of three, and none waits for
+    // another (1/D = lam mu / (t mu + sig lam) for an elastic side, not 1/(t/lam + sig/mu)).
     A ilam, iD;
-    if (!corrector) {
+    if constexpr (!Corrector) {
+      const A it = t.inverse();
       ilam = lam.inverse();
-      A D = t * ilam;
       if constexpr (decltype(elastic)::value) {
-        const A sig = at<W>(sig_, p), imu = at<W>(mu_, p).inverse();
+        const A sig = at<W>(sig_, p), mu = at<W>(mu_, p);
         put<W>(&isig_, p, sig.inverse());
-        put<W>(&imu_, p, imu);
-        D += sig * imu;
+        put<W>(&imu_, p, mu.inverse());
+        iD = lam * mu * (t * mu + sig * lam).inverse();
+      } else {
+        iD = lam * it;
       }
-      iD = D.inverse();
-      put<W>(&it_, p, t.inverse());
+      put<W>(&it_, p, it);
       put<W>(&ilam_, p, ilam);
       put<W>(&iD_, p, iD);
     } else {
@@ -308,19 +379,19 @@ void BlockTridiagonalQp::side_rhs(double tau, bool corrector) {
       iD = at<W>(iD_, p);
     }
     A rt = t * lam - tau;
-    if (corrector) rt += at<W>(dt_, p) * at<W>(dlam_, p);
+    if constexpr (Corrector) rt += at<W>(dt_, p) * at<W>(dlam_, p);
     put<W>(&rt_, p, rt);
     A rho = -at<W>(rp_, p) - rt * ilam;
     if constexpr (decltype(elastic)::value) {
       const A sig = at<W>(sig_, p), imu = at<W>(imu_, p);
       A rmu = sig * at<W>(mu_, p) - tau;
-      if (corrector) rmu += at<W>(dsig_, p) * at<W>(dmu_, p);
+      if constexpr (Corrector) rmu += at<W>(dsig_, p) * at<W>(dmu_, p);
       put<W>(&rmu_, p, rmu);
       rho += sig * imu * at<W>(rsig_, p) + rmu * imu;
     }
     put<W>(&rho_, p, rho);
     scatter<W>(at<W>(sgn_, p) * rho * iD, src_, pair_, p, &q_lo, &sum_q_);
-    if (!corrector) scatter<W>(iD, src_, pair_, p, &w_lo, &sum_w_);
+    if constexpr (!Corrector) scatter<W>(iD, src_, pair_, p, &w_lo, &sum_w_);
   };
   for_sides<true>(0, ne_, body);
   for_sides<false>(ne_, n_, body);
@@ -390,62 +461,51 @@ void BlockTridiagonalQp::build_normal() {
   if constexpr (Matrix) m_ss_ += sum_w_[m + kB * N_];
 }
 
-// Block Cholesky of the block-tridiagonal part T = L L^T; the border by its Schur complement.
+// Block Cholesky of the block-tridiagonal part T = L L^T, with the reciprocals of each L_k's
+// diagonal for the solves; the border is taken by its Schur complement in solve_normal().
 bool BlockTridiagonalQp::factor() {
   for (int k = 0; k < N_; ++k) {
     if (k > 0) sub_gram_lower(L_sub_[k - 1], &M_diag_[k]);
-    if (!chol6(M_diag_[k], &L_diag_[k])) return false;
-    if (k + 1 < N_) {
-      // L_sub = M_sub L_k^{-T}, i.e. L_sub L_k^T = M_sub, one column c at a time:
-      // L_sub(:, c) = (M_sub(:, c) - sum_{i<c} L_k(c, i) L_sub(:, i)) / L_k(c, c), the same
-      // operations in the same order as fwd6 on each row, but on whole columns (three SSE2 pairs)
-      // and without transposing.
-      const Mat6& L = L_diag_[k];
-      Mat6& S = L_sub_[k];
-      for (int c = 0; c < 6; ++c) {
-        Vec6 v = M_sub_[k].col(c);
-        for (int i = 0; i < c; ++i) v -= L(c, i) * S.col(i);
-        S.col(c) = v / L(c, c);
-      }
-    }
+    if (!chol6(M_diag_[k], &L_diag_[k], &L_inv_diag_[k])) return false;
+    if (k + 1 < N_) solve_right_lt(L_diag_[k], L_inv_diag_[k], M_sub_[k], &L_sub_[k]);
   }
-  for (int k = 0; k < N_; ++k) z_border_[k] = m_border_[k];
-  solve_tridiagonal(&z_border_);
-  double bz = 0.0;
-  for (int k = 0; k < N_; ++k) bz += m_border_[k].dot(z_border_[k]);
-  schur_ = m_ss_ - bz;
-  return schur_ > 0.0 && std::isfinite(schur_);
+  return true;
 }
 
-void BlockTridiagonalQp::solve_tridiagonal(std::vector<Vec6>* v) const {
-  std::vector<Vec6>& r = *v;
-  for (int k = 0; k < N_; ++k) {
-    if (k > 0) r[k].noalias() -= L_sub_[k - 1] * r[k - 1];
-    fwd6(L_diag_[k], r[k].data());
-  }
-  for (int k = N_ - 1; k >= 0; --k) {
-    if (k + 1 < N_) r[k].noalias() -= L_sub_[k].transpose() * r[k + 1];
-    bwd6(L_diag_[k], r[k].data());
-  }
-}
-
-// Solve M [dx; ds] = [rhs; rhs_s] with the factor.
-void BlockTridiagonalQp::solve_normal() {
+// Solve M [dx; ds] = [rhs; rhs_s] with the factor: ds = (rhs_s - m_border^T T^{-1} rhs) / schur
+// and T dx = rhs - ds m_border, with z_border = T^{-1} m_border and the Schur complement
+// schur = m_ss - m_border^T z_border. The predictor, the first solve with a new factor, needs
+// z_border too; its right-hand side is known by then, so both share one pass over the blocks
+// (their serial chains overlap, see solve_tridiagonal) instead of taking one pass each. False
+// when the Schur complement is not positive.
+bool BlockTridiagonalQp::solve_normal(bool predictor) {
   for (int k = 0; k < N_; ++k) dx_[k] = rhs_[k];
-  solve_tridiagonal(&dx_);
+  if (predictor) {
+    for (int k = 0; k < N_; ++k) z_border_[k] = m_border_[k];
+    solve_tridiagonal<2>(L_diag_.data(), L_inv_diag_.data(), L_sub_.data(), N_,
+                         {z_border_.data(), dx_.data()});
+    double bz = 0.0;
+    for (int k = 0; k < N_; ++k) bz += m_border_[k].dot(z_border_[k]);
+    schur_ = m_ss_ - bz;
+    if (!(schur_ > 0.0 && std::isfinite(schur_))) return false;
+  } else {
+    solve_tridiagonal<1>(L_diag_.data(), L_inv_diag_.data(), L_sub_.data(), N_, {dx_.data()});
+  }
   double by = 0.0;
   for (int k = 0; k < N_; ++k) by += m_border_[k].dot(dx_[k]);
   ds_ = (rhs_s_ - by) / schur_;
   for (int k = 0; k < N_; ++k) dx_[k] -= ds_ * z_border_[k];
+  return true;
 }
-
 
 // Side steps from the primal step: dlam = (rho - sgn a^T dx) / D, then dt, dsig, dmu; with the
 // sums that give the step length and the complementarity along the step.
 BlockTridiagonalQp::StepSums BlockTridiagonalQp::recover() {
   row_values(dx_, ds_, &dv_);
   Lanes<2> fall = Lanes<2>::Zero(), lin = Lanes<2>::Zero(), quad = Lanes<2>::Zero();
-  auto body = [&](auto lanes, auto elastic, int p) {
+  // Inlined by force (GCC keeps this body out of line): the sums then stay in registers
+  // instead of being stored and loaded again on every pair of sides.
+  auto body = [&](auto lanes, auto elastic, int p) __attribute__((always_inline)) {
     constexpr int W = decltype(lanes)::value;
     using A = Lanes<W>;
     const A t = at<W>(t_, p), lam = at<W>(lam_, p);
@@ -593,7 +653,8 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     // Convergence test on the current iterate.
     const double rp = res.rp;
     double rdual = res.rsig / (1.0 + wmax);
-    for (int k = 0; k < N_; ++k) rdual = std::max(rdual, rd_[k].lpNorm<Eigen::Infinity>() / (1.0 + gnorm));
+    for (int k = 0; k < N_; ++k)
+      rdual = std::max(rdual, rd_[k].lpNorm<Eigen::Infinity>() / (1.0 + gnorm));
     rdual = std::max(rdual, std::abs(rd_s_) / (1.0 + gnorm));
     const double mu = nc ? res.comp / nc : 0.0;
     sum.iterations = it;
@@ -610,13 +671,12 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     }
     if (it == o.max_iterations) break;
     // Predictor (affine scaling, tau = 0).
-    side_rhs(0.0, false);
+    side_rhs<false>(0.0);
     build_normal<true>();
-    if (!factor()) {
+    if (!factor() || !solve_normal(true)) {
       sum.status = QpStatus::kNumericalFailure;
       break;
     }
-    solve_normal();
     const StepSums aff = recover();
     // The largest step keeping every slack and multiplier positive, and the complementarity
     // there: sum (t + a dt)(lam + a dlam) expanded in a.
@@ -625,9 +685,9 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     const double ratio = mu > 0.0 ? mu_aff / mu : 0.0;
     const double sigma = ratio * ratio * ratio;
     // Corrector with centring sigma mu and Mehrotra's second-order term; same factor.
-    side_rhs(sigma * mu, true);
+    side_rhs<true>(sigma * mu);
     build_normal<false>();
-    solve_normal();
+    solve_normal(false);
     // Fraction to the boundary: every slack and multiplier keeps 1 - step_to_boundary of itself.
     const double fall = recover().fall, frac = o.step_to_boundary;
     step(fall > frac ? frac / fall : 1.0);

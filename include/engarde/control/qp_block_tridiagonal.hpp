@@ -126,12 +126,12 @@ class BlockTridiagonalQp {
   void initialise(const QpOptions& o);
   void row_values(const std::vector<Vec6>& xx, double ss, std::vector<double>* v) const;
   ResidualSums residuals();
-  void side_rhs(double tau, bool corrector);
+  template <bool Corrector>
+  void side_rhs(double tau);
   template <bool Matrix>
   void build_normal();
   bool factor();
-  void solve_tridiagonal(std::vector<Vec6>* v) const;
-  void solve_normal();
+  bool solve_normal(bool predictor);
   StepSums recover();
   void step(double alpha);
 
@@ -156,8 +156,11 @@ class BlockTridiagonalQp {
   std::vector<char> on_;
   std::vector<Vec6> rd_;  // dual residual blocks
   double rd_s_ = 0;
-  // Normal matrix (overwritten by its factor), border, right-hand side, step.
+  // Normal matrix (factor() updates M_diag_ in place), its block Cholesky factor T = L L^T
+  // (diagonal blocks L_diag_, the reciprocals of their diagonals L_inv_diag_, and L_sub_[k] =
+  // L(k + 1, k)), border, right-hand side, step.
   std::vector<Mat6> M_diag_, M_sub_, L_diag_, L_sub_;
+  std::vector<Vec6> L_inv_diag_;
   std::vector<int> sparse_j_;  // per row: the one joint index it touches, or -1
   std::vector<Vec6> m_border_, z_border_, rhs_, dx_;
   double m_ss_ = 0, schur_ = 0, rhs_s_ = 0, ds_ = 0;
