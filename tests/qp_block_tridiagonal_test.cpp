@@ -132,7 +132,7 @@ struct Kkt {
 // the stationarity residual z = H x + g - A^T y: z_i (x_i - lo_i) and -z_i (hi_i - x_i) vanish
 // wherever z_i pushes towards that bound. Elastic rows: |y_r| <= w_r; hard rows: lo <= a^T x <= hi; a row's multiplier
 // is nonzero only at an active side (or, elastic, at a violated one with |y| = w).
-Kkt check(const BlockTridiagonalQp& qp, double act = 1e-6) {
+Kkt check(const BlockTridiagonalQp& qp) {
   const Dense d = densify(qp);
   const Eigen::VectorXd x = solution(qp);
   const Eigen::VectorXd y = Eigen::Map<const Eigen::VectorXd>(qp.y.data(), qp.num_rows());
@@ -151,9 +151,12 @@ Kkt check(const BlockTridiagonalQp& qp, double act = 1e-6) {
     const double below = d.lo[r] - v[r], above = v[r] - d.hi[r];
     if (d.w[r] > 0) {
       k.dual_sign = std::max(k.dual_sign, std::abs(y[r]) - d.w[r]);
-      // Violated only where the price is paid in full.
-      if (below > act) k.complementarity = std::max(k.complementarity, d.w[r] - y[r]);
-      if (above > act) k.complementarity = std::max(k.complementarity, d.w[r] + y[r]);
+      // Violated only where the price is paid in full: the violation times the part of the
+      // price not paid must vanish, as the other complementarity products do. (A threshold on
+      // the violation alone, then w - |y| small, fails for an interior point whose violation is
+      // just above the threshold: there w - |y| ~ (mean complementarity) / violation.)
+      if (below > 0) k.complementarity = std::max(k.complementarity, below * (d.w[r] - y[r]));
+      if (above > 0) k.complementarity = std::max(k.complementarity, above * (d.w[r] + y[r]));
     } else {
       k.primal = std::max({k.primal, below, above});
     }
