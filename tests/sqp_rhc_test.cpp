@@ -215,6 +215,15 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
   }
   EXPECT_EQ(max_one, 1);
   EXPECT_EQ(max_two, 2);
+  // Past the deadline there is no cold retry to skip: the one iteration is the run's limit, not
+  // the time (it was reported as the time limit when the retry was off).
+  ControllerSettings tight = rti.controller;
+  tight.max_cpu_time = 1e-9;
+  Rhc capped(rti.scene, tight, rti.defender.t_int);
+  RhcSummary c;
+  capped.solve(oracle_input(rti, 0.0, rti.defender_q0), &c);
+  EXPECT_EQ(c.iterations, 1) << c.BriefReport();
+  EXPECT_EQ(c.limit, RhcLimit::kIterations) << c.BriefReport();
   try {
     load_scenario("examples/example1.toml", {{"controller.sqp_retry", "\"warm\""}});
     FAIL() << "no error for controller.sqp_retry = warm";

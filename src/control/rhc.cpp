@@ -384,10 +384,12 @@ struct Rhc::Impl {
         bool got = run_sqp(warm, &ss, deadline);
         s.iterations = ss.iterations;
         s.qp_iterations = ss.qp_iterations;
+        // With sqp_retry = "none" there is no retry, so no retry is cut short by the deadline.
         const bool warm_failed = !got || ss.max_violation > kAcceptViolation;
-        if (mode == Mode::kWarm && warm_failed && Clock::now() >= deadline) {
+        const bool retry = mode == Mode::kWarm && settings.sqp_cold_retry && warm_failed;
+        if (retry && Clock::now() >= deadline) {
           s.limit = RhcLimit::kTime;  // the cold retry is skipped
-        } else if (mode == Mode::kWarm && warm_failed && settings.sqp_cold_retry) {
+        } else if (retry) {
           // The warm start led to an infeasible stationary point of the L1 merit (the
           // constraints are not convex) or failed: start again from standing still, as the
           // reference does, and keep the better of the two.
