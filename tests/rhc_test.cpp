@@ -3,7 +3,11 @@
 // command inside the joint and speed bounds, and phi3 keeps the attacker's sword centred.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 
 #include "engarde/control/rhc.hpp"
@@ -310,6 +314,32 @@ TEST(Rhc, IterationLimitIsReportedApartFromTheTimeLimit) {
   EXPECT_EQ(s.limit, RhcLimit::kIterations) << s.BriefReport();
   EXPECT_NE(s.BriefReport().find("iteration limit"), std::string::npos) << s.BriefReport();
   expect_within_bounds(sc.scene, plan, in.q_defender);
+}
+
+// The scenario is the controller's only source of settings: an ipopt.opt file in the working
+// directory (which IPOPT reads by default) changes nothing. Here it would cap IPOPT at one
+// iteration.
+TEST(Rhc, IgnoresAnIpoptOptFileInTheWorkingDirectory) {
+  namespace fs = std::filesystem;
+  const Scenario& sc = example1();
+  const RhcInput in = oracle_input(sc, 0.045, example1_states()[3]);
+  RhcSummary plain;
+  Rhc(sc.scene, generous(sc.controller), 15e-3).solve_cold(in, &plain);
+  ASSERT_EQ(plain.status, RhcStatus::kOptimal) << plain.BriefReport();
+  ASSERT_GT(plain.iterations, 1);
+
+  const fs::path dir = fs::temp_directory_path() / ("engarde_ipopt_opt_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "ipopt.opt") << "max_iter 1\n";
+  const fs::path cwd = fs::current_path();
+  fs::current_path(dir);
+  RhcSummary s;
+  Rhc(sc.scene, generous(sc.controller), 15e-3).solve_cold(in, &s);
+  fs::current_path(cwd);
+  fs::remove_all(dir);
+  EXPECT_EQ(s.status, RhcStatus::kOptimal) << s.BriefReport();
+  EXPECT_EQ(s.iterations, plain.iterations);
+  EXPECT_EQ(s.cost, plain.cost);
 }
 
 // Reusing IPOPT's algorithm objects (ReOptimizeTNLP, the default) changes the time, not the

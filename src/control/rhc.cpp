@@ -250,7 +250,10 @@ struct Rhc::Impl {
     // Rebuilding 4.45 -> 4.2 s in Release, 33 -> 24 s under ASan, whose allocator maps and
     // poisons every large block afresh.
     ol->SetIntegerValue("mumps_mem_percent", 20);
-    return app.Initialize();
+    // No options file: Initialize() would read ipopt.opt from the working directory, and its
+    // values override the ones set here, so a stray file could change the controller silently
+    // (test Rhc.IgnoresAnIpoptOptFileInTheWorkingDirectory). The scenario is the only source.
+    return app.Initialize(std::string());
   }
 
   // One IPOPT run from the commands `u`, stopped at `deadline`; the result lands in `sol`.
