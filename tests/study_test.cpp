@@ -131,6 +131,48 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_NE(summary.find("\"interrupted\": true"), std::string::npos);
 }
 
+// runs.csv: one row per record under a header, every count in its named column.
+TEST(StudyOutput, RunsCsvHasACountPerColumn) {
+  const StudySpec spec = small_study();
+  RunRecord r;
+  r.attack = 1;
+  r.variant = 1;
+  r.metrics.outcome = Outcome::kHit;
+  r.metrics.rhc_shifted = 2;
+  r.metrics.est_failed = 5;
+  r.metrics.est_diverged = 7;
+  const std::string csv = runs_csv(spec, {r});
+  const auto split = [](const std::string& line) {
+    std::vector<std::string> cells;
+    std::string cell;
+    for (char c : line) {
+      if (c == ',') {
+        cells.push_back(cell);
+        cell.clear();
+      } else {
+        cell += c;
+      }
+    }
+    cells.push_back(cell);
+    return cells;
+  };
+  const size_t nl = csv.find('\n');
+  ASSERT_NE(nl, std::string::npos);
+  const auto header = split(csv.substr(0, nl));
+  const auto row = split(csv.substr(nl + 1, csv.find('\n', nl + 1) - nl - 1));
+  ASSERT_EQ(header.size(), row.size()) << csv;
+  const auto cell = [&](const std::string& name) {
+    for (size_t i = 0; i < header.size(); ++i)
+      if (header[i] == name) return row[i];
+    return std::string("(no column ") + name + ")";
+  };
+  EXPECT_EQ(cell("outcome"), "hit");
+  EXPECT_EQ(cell("rhc_shifted"), "2");
+  EXPECT_EQ(cell("estimator_failed"), "5");
+  EXPECT_EQ(cell("estimator_diverged"), "7");
+  EXPECT_EQ(cell("attack"), "1");
+}
+
 // `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives
 // the run the study made.
 TEST(Study, ExportedRunReplaysTheStudysRun) {

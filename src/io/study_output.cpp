@@ -156,7 +156,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
   os << "variant,attack,outcome,contact_time_ms,hit_time_ms,undefended_hit_time_ms,visible_fraction,"
         "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
-        "estimator_failed,error\n";
+        "estimator_failed,estimator_diverged,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   for (const RunRecord& r : records) {
     const RunMetrics& m = r.metrics;
@@ -169,7 +169,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.joints_error_deg.median << "," << m.joints_error_deg.max << "," << m.tip_error_mm.median
        << "," << m.base_error_mm.median << "," << m.cycle_ms.median << "," << m.cycle_ms.p99 << ","
        << m.rhc_ok << "," << m.rhc_suboptimal << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
-       << m.est_predicted << "," << m.est_failed << "," << err << "\n";
+       << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << err << "\n";
   }
   return os.str();
 }
