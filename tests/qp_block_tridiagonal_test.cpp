@@ -174,9 +174,15 @@ TEST(BlockTridiagonalQp, UnconstrainedMatchesDenseSolve) {
     qp.H_diag[k] = random_spd(rng, 2.0) + Mat6::Identity();
     qp.g[k] = Vec6::NullaryExpr([&] { return std::normal_distribution<double>(0, 1)(rng); });
   }
-  for (int k = 0; k + 1 < N; ++k) qp.H_sub[k] = 0.3 * random_spd(rng, 1.0);
-  // Keep H positive definite: the blocks above are diagonally dominant enough for N = 7 only
-  // if checked; do so with the dense matrix.
+  // Positive definite by construction: x^T H x >= sum_k (lambda_min(H_kk) - |S_{k-1}| - |S_k|)
+  // |x_k|^2 for the coupling blocks S_k, so each diagonal block gets the norms of its two
+  // neighbours' couplings on top (the Frobenius norm bounds the spectral one).
+  for (int k = 0; k + 1 < N; ++k) {
+    qp.H_sub[k] = 0.3 * random_spd(rng, 1.0);
+    const double c = qp.H_sub[k].norm();
+    qp.H_diag[k] += c * Mat6::Identity();
+    qp.H_diag[k + 1] += c * Mat6::Identity();
+  }
   qp.H_ss = 2.0;
   qp.g_s = -1.0;
   qp.s_lo = -1e19;
@@ -224,7 +230,10 @@ TEST(BlockTridiagonalQp, ElasticRowAbsorbsInfeasibility) {
     BlockTridiagonalQp qp(N, 8 * N);
     random_problem(rng, N, 8, true, true, &qp);
     const QpSummary s = qp.solve({});
-    ASSERT_EQ(s.status, QpStatus::kSolved) << "trial " << trial;
+    ASSERT_EQ(s.status, QpStatus::kSolved)
+        << "trial " << trial << ": " << to_string(s.status) << " after " << s.iterations
+        << " iterations, residuals " << s.primal_residual << " / " << s.dual_residual << " / "
+        << s.complementarity;
     EXPECT_GT(s.elastic_sum, 1.0);
     const Kkt k = check(qp);
     EXPECT_LT(k.stationarity, 1e-5) << "trial " << trial;
@@ -235,6 +244,31 @@ TEST(BlockTridiagonalQp, ElasticRowAbsorbsInfeasibility) {
   }
 }
 
+// The infeasible elastic QPs of the SQP's cold starts, many at once: none lost to a late
+// numerical failure. Without QpOptions::centring_floor 6-7 of these 2000 failed with the
+// complementarity at ~1e-14 and the dual residual stalled at 2e-8 .. 3e-7. A few (about 1 in
+// 300) still reach the iteration limit, with the complementarity near 1e-4; the SQP takes such
+// a QP's last iterate.
+TEST(BlockTridiagonalQp, ManyInfeasibleElasticProblemsAllSolve) {
+  std::mt19937 rng(seed() + 2);
+  const int trials = 2000;
+  int failed = 0, limited = 0;
+  for (int trial = 0; trial < trials; ++trial) {
+    const int N = 3 + trial % 10;
+    BlockTridiagonalQp qp(N, 8 * N);
+    random_problem(rng, N, 8, true, true, &qp);
+    const QpSummary s = qp.solve({});
+    limited += s.status == QpStatus::kMaxIterations;
+    if (s.status != QpStatus::kNumericalFailure) continue;
+    ++failed;
+    ADD_FAILURE() << "trial " << trial << ": numerical failure after " << s.iterations
+                  << " iterations, residuals " << s.primal_residual << " / " << s.dual_residual
+                  << " / " << s.complementarity;
+  }
+  EXPECT_EQ(failed, 0);
+  EXPECT_LE(limited, trials / 100) << limited << " of " << trials << " at the iteration limit";
+}
+
 TEST(QpOptions, IsValid) {
   std::string err;
   EXPECT_TRUE(QpOptions{}.IsValid(&err));
@@ -242,6 +276,9 @@ TEST(QpOptions, IsValid) {
   o.step_to_boundary = 1.0;
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_FALSE(err.empty());
+  o = QpOptions{};
+  o.centring_floor = 1.0;  // at the stopping complementarity itself the method cannot stop
+  EXPECT_FALSE(o.IsValid(&err));
 }
 
 }  // namespace

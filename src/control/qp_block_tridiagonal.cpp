@@ -206,6 +206,7 @@ bool QpOptions::IsValid(std::string* error) const {
     return fail("tolerances must be > 0");
   if (!(step_to_boundary > 0 && step_to_boundary < 1)) return fail("step_to_boundary in (0, 1)");
   if (!(init_slack > 0 && init_dual > 0)) return fail("init_slack and init_dual must be > 0");
+  if (!(centring_floor >= 0 && centring_floor < 1)) return fail("centring_floor in [0, 1)");
   return true;
 }
 
@@ -644,9 +645,11 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
   initialise(o);
   double gnorm = std::abs(g_s);
   for (int k = 0; k < N_; ++k) gnorm = std::max(gnorm, g[k].lpNorm<Eigen::Infinity>());
+  sum.gradient_norm = gnorm;
   double wmax = 0.0;
   for (const Row& R : rows) wmax = std::max(wmax, R.weight);
   const int nc = n_ + ne_;  // complementarity pairs
+  const double centring_floor = o.centring_floor * o.complementarity_tol * (1.0 + gnorm);
   sum.status = QpStatus::kMaxIterations;
   for (int it = 0; it <= o.max_iterations; ++it) {
     const ResidualSums res = residuals();
@@ -685,7 +688,14 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     const double ratio = mu > 0.0 ? mu_aff / mu : 0.0;
     const double sigma = ratio * ratio * ratio;
     // Corrector with centring sigma mu and Mehrotra's second-order term; same factor.
-    side_rhs<true>(sigma * mu);
+    // The centring target has a floor just below the stopping complementarity: past it the
+    // pairs t lam shrink to ~1e-15 while nothing is gained, the normal matrix's diagonal spans
+    // 1e20 and more, and the dual residual stalls above its tolerance until the factorisation
+    // breaks down. Measured on qp_block_tridiagonal_test's infeasible elastic QPs
+    // (QP_TEST_SEED 1..200): 10 numerical failures at complementarity 1e-14, dual residual
+    // 2e-8 .. 3e-7 without the floor, none with it; baselines (40 attacks): 135 -> 127 QP
+    // iterations per SQP solve, median.
+    side_rhs<true>(std::max(sigma * mu, centring_floor));
     build_normal<false>();
     solve_normal(false);
     // Fraction to the boundary: every slack and multiplier keeps 1 - step_to_boundary of itself.

@@ -44,6 +44,9 @@ struct QpOptions {
   double dual_tol = 1e-8;    ///< dual residual relative to 1 + |g|_inf
   double step_to_boundary = 0.995;  ///< fraction-to-the-boundary rule
   double infinity = 1e18;           ///< |bound| at or above this means "no bound"
+  /// @brief The centring target sigma mu is at least this fraction of the stopping
+  /// complementarity, complementarity_tol (1 + |g|_inf) (qp_block_tridiagonal.cpp says why).
+  double centring_floor = 0.1;
   /// @brief A side of a row or bound starts with slack max(value, init_slack) and multiplier
   /// init_dual / slack.
   double init_slack = 1.0;
@@ -61,6 +64,9 @@ struct QpSummary {
   double objective = 0.0;     ///< 1/2 x^T H x + g^T x + sum w sigma
   double primal_residual = 0.0, dual_residual = 0.0, complementarity = 0.0;
   double elastic_sum = 0.0;   ///< sum of the elastic violations sigma at the solution
+  /// |g|_inf: the relative tests take the dual residual over 1 + |g| and the complementarity
+  /// against complementarity_tol (1 + |g|).
+  double gradient_norm = 0.0;
 };
 
 class BlockTridiagonalQp {
