@@ -48,6 +48,7 @@ RhcOptions options_from_env() {
   if (const char* e = std::getenv("SQP_GROW_RATIO")) o.sqp.trust_grow_ratio = std::atof(e);
   if (const char* e = std::getenv("SQP_PENALTY0")) o.sqp.initial_penalty = std::atof(e);
   if (const char* e = std::getenv("SQP_PENALTY_MARGIN")) o.sqp.penalty_margin = std::atof(e);
+  if (const char* e = std::getenv("SQP_NONMONOTONE")) o.sqp.nonmonotone_memory = std::atoi(e);
   return o;
 }
 
@@ -55,17 +56,17 @@ bool verbose() { return std::getenv("SQP_TEST_VERBOSE") != nullptr; }
 
 struct Comparison {
   int states = 0, within = 0;
+  int limited = 0;  // SQP solves that ended at their iteration limit
   double worst_ratio = 0.0, worst_violation = 0.0;
 };
 
 // Walk the IPOPT oracle loop's states in order, the SQP warm-started from its own previous plan
 // as in the loop, IPOPT cold and converged at each state.
-Comparison compare_along(const char* path, bool verbose) {
+Comparison compare_along(const char* path, bool verbose, const RhcOptions& o = options_from_env()) {
   const Scenario sc = load_scenario(path);
   const ControllerSettings ref = with_solver(sc.controller, RhcSolver::kIpopt);
   const ClosedLoopResult loop = run_oracle(sc, ref, sc.defender.t_int);
   Rhc ipopt(sc.scene, ref, sc.defender.t_int);
-  const RhcOptions o = options_from_env();
   Rhc sqp(sc.scene, with_solver(sc.controller, RhcSolver::kSqp), sc.defender.t_int, o);
   Comparison c;
   for (size_t i = 0; i < loop.q_defender.size(); ++i) {
@@ -73,6 +74,7 @@ Comparison compare_along(const char* path, bool verbose) {
     RhcSummary a, b;
     ipopt.solve_cold(in, &a);
     sqp.solve(in, &b);
+    c.limited += b.limit == RhcLimit::kIterations;
     if (a.status != RhcStatus::kOptimal) continue;  // no converged reference at this state
     ++c.states;
     const double ratio = (b.cost - a.cost) / std::max(1e-9, std::abs(a.cost));
@@ -139,6 +141,20 @@ TEST(RhcSqp, MatchesIpoptAlongExample2) {
   ASSERT_GE(c.states, 10);
   EXPECT_GE(c.within, 0.85 * c.states) << "worst " << c.worst_ratio;
   EXPECT_LT(c.worst_violation, 1e-3);
+}
+
+// The nonmonotone line search (SqpOptions::nonmonotone_memory) lets the SQP follow the curved
+// rows instead of crawling along them: on Example 2's states the monotone search ends two solves
+// at the iteration limit (90 and 105 ms, one of them 190 % above IPOPT's cost), the default none.
+TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
+  RhcOptions monotone = options_from_env();
+  monotone.sqp.nonmonotone_memory = 1;
+  const Comparison m = compare_along("examples/example2.toml", verbose(), monotone);
+  const Comparison n = compare_along("examples/example2.toml", verbose());
+  ASSERT_EQ(m.states, n.states);
+  EXPECT_GT(m.limited, 0);
+  EXPECT_LT(n.limited, m.limited);
+  EXPECT_GE(n.within, m.within);
 }
 
 // controller.solver: read, written back by to_toml, and a bad value named in the error.
@@ -270,6 +286,13 @@ TEST(SqpOptions, QpFailureUsableOnlyAtTheAcceptableLevel) {
   s.primal_residual = 0.0;
   s.complementarity = 1e-3;
   EXPECT_FALSE(qp_usable(s, o));
+  // The complementarity is relative to 1 + |g|, as in the QP's own stopping test: 1.3e-5 with
+  // |g| = 4000, as measured on an infeasible elastic QP of the 1000-attack study, is usable.
+  s.complementarity = 1.3e-5;
+  s.gradient_norm = 4000.0;
+  EXPECT_TRUE(qp_usable(s, o));
+  s.gradient_norm = 1.0;
+  EXPECT_FALSE(qp_usable(s, o));
 }
 
 TEST(SqpOptions, IsValid) {
@@ -279,6 +302,11 @@ TEST(SqpOptions, IsValid) {
   o.trust_radius = 0.0;
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_FALSE(err.empty());
+  for (int memory : {0, SqpOptions::kMaxNonmonotoneMemory + 1}) {
+    o = SqpOptions{};
+    o.nonmonotone_memory = memory;
+    EXPECT_FALSE(o.IsValid(&err)) << memory;
+  }
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -32,6 +33,8 @@ bool SqpOptions::IsValid(std::string* error) const {
   if (!(min_curvature > 0)) return fail("min_curvature must be > 0");
   if (!(armijo > 0 && armijo < 0.5)) return fail("armijo must be in (0, 0.5)");
   if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
+  if (nonmonotone_memory < 1 || nonmonotone_memory > kMaxNonmonotoneMemory)
+    return fail("nonmonotone_memory must be in [1, kMaxNonmonotoneMemory]");
   if (!(qp_acceptable_dual > 0 && qp_acceptable_complementarity > 0))
     return fail("qp_acceptable_dual and qp_acceptable_complementarity must be > 0");
   return qp.IsValid(error);
@@ -113,11 +116,14 @@ double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
 // inactive sides) and its factorisation can break down while the dual residual is still above
 // 1e-8. Measured on 30 baselines attacks: every such failure had primal residual ~1e-13 and
 // complementarity < 1e-6, dual residual 1e-8 .. 2e-5; counting them as failures sent 15 solves
-// to the shifted fallback.
+// to the shifted fallback. The complementarity is compared relative to 1 + |g|, as the QP's own
+// stopping test does: infeasible elastic QPs (|g| ~ 1e3 .. 1e4, elastic sums of 300-600 mm)
+// broke down at mean complementarity 1e-6 .. 1.4e-5, within the QP's tolerance, and an absolute
+// 1e-6 sent their solves to the shifted plan (1000-attack study: 119 fallbacks).
 bool qp_usable(const QpSummary& s, const SqpOptions& o) {
   if (s.status != QpStatus::kNumericalFailure) return true;
   return s.primal_residual <= o.qp.primal_tol && s.dual_residual <= o.qp_acceptable_dual &&
-         s.complementarity <= o.qp_acceptable_complementarity;
+         s.complementarity <= o.qp_acceptable_complementarity * (1.0 + s.gradient_norm);
 }
 
 // Clip the eigenvalues of a symmetric 6x6 block from below. Cheap test first: most blocks are
@@ -215,6 +221,16 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
   }
   sum.status = SqpStatus::kMaxIterations;
   radius_ = opt_.trust_radius;
+  // Cost and violation of the last accepted iterates (a ring, the newest at past - 1), for the
+  // nonmonotone line search.
+  std::array<double, SqpOptions::kMaxNonmonotoneMemory> past_f{}, past_v{};
+  int past = 0;
+  auto remember = [&](double fi, double vi) {
+    past_f[past % past_f.size()] = fi;
+    past_v[past % past_v.size()] = vi;
+    ++past;
+  };
+  remember(f, viol);
   for (int it = 0; it < opt_.max_iterations; ++it) {
     if (it > 0 && ThreadCpuClock::now() >= deadline) {
       sum.status = SqpStatus::kTimeLimit;
@@ -262,6 +278,17 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
       sum.status = SqpStatus::kConverged;
       break;
     }
+    // Nonmonotone (Grippo, Lampariello and Lucidi 1986): a trial point must improve on the
+    // largest merit of the last nonmonotone_memory iterates, priced at the current penalty,
+    // not on the current one alone. Near the curved plane and box rows a step that follows
+    // the cost along them raises the violation by its second-order error first; the monotone
+    // test cut such steps to 1/64 and the trust region then shrank to ~0.003 rad, so solves
+    // crawled to the iteration limit (docs/performance.md, session 6).
+    double phi_ref = phi;
+    for (int h = 1; h < std::min(opt_.nonmonotone_memory, past); ++h) {
+      const size_t i = static_cast<size_t>(past - 1 - h) % past_f.size();
+      phi_ref = std::max(phi_ref, past_f[i] + nu_ * past_v[i]);
+    }
     // Backtracking line search on the L1 merit, with one second-order correction when the
     // full step is refused (the Maratos effect of the curved plane and box rows).
     std::copy(x, x + n_, xt_.begin());
@@ -276,7 +303,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
       bool ok_t = false;
       phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
       ++sum.evaluations;
-      if (ok_t && phi - phi_t >= opt_.armijo * alpha * pred) {
+      if (ok_t && phi_ref - phi_t >= opt_.armijo * alpha * pred) {
         accepted = true;
         break;
       }
@@ -300,7 +327,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
           phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
           ++sum.evaluations;
           if (opt_.verbose) std::printf("    corrected: f %.6g viol %.4g\n", f_t, viol_t);
-          if (ok_t && phi - phi_t >= opt_.armijo * pred) {
+          if (ok_t && phi_ref - phi_t >= opt_.armijo * pred) {
             accepted = corrected = true;
             break;
           }
@@ -334,6 +361,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     phi = phi_t;
     f = f_t;
     viol = viol_t;
+    remember(f, viol);
     if (alpha * dmax <= opt_.step_tol && viol <= opt_.feasibility_tol) {
       sum.status = SqpStatus::kConverged;
       break;

@@ -48,6 +48,10 @@ struct SqpOptions {
   double min_curvature = 1e-4;  ///< eigenvalue floor of each node's Hessian block
   double armijo = 1e-4;         ///< sufficient-decrease fraction of the predicted decrease
   int max_backtracks = 8;
+  /// A trial point must decrease the largest merit of the last this-many accepted iterates
+  /// (the current one included; 1: a monotone line search), at most kMaxNonmonotoneMemory.
+  int nonmonotone_memory = 3;
+  static constexpr int kMaxNonmonotoneMemory = 8;
   /// Price the merit's violation term adaptively (from `initial_penalty`, raised to
   /// `penalty_margin` x the largest merit-row multiplier, at most the elastic price
   /// slack_weight) instead of at slack_weight throughout.
@@ -60,7 +64,8 @@ struct SqpOptions {
   QpOptions qp;
   /// A QP that fails numerically (its normal matrix no longer factorises) is used anyway when
   /// its last iterate is primal feasible to qp.primal_tol, with a relative dual residual and a
-  /// mean complementarity below these (IPOPT's "acceptable level", for the QP).
+  /// mean complementarity (relative to 1 + |g|_inf) below these (IPOPT's "acceptable level",
+  /// for the QP).
   double qp_acceptable_dual = 1e-4;
   double qp_acceptable_complementarity = 1e-6;
   bool verbose = false;  ///< print one line per iteration (debugging)
