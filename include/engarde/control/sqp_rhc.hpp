@@ -15,8 +15,9 @@
 ///    the IPOPT path solves as its "slack" recovery.
 ///  - Globalisation: a backtracking (Armijo) line search on the exact L1 merit
 ///    f + nu * (violation of the plane, box and epigraph rows), nu adaptive up to slack_weight
-///    (SqpOptions::adaptive_penalty), plus a trust region as
-///    bounds on the joint-angle step of each node.
+///    (SqpOptions::adaptive_penalty), nonmonotone over the last few iterates
+///    (SqpOptions::nonmonotone_memory), plus a trust region as bounds on the joint-angle step
+///    of each node.
 /// The solver allocates all storage in its constructor; solve() allocates nothing.
 #include <chrono>
 #include <string>
