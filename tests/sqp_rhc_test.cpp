@@ -263,6 +263,34 @@ TEST(RhcSqp, Gamma1ZeroStillSolves) {
   EXPECT_LE((a.cost - b.cost) / std::abs(b.cost), 0.01) << a.cost << " vs " << b.cost;
 }
 
+// SqpOptions::infeasible_stop_after: from standing still Example 1's first plan violates the
+// plane and box rows by ~1000 mm; a run told to give up after 2 iterations stops there,
+// infeasible, and returns that iterate; without the limit the same run converges.
+TEST(RhcSqp, InfeasibleStopGivesUpAfterItsIterations) {
+  const Scenario sc = load_scenario("examples/example1.toml");
+  const RhcInput in = oracle_input(sc, 0.0, sc.defender_q0);
+  RhcProblem problem(sc.scene, with_solver(sc.controller, RhcSolver::kSqp));
+  problem.set_state(in);
+  const std::vector<Vec6> still(problem.steps(), Vec6::Zero());
+  const auto run = [&](int stop_after) {
+    SqpOptions o;
+    o.infeasible_stop_after = stop_after;
+    RhcSqp sqp(&problem, o);
+    std::vector<double> x(problem.num_variables()), lambda(problem.num_constraints(), 0.0);
+    problem.x_from_commands(still, x.data());
+    return sqp.solve(x.data(), lambda.data(), ThreadCpuClock::now() + std::chrono::seconds(10));
+  };
+  const SqpSummary stopped = run(2);
+  EXPECT_EQ(stopped.status, SqpStatus::kInfeasibleStop) << to_string(stopped.status);
+  EXPECT_EQ(stopped.iterations, 2);
+  EXPECT_GT(stopped.violation, 1.0);
+  EXPECT_EQ(std::string(to_string(stopped.status)), "sqp_infeasible");
+  const SqpSummary full = run(0);
+  EXPECT_EQ(full.status, SqpStatus::kConverged) << to_string(full.status);
+  EXPECT_GT(full.iterations, 2);
+  EXPECT_LE(full.violation, 1e-6);
+}
+
 // A QP whose factorisation broke down at a nearly optimal iterate is used; one that broke down
 // far from it, or on a non-finite value, is not.
 TEST(SqpOptions, QpFailureUsableOnlyAtTheAcceptableLevel) {
@@ -307,6 +335,12 @@ TEST(SqpOptions, IsValid) {
     o.nonmonotone_memory = memory;
     EXPECT_FALSE(o.IsValid(&err)) << memory;
   }
+  o = SqpOptions{};
+  o.infeasible_stop_after = -1;
+  EXPECT_FALSE(o.IsValid(&err));
+  o = SqpOptions{};
+  o.infeasible_stop_violation = 0.0;
+  EXPECT_FALSE(o.IsValid(&err));
 }
 
 }  // namespace

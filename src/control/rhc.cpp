@@ -324,7 +324,8 @@ struct Rhc::Impl {
     problem.x_from_commands(u, x0.data());
     *ss = sqp.solve(x0.data(), lambda.data(), deadline);
     return ss->status == SqpStatus::kConverged || ss->status == SqpStatus::kMaxIterations ||
-           ss->status == SqpStatus::kTimeLimit || ss->status == SqpStatus::kLineSearchFailed;
+           ss->status == SqpStatus::kTimeLimit || ss->status == SqpStatus::kLineSearchFailed ||
+           ss->status == SqpStatus::kInfeasibleStop;
   }
 
   // The previous plan shifted to start at `t`; zero past its end.
@@ -384,7 +385,11 @@ struct Rhc::Impl {
         else
           std::fill(lambda.begin(), lambda.end(), 0.0);
         SqpSummary ss;
+        // A warm run that a cold retry follows may give up early while infeasible.
+        const bool retry_on = mode == Mode::kWarm && settings.sqp_cold_retry;
+        sqp.options().infeasible_stop_after = retry_on ? opt.warm_infeasible_stop : 0;
         bool got = run_sqp(warm, &ss, deadline);
+        sqp.options().infeasible_stop_after = 0;
         s.iterations = ss.iterations;
         s.qp_iterations = ss.qp_iterations;
         // With sqp_retry = "none" there is no retry, so no retry is cut short by the deadline.

@@ -17,6 +17,7 @@ const char* to_string(SqpStatus s) {
     case SqpStatus::kMaxIterations: return "sqp_max_iter";
     case SqpStatus::kTimeLimit: return "sqp_time_limit";
     case SqpStatus::kLineSearchFailed: return "sqp_linesearch";
+    case SqpStatus::kInfeasibleStop: return "sqp_infeasible";
     case SqpStatus::kQpFailed: return "sqp_qp_failed";
     case SqpStatus::kEvaluationFailed: return "sqp_eval_fail";
   }
@@ -35,6 +36,8 @@ bool SqpOptions::IsValid(std::string* error) const {
   if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
   if (nonmonotone_memory < 1 || nonmonotone_memory > kMaxNonmonotoneMemory)
     return fail("nonmonotone_memory must be in [1, kMaxNonmonotoneMemory]");
+  if (infeasible_stop_after < 0) return fail("infeasible_stop_after must be >= 0");
+  if (!(infeasible_stop_violation > 0)) return fail("infeasible_stop_violation must be > 0");
   if (!(qp_acceptable_dual > 0 && qp_acceptable_complementarity > 0))
     return fail("qp_acceptable_dual and qp_acceptable_complementarity must be > 0");
   return qp.IsValid(error);
@@ -232,6 +235,11 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
   };
   remember(f, viol);
   for (int it = 0; it < opt_.max_iterations; ++it) {
+    if (opt_.infeasible_stop_after > 0 && it >= opt_.infeasible_stop_after &&
+        viol > opt_.infeasible_stop_violation) {
+      sum.status = SqpStatus::kInfeasibleStop;
+      break;
+    }
     if (it > 0 && ThreadCpuClock::now() >= deadline) {
       sum.status = SqpStatus::kTimeLimit;
       break;

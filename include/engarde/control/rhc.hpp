@@ -63,6 +63,12 @@ struct RhcOptions {
   bool timing_statistics = false;        ///< IPOPT print_timing_statistics (with print_level > 0)
   /// @brief The real-time SQP's options (used when the settings' solver is RhcSolver::kSqp).
   SqpOptions sqp;
+  /// @brief With the SQP's cold retry on (controller.sqp_retry = "cold"), the warm run gives up
+  /// after this many iterations if its plan still violates the plane and box rows by more than
+  /// sqp.infeasible_stop_violation, and the retry starts sooner (0: the warm run takes all its
+  /// iterations). Measured on the baselines' 200 attacks: cycle p99 20.5 -> 16.1 ms, the same
+  /// share within 1 % of IPOPT (docs/performance.md).
+  int warm_infeasible_stop = 6;
 };
 
 /// @brief What the controller is given each cycle.

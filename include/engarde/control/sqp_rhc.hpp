@@ -53,6 +53,12 @@ struct SqpOptions {
   /// (the current one included; 1: a monotone line search), at most kMaxNonmonotoneMemory.
   int nonmonotone_memory = 3;
   static constexpr int kMaxNonmonotoneMemory = 8;
+  /// Give up (SqpStatus::kInfeasibleStop) when this many iterations have run and the plane,
+  /// box and epigraph rows are still violated by more than `infeasible_stop_violation` (mm,
+  /// summed); 0: never. `Rhc` sets it for a warm run that a cold retry follows
+  /// (RhcOptions::warm_infeasible_stop).
+  int infeasible_stop_after = 0;
+  double infeasible_stop_violation = 1.0;
   /// Price the merit's violation term adaptively (from `initial_penalty`, raised to
   /// `penalty_margin` x the largest merit-row multiplier, at most the elastic price
   /// slack_weight) instead of at slack_weight throughout.
@@ -78,6 +84,7 @@ enum class SqpStatus {
   kMaxIterations,     ///< iteration limit; the last accepted iterate is returned
   kTimeLimit,         ///< the deadline passed; the last accepted iterate is returned
   kLineSearchFailed,  ///< no step decreased the merit; the last accepted iterate is returned
+  kInfeasibleStop,    ///< still infeasible after infeasible_stop_after iterations (returned)
   kQpFailed,          ///< a QP failed numerically
   kEvaluationFailed,  ///< the NLP is undefined at the starting point
 };
