@@ -394,7 +394,7 @@ struct Rhc::Impl {
         s.qp_iterations = ss.qp_iterations;
         // With sqp_retry = "none" there is no retry, so no retry is cut short by the deadline.
         const bool warm_failed = !got || ss.max_violation > kAcceptViolation;
-        const bool retry = mode == Mode::kWarm && settings.sqp_cold_retry && warm_failed;
+        const bool retry = retry_on && warm_failed;
         if (retry && Clock::now() >= deadline) {
           s.limit = RhcLimit::kTime;  // the cold retry is skipped
         } else if (retry) {
