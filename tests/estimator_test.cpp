@@ -27,6 +27,45 @@ TEST(Estimator, MakeEstimatorFollowsTheScenarioKind) {
   EXPECT_NE(dynamic_cast<EkfEstimator*>(make_estimator(from_file).get()), nullptr);
 }
 
+// A real arm has no scenario: the estimator built from the scene, the estimator settings and
+// the camera's timing alone (what DefenderConfig holds) estimates exactly as the scenario's,
+// for both kinds, and a different camera frame period reaches it (the frame buffer's size).
+TEST(Estimator, MakeEstimatorFromTheSettingsAloneEstimatesAsFromTheScenario) {
+  for (EstimatorKind kind : {EstimatorKind::kRhe, EstimatorKind::kEkf}) {
+    Scenario s = example(1);
+    s.estimator.kind = kind;
+    s.camera.noise_px = 1.0;
+    CameraSettings camera;
+    camera.frame_period = s.camera.frame_period;
+    camera.noise_px = s.camera.noise_px;
+    auto from_settings = make_estimator(s.scene, s.estimator, camera);
+    auto from_scenario = make_estimator(s);
+    const std::vector<Frame> frames = record(s, 0.0, 0.09, 1.0, 7);
+    size_t i = 0;
+    int updates = 0;
+    for (int k = 1; 0.015 * k <= 0.09 + 1e-9; ++k) {
+      const double t = 0.015 * k;
+      for (; i < frames.size() && frames[i].time <= t + 1e-9; ++i) {
+        EXPECT_EQ(from_settings->add_frame(frames[i]), from_scenario->add_frame(frames[i]));
+      }
+      EstimatorSummary a, b;
+      const Vec6 q = from_settings->update(t, &a).q;
+      EXPECT_EQ(q, from_scenario->update(t, &b).q) << "t = " << t;
+      EXPECT_EQ(a.status, b.status);
+      EXPECT_TRUE(q.allFinite());
+      ++updates;
+    }
+    EXPECT_EQ(updates, 6);
+  }
+  CameraSettings fast;
+  fast.frame_period = 1e-4;  // 10 kHz: 4 x 300 frames of a 30 ms window + 8
+  const Scenario s = example(1);
+  EXPECT_EQ(RheOptions::FromSettings(s.estimator, fast).capacity,
+            4 * static_cast<int>(std::ceil(s.estimator.t_obs / 1e-4)) + 8);
+  EXPECT_EQ(RheOptions::FromSettings(s.estimator, s.camera).capacity,
+            RheOptions::FromScenario(s).capacity);
+}
+
 TEST(Estimator, StatusNamesAndBriefReport) {
   EXPECT_STREQ(to_string(EstimatorStatus::kSolved), "solved");
   EXPECT_STREQ(to_string(EstimatorStatus::kPredicted), "predicted");

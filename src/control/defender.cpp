@@ -15,22 +15,6 @@ DefenderConfig DefenderConfig::FromScenario(const Scenario& s) {
   return c;
 }
 
-namespace {
-
-// make_estimator reads a Scenario; give it one holding only the defender's parts (no attack
-// script: the estimator never reads it).
-std::unique_ptr<Estimator> estimator_for(const DefenderConfig& c) {
-  Scenario s;
-  s.scene = c.scene;
-  s.camera = c.camera;
-  s.estimator = c.estimator;
-  s.controller = c.controller;
-  s.defender = c.defender;
-  return make_estimator(s);
-}
-
-}  // namespace
-
 struct Defender::Impl {
   DefenderConfig s;
   std::unique_ptr<Estimator> estimator;
@@ -39,7 +23,7 @@ struct Defender::Impl {
   Plan idle;  // the empty plan of static mode: command_at gives zero
 
   explicit Impl(const DefenderConfig& c)
-      : s(c), estimator(estimator_for(c)), rhc(c.scene, c.controller, c.defender.t_int) {}
+      : s(c), estimator(make_estimator(c.scene, c.estimator, c.camera)), rhc(c.scene, c.controller, c.defender.t_int) {}
 };
 
 Defender::Defender(const DefenderConfig& config) : impl_(std::make_unique<Impl>(config)) {}

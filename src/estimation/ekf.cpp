@@ -42,17 +42,16 @@ bool EkfOptions::IsValid(std::string* error) const {
   return true;
 }
 
-EkfOptions EkfOptions::FromScenario(const Scenario& s) {
+EkfOptions EkfOptions::FromSettings(const EstimatorSettings& e, const CameraSettings& camera) {
   EkfOptions o;
-  o.accel_noise = s.estimator.ekf_q_noise;
-  o.pixel_noise = s.estimator.ekf_pixel_noise > 0.0 ? s.estimator.ekf_pixel_noise
-                                                     : std::max(s.camera.noise_px, 0.5);
-  o.iterations = s.estimator.ekf_iterations;
-  o.t_obs = s.estimator.t_obs;
-  o.prior_q = s.estimator.prior_q;
-  o.prior_qdot = s.estimator.prior_qdot;
-  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(s.estimator.t_obs / s.camera.frame_period)) + 8);
-  o.image_margin_px = estimation_detail::image_margin_px(s.camera.noise_px);
+  o.accel_noise = e.ekf_q_noise;
+  o.pixel_noise = e.ekf_pixel_noise > 0.0 ? e.ekf_pixel_noise : std::max(camera.noise_px, 0.5);
+  o.iterations = e.ekf_iterations;
+  o.t_obs = e.t_obs;
+  o.prior_q = e.prior_q;
+  o.prior_qdot = e.prior_qdot;
+  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / camera.frame_period)) + 8);
+  o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   return o;
 }
 

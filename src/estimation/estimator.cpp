@@ -30,10 +30,15 @@ std::string EstimatorSummary::BriefReport() const {
   return out;
 }
 
+std::unique_ptr<Estimator> make_estimator(const Scene& scene, const EstimatorSettings& e,
+                                          const CameraSettings& camera) {
+  if (e.kind == EstimatorKind::kEkf)
+    return std::make_unique<EkfEstimator>(scene, EkfOptions::FromSettings(e, camera));
+  return std::make_unique<RheEstimator>(scene, RheOptions::FromSettings(e, camera));
+}
+
 std::unique_ptr<Estimator> make_estimator(const Scenario& s) {
-  if (s.estimator.kind == EstimatorKind::kEkf)
-    return std::make_unique<EkfEstimator>(s.scene, EkfOptions::FromScenario(s));
-  return std::make_unique<RheEstimator>(s.scene, RheOptions::FromScenario(s));
+  return make_estimator(s.scene, s.estimator, s.camera);
 }
 
 }  // namespace engarde

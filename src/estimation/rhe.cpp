@@ -175,21 +175,20 @@ bool RheOptions::IsValid(std::string* error) const {
   return true;
 }
 
-RheOptions RheOptions::FromScenario(const Scenario& s) {
+RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSettings& camera) {
   RheOptions o;
-  const EstimatorSettings& e = s.estimator;
   o.t_obs = e.t_obs;
   o.alpha1 = e.alpha1;
   o.alpha2 = e.alpha2;
   o.min_frames = e.min_frames;
   o.max_iterations = e.max_iterations;
-  o.frame_period = s.camera.frame_period;
+  o.frame_period = camera.frame_period;
   o.prior_q = e.prior_q;
   o.prior_qdot = e.prior_qdot;
   // Keep a few windows' worth of frames, however fast the camera runs.
-  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / s.camera.frame_period)) + 8);
-  o.image_margin_px = estimation_detail::image_margin_px(s.camera.noise_px);
-  o.pixel_noise = std::max(s.camera.noise_px, 0.5);
+  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / camera.frame_period)) + 8);
+  o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
+  o.pixel_noise = std::max(camera.noise_px, 0.5);
   return o;
 }
 

@@ -52,10 +52,12 @@ struct EkfOptions {
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;
-  /// @brief The options a scenario asks for. The filter's pixel noise is
-  /// estimator.ekf_pixel_noise_px, or when that is 0 (the default) the scenario's
-  /// camera.noise_px floored at 0.5 px, so a noiseless scenario does not make R singular.
-  static EkfOptions FromScenario(const Scenario& s);
+  /// @brief The options the estimator settings ask for. The filter's pixel noise is
+  /// estimator.ekf_pixel_noise_px, or when that is 0 (the default) camera.noise_px floored
+  /// at 0.5 px, so a noiseless scenario does not make R singular.
+  static EkfOptions FromSettings(const EstimatorSettings& e, const CameraSettings& camera);
+  /// @brief FromSettings(s.estimator, s.camera).
+  static EkfOptions FromScenario(const Scenario& s) { return FromSettings(s.estimator, s.camera); }
 };
 
 /// @brief The EKF behind the Estimator interface. Allocation free after construction.

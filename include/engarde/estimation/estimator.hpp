@@ -73,7 +73,11 @@ class Estimator {
   virtual AttackerEstimate predict(double t) const = 0;
 };
 
-/// @brief The estimator the scenario asks for (`estimator.kind`), starting from its prior.
+/// @brief The estimator the settings ask for (`estimator.kind`), starting from its prior, for
+/// the scene's arms and camera; `camera` gives the frame period and pixel noise.
+std::unique_ptr<Estimator> make_estimator(const Scene& scene, const EstimatorSettings& e,
+                                          const CameraSettings& camera);
+/// @brief make_estimator(s.scene, s.estimator, s.camera).
 std::unique_ptr<Estimator> make_estimator(const Scenario& s);
 
 }  // namespace engarde

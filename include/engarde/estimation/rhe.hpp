@@ -73,8 +73,11 @@ struct RheOptions {
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;
-  /// @brief The options a scenario asks for (estimator, camera and prior settings).
-  static RheOptions FromScenario(const Scenario& s);
+  /// @brief The options the estimator settings ask for, with the camera's frame period and
+  /// pixel noise (all an RHE reads of a scenario).
+  static RheOptions FromSettings(const EstimatorSettings& e, const CameraSettings& camera);
+  /// @brief FromSettings(s.estimator, s.camera).
+  static RheOptions FromScenario(const Scenario& s) { return FromSettings(s.estimator, s.camera); }
 };
 
 /// @brief Eq. (rhe) behind the Estimator interface. The Ceres problem, its cost functions and
