@@ -221,6 +221,62 @@ TEST(BlockTridiagonalQp, RandomProblemsSatisfyKkt) {
               iterations.back());
 }
 
+// shift_rows is the first-order change of the solution when row bounds move: on random
+// problems of the controller's shape, moving every row's bounds by ~1e-4 and solving again
+// from scratch lands where x + shift_rows() says, while the zero shift leaves x where it is.
+// Both solves stop at 1e-10 (at the default tolerances x itself is uncertain by up to 4e-4
+// along the flat directions of some degenerate problems, more than the shift moves it; much
+// tighter, the factor's tight sides weigh ~1e13 and the solve loses the digits). Measured over
+// QP_TEST_SEED 1..30: error / change median 1.3e-5 .. 6.5e-5; the 90th percentile up to 0.23
+// (the trials where the shift changes the active set, which a first-order change cannot see).
+TEST(BlockTridiagonalQp, ShiftRowsPredictsTheShiftedSolution) {
+  std::mt19937 rng(seed());
+  std::normal_distribution<double> n(0.0, 1.0);
+  QpOptions tight;
+  tight.complementarity_tol = 1e-10;
+  tight.primal_tol = tight.dual_tol = 1e-10;
+  tight.max_iterations = 80;
+  std::vector<double> ratios;
+  for (int trial = 0; trial < 20; ++trial) {
+    const int N = 2 + trial % 19;
+    BlockTridiagonalQp qp(N, 8 * N);
+    random_problem(rng, N, 8, trial % 2 == 1, false, &qp);
+    ASSERT_EQ(qp.solve(tight).status, QpStatus::kSolved) << "trial " << trial;
+    const Eigen::VectorXd x0 = solution(qp);
+    std::vector<double> zero(qp.num_rows(), 0.0), shift(qp.num_rows());
+    ASSERT_TRUE(qp.shift_rows(zero.data()));
+    EXPECT_LT((solution(qp) - x0).lpNorm<Eigen::Infinity>(), 1e-14) << "trial " << trial;
+    for (double& v : shift) v = 1e-4 * n(rng);
+    ASSERT_TRUE(qp.shift_rows(shift.data()));
+    const Eigen::VectorXd predicted = solution(qp);
+    for (int r = 0; r < qp.num_rows(); ++r) {
+      auto& R = qp.rows[r];
+      if (R.lo > -1e18) R.lo -= shift[r];
+      if (R.hi < 1e18) R.hi -= shift[r];
+    }
+    ASSERT_EQ(qp.solve(tight).status, QpStatus::kSolved) << "trial " << trial;
+    const Eigen::VectorXd exact = solution(qp);
+    const double change = (exact - x0).lpNorm<Eigen::Infinity>();
+    const double error = (exact - predicted).lpNorm<Eigen::Infinity>();
+    ASSERT_GT(change, 1e-6) << "trial " << trial << ": the shift must move the solution";
+    ratios.push_back(error / change);
+  }
+  std::sort(ratios.begin(), ratios.end());
+  std::printf("shift_rows error / change: median %.2e, 90th percentile %.2e, largest %.2e\n",
+              ratios[ratios.size() / 2], ratios[ratios.size() * 9 / 10], ratios.back());
+  EXPECT_LT(ratios[ratios.size() / 2], 1e-3);
+  EXPECT_LT(ratios[ratios.size() * 9 / 10], 0.5);
+}
+
+// shift_rows needs solve()'s factor: before any solve there is none, and x stays.
+TEST(BlockTridiagonalQp, ShiftRowsWithoutASolveRefuses) {
+  std::mt19937 rng(seed());
+  BlockTridiagonalQp qp(3, 24);
+  random_problem(rng, 3, 8, false, false, &qp);
+  std::vector<double> shift(qp.num_rows(), 1e-3);
+  EXPECT_FALSE(qp.shift_rows(shift.data()));
+}
+
 // An elastic row that no x within the bounds can satisfy: the QP stays solvable, the row's
 // multiplier reaches its price, and the violation is the least the bounds allow.
 TEST(BlockTridiagonalQp, ElasticRowAbsorbsInfeasibility) {

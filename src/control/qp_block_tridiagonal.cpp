@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <type_traits>
 
 namespace engarde {
@@ -499,6 +501,42 @@ bool BlockTridiagonalQp::solve_normal(bool predictor) {
   return true;
 }
 
+// The Newton step of the QP whose row bounds moved, taken at its solution (all residuals
+// zero but the moved sides'): a side's e = sgn a^T x - beta grows by sgn shift when its bound
+// moves by -shift, so rho = -sgn shift and the side adds sgn a rho / D = -shift a / D to the
+// normal equations' right-hand side; per row, -shift_r a_r times the sum of its sides' 1/D.
+bool BlockTridiagonalQp::shift_rows(const double* shift) {
+  if (!factor_valid_) return false;
+  if (!factor_at_solution_) {
+    // The last factor is the last iteration's, taken before its step: refactor at the
+    // solution, whose tight sides weigh ~1/complementarity and follow the shift closely.
+    residuals();
+    side_rhs<false>(0.0);
+    build_normal<true>();
+    factor_valid_ = factor() && solve_normal(true);
+    if (!factor_valid_) return false;
+    factor_at_solution_ = true;
+  }
+  for (int k = 0; k < N_; ++k) rhs_[k].setZero();
+  rhs_s_ = 0.0;
+  const int m = num_rows();
+  for (int r = 0; r < m; ++r) {
+    const double q = -shift[r] * sum_w_[r];
+    if (q == 0.0) continue;
+    const Row& R = rows[r];
+    rhs_[R.block] += q * R.a;
+    if (R.next) rhs_[R.block + 1] += q * R.b;
+    rhs_s_ += q * R.c;
+  }
+  solve_normal(false);
+  bool finite = std::isfinite(ds_);
+  for (int k = 0; k < N_; ++k) finite = finite && dx_[k].allFinite();
+  if (!finite) return false;
+  for (int k = 0; k < N_; ++k) x[k] += dx_[k];
+  s += ds_;
+  return true;
+}
+
 // Side steps from the primal step: dlam = (rho - sgn a^T dx) / D, then dt, dsig, dmu; with the
 // sums that give the step length and the complementarity along the step.
 BlockTridiagonalQp::StepSums BlockTridiagonalQp::recover() {
@@ -642,6 +680,7 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
 
 QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
   QpSummary sum;
+  factor_valid_ = factor_at_solution_ = false;
   initialise(o);
   double gnorm = std::abs(g_s);
   for (int k = 0; k < N_; ++k) gnorm = std::max(gnorm, g[k].lpNorm<Eigen::Infinity>());
@@ -676,7 +715,8 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     // Predictor (affine scaling, tau = 0).
     side_rhs<false>(0.0);
     build_normal<true>();
-    if (!factor() || !solve_normal(true)) {
+    factor_valid_ = factor() && solve_normal(true);
+    if (!factor_valid_) {
       sum.status = QpStatus::kNumericalFailure;
       break;
     }

@@ -113,6 +113,16 @@ class BlockTridiagonalQp {
   /// @brief 1/2 x^T H x + g^T x at the stored x, s (without the elastic term).
   double quadratic_objective() const;
 
+  /// @brief After solve(): move the stored solution x, s by its first-order change when every
+  /// row's bounds move by -shift[r] (lo - shift, hi - shift), at the active set and scaling of
+  /// the solution: one factorisation there (on the first call after a solve) and one solve
+  /// with it per call, no interior-point iteration. The
+  /// SQP polishes feasibility with it (a second-order correction without a second QP). Sides
+  /// the solution holds tight (large multiplier over slack) follow the shift, loose ones do
+  /// not constrain the change. Returns false, leaving x and s, when solve() left no factor
+  /// (numerical failure, or solved at its starting point) or the change is not finite.
+  bool shift_rows(const double* shift);
+
  private:
   // One side of a row or bound: e = sgn (a^T x) - beta, with e + sigma - t = 0, slack t >= 0 and
   // multiplier lam >= 0; elastic sides also carry sigma >= 0 with multiplier mu (lam + mu = w).
@@ -143,6 +153,8 @@ class BlockTridiagonalQp {
 
   int N_;
   bool warm_valid_ = false;
+  bool factor_valid_ = false;  // L_*, z_border_, schur_ and sum_w_ are the last predictor's
+  bool factor_at_solution_ = false;  // ... and were taken at the returned x (shift_rows)
   int n_ = 0, ne_ = 0;
   std::vector<int> src_;     // per side: its row r, or m + its variable, in v_ and dv_
   std::vector<int> orig_;    // per side: 2 r + upper, or 2 m + 2 i + upper (warm store, on_)
