@@ -49,6 +49,9 @@ RhcOptions options_from_env() {
   if (const char* e = std::getenv("SQP_PENALTY0")) o.sqp.initial_penalty = std::atof(e);
   if (const char* e = std::getenv("SQP_PENALTY_MARGIN")) o.sqp.penalty_margin = std::atof(e);
   if (const char* e = std::getenv("SQP_NONMONOTONE")) o.sqp.nonmonotone_memory = std::atoi(e);
+  if (const char* e = std::getenv("SQP_POLISH")) o.sqp.polish_steps = std::atoi(e);
+  if (const char* e = std::getenv("SQP_POLISH_COST")) o.sqp.polish_cost_change = std::atof(e);
+  if (const char* e = std::getenv("SQP_POLISH_STEP")) o.sqp.polish_max_step = std::atof(e);
   return o;
 }
 
@@ -57,6 +60,7 @@ bool verbose() { return std::getenv("SQP_TEST_VERBOSE") != nullptr; }
 struct Comparison {
   int states = 0, within = 0;
   int limited = 0;  // SQP solves that ended at their iteration limit
+  int iterations = 0;  // SQP iterations, summed over the states
   double worst_ratio = 0.0, worst_violation = 0.0;
 };
 
@@ -75,6 +79,7 @@ Comparison compare_along(const char* path, bool verbose, const RhcOptions& o = o
     ipopt.solve_cold(in, &a);
     sqp.solve(in, &b);
     c.limited += b.limit == RhcLimit::kIterations;
+    c.iterations += b.iterations;
     if (a.status != RhcStatus::kOptimal) continue;  // no converged reference at this state
     ++c.states;
     const double ratio = (b.cost - a.cost) / std::max(1e-9, std::abs(a.cost));
@@ -155,6 +160,24 @@ TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
   EXPECT_GT(m.limited, 0);
   EXPECT_LT(n.limited, m.limited);
   EXPECT_GE(n.within, m.within);
+}
+
+// The polish (SqpOptions::polish_steps) ends a solve whose cost has settled by correcting the
+// curved rows' remaining violation at the last QP's factor instead of solving more QPs: along
+// Example 2's states the SQP needs fewer iterations with it (measured: 82 -> 69 when written),
+// every state converged as tightly, and no fewer within 1 % of IPOPT.
+TEST(RhcSqp, PolishEndsSolvesInFewerIterations) {
+  RhcOptions off = options_from_env();
+  off.sqp.polish_steps = 0;
+  const Comparison a = compare_along("examples/example2.toml", verbose(), off);
+  const Comparison b = compare_along("examples/example2.toml", verbose());
+  ASSERT_EQ(a.states, b.states);
+  std::printf("SQP iterations along Example 2: %d without the polish, %d with it\n", a.iterations,
+              b.iterations);
+  EXPECT_LT(b.iterations, a.iterations);
+  EXPECT_GE(b.within, a.within);
+  EXPECT_LE(b.limited, a.limited);
+  EXPECT_LT(b.worst_violation, 1e-5);
 }
 
 // controller.solver: read, written back by to_toml, and a bad value named in the error.

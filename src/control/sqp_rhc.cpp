@@ -37,6 +37,8 @@ bool SqpOptions::IsValid(std::string* error) const {
   if (nonmonotone_memory < 1 || nonmonotone_memory > kMaxNonmonotoneMemory)
     return fail("nonmonotone_memory must be in [1, kMaxNonmonotoneMemory]");
   if (infeasible_stop_after < 0) return fail("infeasible_stop_after must be >= 0");
+  if (polish_steps < 0 || !(polish_cost_change >= 0) || !(polish_max_step >= 0))
+    return fail("polish_steps, polish_cost_change and polish_max_step must be >= 0");
   if (!(infeasible_stop_violation > 0)) return fail("infeasible_stop_violation must be > 0");
   if (!(qp_acceptable_dual > 0 && qp_acceptable_complementarity > 0))
     return fail("qp_acceptable_dual and qp_acceptable_complementarity must be > 0");
@@ -98,6 +100,8 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
   lam_qp_.assign(m_, 0.0);
   d_.assign(n_, 0.0);
   g0_.assign(m_, 0.0);
+  shift_.assign(m_, 0.0);
+  shift_total_.assign(m_, 0.0);
   jd_.assign(m_, 0.0);
 }
 
@@ -200,6 +204,42 @@ void RhcSqp::build_qp(const double* x) {
   qp_.g_s = grad_[is];
   qp_.s_lo = xl_[is] - x[is];
   qp_.s_hi = kInf;
+}
+
+bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
+  // The rows' second-order error at x_q + d, g(x_q + d) - g(x_q) - J d, is what the QP's
+  // linearisation missed; shifting the QP's rows by it and taking the shifted solution's
+  // first-order change (shift_rows) is a second-order correction without a second QP. Each
+  // further step shifts by the error that remains (a chord iteration on the QP's factor).
+  std::fill(shift_total_.begin(), shift_total_.end(), 0.0);
+  const int is = p_->s_index();
+  for (int step = 0; step < opt_.polish_steps; ++step) {
+    for (int r = 0; r < m_; ++r) {
+      const double err = merit_row_[r] ? g_[r] - g0_[r] - jd_[r] : 0.0;
+      shift_[r] = err - shift_total_[r];
+      shift_total_[r] = err;
+    }
+    if (!qp_.shift_rows(shift_.data())) return false;
+    for (int i = 0; i < n_; ++i) xt_[i] = x[i];
+    for (int k = 0; k < N_; ++k)
+      for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] - d_[6 * k + j] + qp_.x[k][j];
+    xt_[is] = x[is] - d_[is] + qp_.s;
+    bool ok = false;
+    double f_t = 0.0, viol_t = 0.0;
+    merit(xt_.data(), &ok, &f_t, &viol_t);
+    ++sum->evaluations;
+    if (opt_.verbose) std::printf("    polish %d: f %.8g viol %.3g\n", step, f_t, viol_t);
+    if (!ok || !(viol_t < *viol)) return false;
+    std::copy(xt_.begin(), xt_.end(), x);
+    for (int k = 0; k < N_; ++k)
+      for (int j = 0; j < 6; ++j) d_[6 * k + j] = qp_.x[k][j];
+    d_[is] = qp_.s;
+    for (int r = 0; r < m_; ++r) jd_[r] = merit_row_[r] ? qp_.row_value(r) : 0.0;
+    *f = f_t;
+    *viol = viol_t;
+    if (viol_t <= opt_.feasibility_tol) return true;
+  }
+  return false;
 }
 
 SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point deadline) {
@@ -366,9 +406,18 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     else
       radius_ = std::max(opt_.min_trust_radius, std::max(alpha, opt_.trust_shrink) * dmax);
     for (int r = 0; r < m_; ++r) lambda[r] += alpha * (lam_qp_[r] - lambda[r]);
+    const double f_before = f;
     phi = phi_t;
     f = f_t;
     viol = viol_t;
+    if (opt_.polish_steps > 0 && alpha == 1.0 && !corrected && viol > opt_.feasibility_tol &&
+        dmax <= opt_.polish_max_step &&
+        std::abs(f - f_before) <= opt_.polish_cost_change * (1.0 + std::abs(f_before)) &&
+        polish(x, &f, &viol, &sum)) {
+      sum.status = SqpStatus::kConverged;
+      break;
+    }
+    phi = f + nu_ * viol;
     remember(f, viol);
     if (alpha * dmax <= opt_.step_tol && viol <= opt_.feasibility_tol) {
       sum.status = SqpStatus::kConverged;

@@ -68,6 +68,17 @@ struct SqpOptions {
   /// When the full step is refused, re-solve the QP once with the rows shifted by their
   /// second-order error at the trial point, and try that step.
   bool second_order_correction = true;
+  /// Polish: after an accepted full step that changed the cost by at most polish_cost_change
+  /// (relative to 1 + |f|) and moved no joint by more than polish_max_step (rad), remove the
+  /// curved rows' remaining violation by up to polish_steps corrections of that QP's solution
+  /// (BlockTridiagonalQp::shift_rows: a second-order correction at the QP's own
+  /// factorisation, instead of further QPs). A plan that is then feasible to feasibility_tol
+  /// has converged. polish_steps = 0: off. Measured (docs/performance.md, session 7): median
+  /// SQP iterations 9 -> 7 on the baselines; one correction usually takes a violation of
+  /// 1e-3 .. 1e-2 mm to below 1e-6.
+  int polish_steps = 3;
+  double polish_cost_change = 1e-4;
+  double polish_max_step = 1e-2;
   QpOptions qp;
   /// A QP that fails numerically (its normal matrix no longer factorises) is used anyway when
   /// its last iterate is primal feasible to qp.primal_tol, with a relative dual residual and a
@@ -124,6 +135,9 @@ class RhcSqp {
   double merit(const double* x, bool* ok, double* f, double* viol);
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
+  // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
+  // *f and *viol when a correction lowers the violation; true when x is then feasible.
+  bool polish(double* x, double* f, double* viol, SqpSummary* sum);
 
   RhcProblem* p_;
   SqpOptions opt_;
@@ -132,6 +146,7 @@ class RhcSqp {
   // Where each Jacobian nonzero goes in the QP rows: kind 0 = a, 1 = b, 2 = c, 3 = ignored.
   std::vector<int> jac_row_, jac_kind_, jac_j_;
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
+  std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
   double weight_;
   double nu_ = 0.0;  // the merit's current price of violation (<= weight_)
