@@ -230,6 +230,14 @@ bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
     ++sum->evaluations;
     if (opt_.verbose) std::printf("    polish %d: f %.8g viol %.3g\n", step, f_t, viol_t);
     if (!ok || !(viol_t < *viol)) return false;
+    // The hard rows (speeds) and the joint bounds held at x and must still hold: a correction
+    // the factor's loose sides did not stop may not push a speed past its limit.
+    for (int r = 0; r < m_; ++r)
+      if (!merit_row_[r] &&
+          (g_[r] < gl_[r] - opt_.feasibility_tol || g_[r] > gu_[r] + opt_.feasibility_tol))
+        return false;
+    for (int i = 0; i < 6 * N_; ++i)
+      if (xt_[i] < xl_[i] || xt_[i] > xu_[i]) return false;
     std::copy(xt_.begin(), xt_.end(), x);
     for (int k = 0; k < N_; ++k)
       for (int j = 0; j < 6; ++j) d_[6 * k + j] = qp_.x[k][j];
@@ -320,8 +328,13 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     const double pred = -quad + nu_ * (viol - lin_viol);
     double dmax = 0.0;
     for (int k = 0; k < N_; ++k) dmax = std::max(dmax, qp_.x[k].lpNorm<Eigen::Infinity>());
-    if (pred <= opt_.predicted_decrease_tol * (1.0 + std::abs(f)) ||
-        (dmax <= opt_.step_tol && viol <= opt_.feasibility_tol)) {
+    // A negligible predicted decrease ends the solve, unless the plan still violates a row that
+    // the QP's linearisation satisfies: then the (small) step is taken, and the polish below
+    // removes what is left, instead of returning a plan 1e-5 mm off when 1e-6 is the tolerance.
+    const bool settled = pred <= opt_.predicted_decrease_tol * (1.0 + std::abs(f));
+    const bool fixable = opt_.polish_steps > 0 && viol > opt_.feasibility_tol &&
+                         qs.elastic_sum <= opt_.feasibility_tol;
+    if ((settled && !fixable) || (dmax <= opt_.step_tol && viol <= opt_.feasibility_tol)) {
       for (int r = 0; r < m_; ++r) lambda[r] = lam_qp_[r];
       sum.status = SqpStatus::kConverged;
       break;
@@ -410,6 +423,8 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     phi = phi_t;
     f = f_t;
     viol = viol_t;
+    // The polish, once the cost has settled. (Not also on the last iteration: a warm run made
+    // feasible there skips the cold retry, which found the better plan more often; measured.)
     if (opt_.polish_steps > 0 && alpha == 1.0 && !corrected && viol > opt_.feasibility_tol &&
         dmax <= opt_.polish_max_step &&
         std::abs(f - f_before) <= opt_.polish_cost_change * (1.0 + std::abs(f_before)) &&
