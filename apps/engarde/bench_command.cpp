@@ -176,6 +176,9 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       suboptimal += cs.status == RhcStatus::kSuboptimal;
       slack += cs.status == RhcStatus::kSlack;
       shifted += cs.status == RhcStatus::kShifted;
+      if (o.list_misses && cs.status == RhcStatus::kShifted)
+        std::fprintf(stderr, "fallback: run %zu cycle %zu (t = %.1f ms): %s\n", ri, c, in.time * 1e3,
+                     cs.BriefReport().c_str());
       stopped += cs.status == RhcStatus::kStopped;
       ++cycles;
       if (every > 0 && c % every == 0) {
@@ -188,7 +191,14 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
         if (rs.status == RhcStatus::kOptimal) {
           ++compared;
           const double rel = (cs.cost - rs.cost) / std::max(1e-9, std::abs(rs.cost));
-          within += rel <= 0.01 && cs.max_violation <= 1e-6 + rs.max_violation;
+          const bool ok = rel <= 0.01 && cs.max_violation <= 1e-6 + rs.max_violation;
+          within += ok;
+          if (o.list_misses && !ok)
+            std::fprintf(stderr,
+                         "miss: run %zu cycle %zu (t = %.1f ms): cost %+.2f %% of IPOPT's, "
+                         "violation %.2g (IPOPT %.2g), %s after %d iterations (%s)\n",
+                         ri, c, in.time * 1e3, 100.0 * rel, cs.max_violation, rs.max_violation,
+                         to_string(cs.status), cs.iterations, cs.solver_message.c_str());
           worst_violation = std::max(worst_violation, cs.max_violation);
         }
       }

@@ -32,6 +32,9 @@ struct BenchOptions {
   std::string solver;           ///< "sqp" or "ipopt" overrides controller.solver; empty keeps it
   int ipopt_every = 1;          ///< IPOPT cold reference on every K-th cycle (0: none)
   bool measured_delay = true;   ///< also run each attack with sim.compute_delay = "measured"
+  /// Name every compared cycle that misses IPOPT's optimum (cost, violation, status) and every
+  /// cycle that fell back to the shifted plan, one line each on stderr.
+  bool list_misses = false;
   bool progress = true;
 };
 int bench_command(const std::string& path, const std::vector<Override>& sets, const BenchOptions& o);
