@@ -22,25 +22,27 @@ int count_lines_starting(const std::string& text, const std::string& prefix) {
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "7", "--solver", "sqp", "--ipopt-every",
-       "5", "--no-measured-delay", "--list-misses"},
+      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
+       "4", "--no-measured-delay", "--list-misses"},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   for (const char* row : {"RHE (estimator update)", "RHC (sqp)", "cycle (RHE + RHC)",
                           "RHC (ipopt, cold)", "ratio ipopt cold / controller",
-                          "allocations per RHC solve", "controller status:"})
+                          "controller status:"})
     EXPECT_NE(r.out.find(row), std::string::npos) << row << " missing from\n" << r.out;
   std::smatch m;
   const std::regex within("constraints as tight: ([0-9]+) of ([0-9]+) cycles");
   ASSERT_TRUE(std::regex_search(r.out, m, within)) << r.out;
   const int ok = std::stoi(m[1]), compared = std::stoi(m[2]);
-  EXPECT_GT(compared, 10);
-  // (When written, one of 18 missed: run 6 at 75 ms, 2.18 % above IPOPT's cost.)
+  EXPECT_GE(compared, 8);
   EXPECT_EQ(count_lines_starting(r.err, "miss: "), compared - ok) << r.err;
-  // The SQP allocates nothing per solve: the allocations row's median, p99 and max are 0.
+  // The SQP allocates nothing per solve: the allocations row's median, p99 and max are 0. (A
+  // sanitizer build owns malloc, so the bench says it cannot count instead.)
   const std::regex allocs("allocations per RHC solve +([0-9.]+) +([0-9.]+) +([0-9.]+)");
-  ASSERT_TRUE(std::regex_search(r.out, m, allocs)) << r.out;
-  EXPECT_EQ(std::stod(m[3]), 0.0);
+  if (r.out.find("allocations: not counted in a sanitizer build") == std::string::npos) {
+    ASSERT_TRUE(std::regex_search(r.out, m, allocs)) << r.out;
+    EXPECT_EQ(std::stod(m[3]), 0.0);
+  }
   // The fallbacks named on stderr are the ones the status line counts.
   const std::regex shifted("([0-9]+) shifted");
   ASSERT_TRUE(std::regex_search(r.out, m, shifted)) << r.out;

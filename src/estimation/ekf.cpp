@@ -50,7 +50,7 @@ EkfOptions EkfOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.t_obs = e.t_obs;
   o.prior_q = e.prior_q;
   o.prior_qdot = e.prior_qdot;
-  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / camera.frame_period)) + 8);
+  o.capacity = estimation_detail::frame_capacity(e.t_obs, camera.frame_period);
   o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   return o;
 }

@@ -2,6 +2,7 @@
 // Internal to src/estimation: what the RHE and the EKF share about one camera frame. The
 // measurement model is the one of eq. (rhe): q_j = G_cam^{-1}(Theta_d) G_a(Theta_a) p_j and
 // [q_j]_z q^_j = K Pi_0 q_j.
+#include <algorithm>
 #include <cmath>
 
 #include "engarde/estimation/estimator.hpp"
@@ -32,6 +33,12 @@ enum class FrameFault { kNone, kNonFinite, kOutOfOrder, kOutsideImage };
 /// the simulated camera adds its Gaussian noise after deciding a point is on the sensor, so a
 /// point at the edge may land up to a few sigma outside. 5 sigma (a 1-D tail of 3e-7) plus 1 px.
 inline double image_margin_px(double noise_px) { return 1.0 + 5.0 * noise_px; }
+
+/// Frames an estimator keeps: a few windows' worth (4 T_obs) however fast the camera runs, and
+/// at least 64.
+inline int frame_capacity(double t_obs, double frame_period) {
+  return std::max(64, 4 * static_cast<int>(std::ceil(t_obs / frame_period)) + 8);
+}
 
 /// True when a point marked seen at centred pixel px is on the sensor, grown by margin_px.
 inline bool on_image(const PinholeCamera& cam, const Vec2& px, double margin_px) {

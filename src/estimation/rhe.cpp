@@ -185,8 +185,7 @@ RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.frame_period = camera.frame_period;
   o.prior_q = e.prior_q;
   o.prior_qdot = e.prior_qdot;
-  // Keep a few windows' worth of frames, however fast the camera runs.
-  o.capacity = std::max(64, 4 * static_cast<int>(std::ceil(e.t_obs / camera.frame_period)) + 8);
+  o.capacity = estimation_detail::frame_capacity(e.t_obs, camera.frame_period);
   o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   o.pixel_noise = std::max(camera.noise_px, 0.5);
   return o;
