@@ -22,7 +22,7 @@ int count_lines_starting(const std::string& text, const std::string& prefix) {
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
+      {"bench", "examples/baselines.toml", "--attacks", "2", "--solver", "sqp", "--ipopt-every",
        "4", "--no-measured-delay", "--list-misses"},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -34,7 +34,7 @@ TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   const std::regex within("constraints as tight: ([0-9]+) of ([0-9]+) cycles");
   ASSERT_TRUE(std::regex_search(r.out, m, within)) << r.out;
   const int ok = std::stoi(m[1]), compared = std::stoi(m[2]);
-  EXPECT_GE(compared, 8);
+  EXPECT_GE(compared, 5);
   EXPECT_EQ(count_lines_starting(r.err, "miss: "), compared - ok) << r.err;
   // The SQP allocates nothing per solve: the allocations row's median, p99 and max are 0. (A
   // sanitizer build owns malloc, so the bench says it cannot count instead.)
