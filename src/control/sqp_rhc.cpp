@@ -420,7 +420,6 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
       radius_ = std::max(opt_.min_trust_radius, std::max(alpha, opt_.trust_shrink) * dmax);
     for (int r = 0; r < m_; ++r) lambda[r] += alpha * (lam_qp_[r] - lambda[r]);
     const double f_before = f;
-    phi = phi_t;
     f = f_t;
     viol = viol_t;
     // The polish, once the cost has settled. (Not also on the last iteration: a warm run made
