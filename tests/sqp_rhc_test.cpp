@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 
 #include "engarde/control/rhc.hpp"
 #include "engarde/control/rhc_problem.hpp"
@@ -65,37 +66,50 @@ struct Comparison {
 };
 
 // Walk the IPOPT oracle loop's states in order, the SQP warm-started from its own previous plan
-// as in the loop, IPOPT cold and converged at each state.
-Comparison compare_along(const char* path, bool verbose, const RhcOptions& o = options_from_env()) {
+// as in the loop, IPOPT cold and converged at each state; one Comparison per option set, all
+// against the same IPOPT references (the loop and the cold solves are what take the time).
+std::vector<Comparison> compare_along(const char* path, bool verbose,
+                                      const std::vector<RhcOptions>& options) {
   const Scenario sc = load_scenario(path);
   const ControllerSettings ref = with_solver(sc.controller, RhcSolver::kIpopt);
   const ClosedLoopResult loop = run_oracle(sc, ref, sc.defender.t_int);
   Rhc ipopt(sc.scene, ref, sc.defender.t_int);
-  Rhc sqp(sc.scene, with_solver(sc.controller, RhcSolver::kSqp), sc.defender.t_int, o);
-  Comparison c;
+  std::vector<std::unique_ptr<Rhc>> sqp;
+  for (const RhcOptions& o : options)
+    sqp.push_back(std::make_unique<Rhc>(sc.scene, with_solver(sc.controller, RhcSolver::kSqp),
+                                        sc.defender.t_int, o));
+  std::vector<Comparison> out(options.size());
   for (size_t i = 0; i < loop.q_defender.size(); ++i) {
     const RhcInput in = oracle_input(sc, i * sc.defender.t_int, loop.q_defender[i]);
-    RhcSummary a, b;
+    RhcSummary a;
     ipopt.solve_cold(in, &a);
-    sqp.solve(in, &b);
-    c.limited += b.limit == RhcLimit::kIterations;
-    c.iterations += b.iterations;
-    if (a.status != RhcStatus::kOptimal) continue;  // no converged reference at this state
-    ++c.states;
-    const double ratio = (b.cost - a.cost) / std::max(1e-9, std::abs(a.cost));
-    const bool ok = ratio <= 0.01 && b.max_violation <= 1e-6 + a.max_violation;
-    c.within += ok;
-    c.worst_ratio = std::max(c.worst_ratio, ratio);
-    c.worst_violation = std::max(c.worst_violation, b.max_violation);
-    if (verbose || !ok)
-      std::printf("%s t=%5.1f ms: ipopt %.6g (%d it, %s) sqp %.6g (%d it, %d qp it, %s, %s) "
-                  "rel %+.2e viol %.1e, %.3f ms vs %.3f ms\n",
-                  sc.name.c_str(), in.time * 1e3, a.cost, a.iterations, to_string(a.status),
-                  b.cost, b.iterations, b.qp_iterations, to_string(b.status),
-                  b.solver_message.c_str(), ratio, b.max_violation, b.wall_time * 1e3,
-                  a.wall_time * 1e3);
+    for (size_t v = 0; v < sqp.size(); ++v) {
+      Comparison& c = out[v];
+      RhcSummary b;
+      sqp[v]->solve(in, &b);
+      c.limited += b.limit == RhcLimit::kIterations;
+      c.iterations += b.iterations;
+      if (a.status != RhcStatus::kOptimal) continue;  // no converged reference at this state
+      ++c.states;
+      const double ratio = (b.cost - a.cost) / std::max(1e-9, std::abs(a.cost));
+      const bool ok = ratio <= 0.01 && b.max_violation <= 1e-6 + a.max_violation;
+      c.within += ok;
+      c.worst_ratio = std::max(c.worst_ratio, ratio);
+      c.worst_violation = std::max(c.worst_violation, b.max_violation);
+      if (verbose || !ok)
+        std::printf("%s [%zu] t=%5.1f ms: ipopt %.6g (%d it, %s) sqp %.6g (%d it, %d qp it, %s, %s) "
+                    "rel %+.2e viol %.1e, %.3f ms vs %.3f ms\n",
+                    sc.name.c_str(), v, in.time * 1e3, a.cost, a.iterations, to_string(a.status),
+                    b.cost, b.iterations, b.qp_iterations, to_string(b.status),
+                    b.solver_message.c_str(), ratio, b.max_violation, b.wall_time * 1e3,
+                    a.wall_time * 1e3);
+    }
   }
-  return c;
+  return out;
+}
+
+Comparison compare_along(const char* path, bool verbose, const RhcOptions& o = options_from_env()) {
+  return compare_along(path, verbose, std::vector<RhcOptions>{o})[0];
 }
 
 ClosedLoopResult oracle_loop(const char* path, RhcSolver solver) {
@@ -154,8 +168,9 @@ TEST(RhcSqp, MatchesIpoptAlongExample2) {
 TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
   RhcOptions monotone = options_from_env();
   monotone.sqp.nonmonotone_memory = 1;
-  const Comparison m = compare_along("examples/example2.toml", verbose(), monotone);
-  const Comparison n = compare_along("examples/example2.toml", verbose());
+  const std::vector<Comparison> c =
+      compare_along("examples/example2.toml", verbose(), {monotone, options_from_env()});
+  const Comparison &m = c[0], &n = c[1];
   ASSERT_EQ(m.states, n.states);
   EXPECT_GT(m.limited, 0);
   EXPECT_LT(n.limited, m.limited);
@@ -169,8 +184,9 @@ TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
 TEST(RhcSqp, PolishEndsSolvesInFewerIterations) {
   RhcOptions off = options_from_env();
   off.sqp.polish_steps = 0;
-  const Comparison a = compare_along("examples/example2.toml", verbose(), off);
-  const Comparison b = compare_along("examples/example2.toml", verbose());
+  const std::vector<Comparison> c =
+      compare_along("examples/example2.toml", verbose(), {off, options_from_env()});
+  const Comparison &a = c[0], &b = c[1];
   ASSERT_EQ(a.states, b.states);
   std::printf("SQP iterations along Example 2: %d without the polish, %d with it\n", a.iterations,
               b.iterations);
