@@ -2,7 +2,6 @@
 // and --list-misses names exactly the compared cycles that the summary counts as misses.
 #include <gtest/gtest.h>
 
-#include <cstdio>
 #include <regex>
 #include <sstream>
 #include <string>
@@ -19,6 +18,8 @@ int count_lines_starting(const std::string& text, const std::string& prefix) {
   return n;
 }
 
+// The converged SQP on two attacks: the table's rows, and as many miss lines as the summary
+// counts misses (when written, none: 8 of 8 within; the next test has misses).
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
@@ -47,6 +48,26 @@ TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   const std::regex shifted("([0-9]+) shifted");
   ASSERT_TRUE(std::regex_search(r.out, m, shifted)) << r.out;
   EXPECT_EQ(count_lines_starting(r.err, "fallback: "), std::stoi(m[1])) << r.err;
+}
+
+// One QP per cycle is never within 1 % of IPOPT (docs/performance.md), so every compared cycle
+// is a miss, and each must be named, with its run, cycle and cost against IPOPT's.
+TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
+  test::ScratchDir dir("bench");
+  const test::CliResult r = test::run_cli(
+      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
+       "1", "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=1",
+       "--set", "controller.sqp_retry=\"none\""},
+      dir.path());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::smatch m;
+  const std::regex within("constraints as tight: ([0-9]+) of ([0-9]+) cycles");
+  ASSERT_TRUE(std::regex_search(r.out, m, within)) << r.out;
+  const int ok = std::stoi(m[1]), compared = std::stoi(m[2]);
+  ASSERT_GT(compared - ok, 0) << r.out;
+  EXPECT_EQ(count_lines_starting(r.err, "miss: "), compared - ok) << r.err;
+  const std::regex line("miss: run 0 cycle 0 \\(t = 0\\.0 ms\\): cost [-+][0-9.]+ % of IPOPT's");
+  EXPECT_TRUE(std::regex_search(r.err, line)) << r.err;
 }
 
 TEST(BenchCommand, RejectsAnUnknownSolver) {
