@@ -220,7 +220,7 @@ bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
       shift_total_[r] = err;
     }
     if (!qp_.shift_rows(shift_.data())) return false;
-    for (int i = 0; i < n_; ++i) xt_[i] = x[i];
+    std::copy(x, x + n_, xt_.begin());
     for (int k = 0; k < N_; ++k)
       for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] - d_[6 * k + j] + qp_.x[k][j];
     xt_[is] = x[is] - d_[is] + qp_.s;

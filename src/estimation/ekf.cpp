@@ -45,7 +45,8 @@ bool EkfOptions::IsValid(std::string* error) const {
 EkfOptions EkfOptions::FromSettings(const EstimatorSettings& e, const CameraSettings& camera) {
   EkfOptions o;
   o.accel_noise = e.ekf_q_noise;
-  o.pixel_noise = e.ekf_pixel_noise > 0.0 ? e.ekf_pixel_noise : std::max(camera.noise_px, 0.5);
+  o.pixel_noise = e.ekf_pixel_noise > 0.0 ? e.ekf_pixel_noise
+                                           : estimation_detail::default_pixel_noise(camera.noise_px);
   o.iterations = e.ekf_iterations;
   o.t_obs = e.t_obs;
   o.prior_q = e.prior_q;

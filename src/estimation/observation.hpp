@@ -34,6 +34,10 @@ enum class FrameFault { kNone, kNonFinite, kOutOfOrder, kOutsideImage };
 /// point at the edge may land up to a few sigma outside. 5 sigma (a 1-D tail of 3e-7) plus 1 px.
 inline double image_margin_px(double noise_px) { return 1.0 + 5.0 * noise_px; }
 
+/// The pixel noise an estimator assumes when the scenario gives none of its own: the camera's,
+/// floored at 0.5 px so that a noiseless scenario does not make the weights singular.
+inline double default_pixel_noise(double noise_px) { return std::max(noise_px, 0.5); }
+
 /// Frames an estimator keeps: a few windows' worth (4 T_obs) however fast the camera runs, and
 /// at least 64.
 inline int frame_capacity(double t_obs, double frame_period) {

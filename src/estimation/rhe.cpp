@@ -187,7 +187,7 @@ RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.prior_qdot = e.prior_qdot;
   o.capacity = estimation_detail::frame_capacity(e.t_obs, camera.frame_period);
   o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
-  o.pixel_noise = std::max(camera.noise_px, 0.5);
+  o.pixel_noise = estimation_detail::default_pixel_noise(camera.noise_px);
   return o;
 }
 

@@ -116,8 +116,8 @@ class BlockTridiagonalQp {
   /// @brief After solve(): move the stored solution x, s by its first-order change when every
   /// row's bounds move by -shift[r] (lo - shift, hi - shift), at the active set and scaling of
   /// the solution: one factorisation there (on the first call after a solve) and one solve
-  /// with it per call, no interior-point iteration. The
-  /// SQP polishes feasibility with it (a second-order correction without a second QP). Sides
+  /// with it per call, no interior-point iteration. The SQP polishes feasibility with it (a
+  /// second-order correction without a second QP). Sides
   /// the solution holds tight (large multiplier over slack) follow the shift, loose ones do
   /// not constrain the change. Returns false, leaving x and s, when solve() left no factor
   /// (numerical failure, or solved at its starting point) or the change is not finite.
