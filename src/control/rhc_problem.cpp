@@ -380,24 +380,28 @@ Vec2 RhcProblem::base_pixels(const double* x, int k) {
 
 namespace engarde {
 
-Eigen::Matrix<double, 6, 6> RhcProblem::axis_hessian(const ArmFrames& f, int link, const Vec3& a,
-                                                     const Vec3& p, bool point) const {
-  // First derivative: d/d theta_i [a . (p - o)] = z_i . (a x w_i), w_i = p - o_i (for a direction
-  // p, a . p has d/d theta_i = z_i . (a x p)). Differentiating again by theta_l: a turns
-  // (d a = z_l x a); for l < i, z_i turns (d z_i = z_l x z_i) and o_i moves
-  // (d o_i = z_l x (o_i - o_l)); joints beyond i do not move z_i or o_i.
+Eigen::Matrix<double, 6, 6> RhcProblem::axis_hessian(const ArmFrames& f, int link,
+                                                     const AxisHessianSum& sum) const {
+  // One term, a . w with w = p - o_i (point) or p (direction): d/d theta_i = z_i . (a x w).
+  // Differentiating again by theta_l: a turns (d a = z_l x a); for l < i, z_i turns
+  // (d z_i = z_l x z_i) and o_i moves (d o_i = z_l x (o_i - o_l)); joints beyond i move
+  // neither. So, with M = a w^T,
+  //   H_il = z_i . ((z_l x a) x w) + [l < i] ((z_l x z_i) . (a x w) - z_i . (a x (z_l x (o_i - o_l))))
+  //        = z_i^T M z_l - (z_i . z_l) tr M + [l < i] (z_l^T M z_i - z_i^T M z_l
+  //          - z_i . (a x (z_l x (o_i - o_l))))
+  // (vector triple product and Binet-Cauchy), linear in M and in a: a weighted sum of terms is
+  // the same expression with M_i = P - abar o_i^T and abar (AxisHessianSum).
   Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
   for (int i = 1; i <= link; ++i) {
     const Vec3 zi = f.axis(i), oi = f.origin(i);
-    const Vec3 w = point ? Vec3(p - oi) : p;
-    const Vec3 axw = a.cross(w);
+    const Mat3 Mi = sum.P - sum.abar * oi.transpose();
+    const double tr = Mi.trace();
+    const Vec3 Mt_zi = Mi.transpose() * zi, M_zi = Mi * zi;
     for (int l = 1; l <= link; ++l) {
       const Vec3 zl = f.axis(l);
-      double h = zi.dot(zl.cross(a).cross(w));
-      if (l < i) {
-        h += zl.cross(zi).dot(axw);
-        if (point) h -= zi.dot(a.cross(zl.cross(oi - f.origin(l))));
-      }
+      const double zMz = Mt_zi.dot(zl);
+      double h = zMz - zi.dot(zl) * tr;
+      if (l < i) h += zl.dot(M_zi) - zMz - zi.dot(sum.abar.cross(zl.cross(oi - f.origin(l))));
       H(i - 1, l - 1) = h;
     }
   }
@@ -445,10 +449,11 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
       const Pose Gc = scene_.camera_pose(f);
       const double fp = scene_.camera.focal_px(), z = cp.p_cam.z();
       const Mat23 JP = scene_.camera.project_jacobian(cp.p_cam);
-      Mat6 Hpix[2] = {Mat6::Zero(), Mat6::Zero()};
-      for (int r = 0; r < 3; ++r) {
-        const Mat6 Hr = axis_hessian(f, 3, Gc.linear().col(r), att_base_[k], true);
-        for (int m = 0; m < 2; ++m) Hpix[m] += JP(m, r) * Hr;
+      Mat6 Hpix[2];
+      for (int m = 0; m < 2; ++m) {
+        AxisHessianSum cam;
+        for (int r = 0; r < 3; ++r) cam.add(JP(m, r), Gc.linear().col(r), att_base_[k], true);
+        Hpix[m] = axis_hessian(f, 3, cam);
       }
       for (int m = 0; m < 2; ++m) {
         Mat3 HP = Mat3::Zero();  // projection fp * p_m / p_z
@@ -460,26 +465,27 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
                                 nodes_[k].pix[0] * Hpix[0] + nodes_[k].pix[1] * Hpix[1]);
       H += obj_factor * s.gamma3 * dtu * Hphi3;
     }
+    // Every other term is an axis of the defender's sword frame against a point or direction,
+    // summed into one evaluation (in m; scaled by L at the end).
+    AxisHessianSum rows;
     // phi2: gamma2 w_k (h_bp(tip) + h_bp(base)), w_k = 1 at t_f only, or 1/N everywhere.
-    if (const double w = phi2_weight(k); w != 0.0 && obj_factor != 0.0 && s.gamma2 != 0.0)
-      H += obj_factor * s.gamma2 * w * L *
-           (axis_hessian(f, 6, Rd.col(0), att_tip_[k], true) +
-            axis_hessian(f, 6, Rd.col(0), att_base_[k], true));
+    if (const double w = phi2_weight(k); w != 0.0 && obj_factor != 0.0 && s.gamma2 != 0.0) {
+      rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_tip_[k], true);
+      rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_base_[k], true);
+    }
     // Constraint rows at node k (eqs. hbp_cons, hbox_cons).
     const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
-    H += lambda[r0] * L * axis_hessian(f, 6, Rd.col(0), att_tip_[k], true);
-    H += lambda[r0 + 1] * L * axis_hessian(f, 6, Rd.col(0), att_base_[k], true);
-    for (int i = 0; i < nt; ++i)
-      H += lambda[r0 + 2 + i] * L * axis_hessian(f, 6, Rd.col(0), scene_.targets[i], true);
+    rows.add(lambda[r0], Rd.col(0), att_tip_[k], true);
+    rows.add(lambda[r0 + 1], Rd.col(0), att_base_[k], true);
+    for (int i = 0; i < nt; ++i) rows.add(lambda[r0 + 2 + i], Rd.col(0), scene_.targets[i], true);
     const Vec3* ends[2] = {&att_tip_[k], &att_base_[k]};
     for (int j = 0; j < 2; ++j)
       for (int a = 0; a < 2; ++a)
-        H += lambda[r0 + 2 + nt + 2 * j + a] * L * axis_hessian(f, 6, Rd.col(1 + a), *ends[j], true);
+        rows.add(lambda[r0 + 2 + nt + 2 * j + a], Rd.col(1 + a), *ends[j], true);
     // phi1 epigraph rows s -+ v, v = z_d . (tip_a - base_a).
-    if (k == N_) {
-      const Mat6 Hv = L * axis_hessian(f, 6, Rd.col(2), att_tip_[k] - att_base_[k], false);
-      H += (lambda[m_ - 1] - lambda[m_ - 2]) * Hv;
-    }
+    if (k == N_)
+      rows.add(lambda[m_ - 1] - lambda[m_ - 2], Rd.col(2), att_tip_[k] - att_base_[k], false);
+    H += L * axis_hessian(f, 6, rows);
     // Lower triangle; the analytic blocks are symmetric up to rounding, so average.
     for (int r = 0; r < 6; ++r)
       for (int cc = 0; cc <= r; ++cc) values[e++] = 0.5 * (H(r, cc) + H(cc, r));

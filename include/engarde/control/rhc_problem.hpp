@@ -126,10 +126,21 @@ class RhcProblem {
   Vec6 q_at(const double* x, int k) const;
   // a_c^T (p - o_d) and its gradient wrt Theta_d (eqs. hbp_cons, hbox_cons), in mm.
   double axis_row(const ArmFrames& f, int c, const Vec3& p, Vec6* grad) const;
-  // Hessian wrt Theta_d of a . (p - o) (point) or a . p (direction) for an axis a fixed to link
-  // `link`, unscaled (m).
-  Eigen::Matrix<double, 6, 6> axis_hessian(const ArmFrames& f, int link, const Vec3& a,
-                                           const Vec3& p, bool point) const;
+  // A weighted sum of the Hessians wrt Theta_d of a . (p - o) (point) or a . p (direction) for
+  // axes a fixed to one link. Each Hessian is bilinear in a and p - o_i (rhc_problem.cpp), so
+  // the sum needs only P = sum c a p^T and abar = sum over the points of c a: one evaluation
+  // for all of a node's rows instead of one per row.
+  struct AxisHessianSum {
+    Mat3 P = Mat3::Zero();
+    Vec3 abar = Vec3::Zero();
+    void add(double c, const Vec3& a, const Vec3& p, bool point) {
+      P.noalias() += (c * a) * p.transpose();
+      if (point) abar += c * a;
+    }
+  };
+  // The sum's Hessian, unscaled (m).
+  Eigen::Matrix<double, 6, 6> axis_hessian(const ArmFrames& f, int link,
+                                           const AxisHessianSum& sum) const;
 
   Scene scene_;
   ControllerSettings settings_;
