@@ -335,6 +335,41 @@ TEST(QpOptions, IsValid) {
   o = QpOptions{};
   o.centring_floor = 1.0;  // at the stopping complementarity itself the method cannot stop
   EXPECT_FALSE(o.IsValid(&err));
+  o = QpOptions{};
+  o.stall_iterations = 9;  // more than the solver remembers
+  EXPECT_FALSE(o.IsValid(&err));
+  o = QpOptions{};
+  o.stall_centring = 0.0;
+  EXPECT_FALSE(o.IsValid(&err));
+}
+
+// The stall guard (QpOptions::stall_iterations). Trial 21 of RandomProblemsSatisfyKkt under
+// QP_TEST_SEED=199 is a convex QP on which Mehrotra's predictor-corrector cycles: one narrow
+// two-sided row swings between its sides and the mean complementarity returns to 5.5e-4 every
+// fourth iteration until the iteration limit. With the guard it is solved, and to the KKT
+// conditions; without it, it is not.
+TEST(BlockTridiagonalQp, StalledComplementarityIsCentred) {
+  std::mt19937 rng(199);
+  for (int trial = 0; trial < 22; ++trial) {
+    const int N = 1 + trial % 20;
+    BlockTridiagonalQp qp(N, 8 * N);
+    random_problem(rng, N, 8, trial % 2 == 1, false, &qp);
+    if (trial < 21) continue;  // the draws of RandomProblemsSatisfyKkt's earlier trials
+    QpOptions off;
+    off.stall_iterations = 0;
+    const QpSummary cycled = qp.solve(off);
+    EXPECT_EQ(cycled.status, QpStatus::kMaxIterations);
+    EXPECT_GT(cycled.complementarity, 1e-4);
+    const QpSummary s = qp.solve({});
+    ASSERT_EQ(s.status, QpStatus::kSolved) << s.iterations << " iterations, complementarity "
+                                           << s.complementarity;
+    EXPECT_LE(s.iterations, 30);
+    const Kkt k = check(qp);
+    EXPECT_LT(k.stationarity, 1e-5);
+    EXPECT_LT(k.primal, 1e-7);
+    EXPECT_LT(k.dual_sign, 1e-6);
+    EXPECT_LT(k.complementarity, 1e-5);
+  }
 }
 
 }  // namespace

@@ -185,6 +185,8 @@ void scatter(const Lanes<W>& term, const std::vector<int>& src, const std::vecto
   }
 }
 
+constexpr int kStallMemory = 8;  // QpOptions::stall_iterations is at most this
+
 }  // namespace
 
 const char* to_string(QpStatus s) {
@@ -207,6 +209,9 @@ bool QpOptions::IsValid(std::string* error) const {
   if (!(step_to_boundary > 0 && step_to_boundary < 1)) return fail("step_to_boundary in (0, 1)");
   if (!(init_slack > 0 && init_dual > 0)) return fail("init_slack and init_dual must be > 0");
   if (!(centring_floor >= 0 && centring_floor < 1)) return fail("centring_floor in [0, 1)");
+  if (stall_iterations < 0 || stall_iterations > kStallMemory)
+    return fail("stall_iterations in [0, 8]");
+  if (!(stall_centring > 0 && stall_centring <= 1)) return fail("stall_centring in (0, 1]");
   return true;
 }
 
@@ -688,6 +693,7 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
   const int nc = n_ + ne_;  // complementarity pairs
   const double centring_floor = o.centring_floor * o.complementarity_tol * (1.0 + gnorm);
   sum.status = QpStatus::kMaxIterations;
+  double mu_past[kStallMemory] = {};  // the mean complementarity of the last iterations
   for (int it = 0; it <= o.max_iterations; ++it) {
     const ResidualSums res = residuals();
     // Convergence test on the current iterate.
@@ -733,7 +739,22 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     // (QP_TEST_SEED 1..200): 10 numerical failures at complementarity 1e-14, dual residual
     // 2e-8 .. 3e-7 without the floor, none with it; baselines (40 attacks): 135 -> 127 QP
     // iterations per SQP solve, median.
-    side_rhs<true>(std::max(sigma * mu, centring_floor));
+    // A stall guard: Mehrotra's heuristic can cycle. QP_TEST_SEED=199 (trial 21 of
+    // RandomProblemsSatisfyKkt, `StalledComplementarityIsCentred`) repeats a 4-cycle from
+    // iteration 26 on, one narrow two-sided row's value swinging between its two sides with
+    // steps of 0.45-0.74 and the mean complementarity back at 5.5e-4 every fourth iteration,
+    // to the iteration limit. When it has not halved over stall_iterations, one pure
+    // centring step breaks the cycle. On 40 baselines attacks the guard takes 2.6 % of the
+    // controller's interior-point iterations, with the same QP iterations per SQP solve
+    // (median 89), the same cycles within 1 % and the same statuses.
+    const int window = o.stall_iterations;
+    const bool stalled =
+        window > 0 && it >= window && mu > 0.5 * mu_past[(it - window) % kStallMemory];
+    mu_past[it % kStallMemory] = mu;
+    if (stalled)
+      side_rhs<false>(std::max(o.stall_centring * mu, centring_floor));
+    else
+      side_rhs<true>(std::max(sigma * mu, centring_floor));
     build_normal<false>();
     solve_normal(false);
     // Fraction to the boundary: every slack and multiplier keeps 1 - step_to_boundary of itself.

@@ -51,6 +51,11 @@ struct QpOptions {
   /// init_dual / slack.
   double init_slack = 1.0;
   double init_dual = 1.0;
+  /// @brief When the mean complementarity has not halved over this many iterations (0: never),
+  /// the next corrector is a pure centring step to stall_centring x its value, without
+  /// Mehrotra's second-order term (qp_block_tridiagonal.cpp says why).
+  int stall_iterations = 6;
+  double stall_centring = 0.3;
   /// @brief Start from the previous solve's multipliers (sequences of similar QPs, as the SQP
   /// solves), each slack and multiplier at least warm_floor.
   bool warm_start = false;
