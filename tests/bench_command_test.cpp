@@ -2,11 +2,14 @@
 // and --list-misses names exactly the compared cycles that the summary counts as misses.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 #include <string>
 
 #include "cli_support.hpp"
+#include "engarde/viz/gnuplot.hpp"
 
 namespace engarde {
 namespace {
@@ -68,6 +71,65 @@ TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
   EXPECT_EQ(count_lines_starting(r.err, "miss: "), compared - ok) << r.err;
   const std::regex line("miss: run 0 cycle 0 \\(t = 0\\.0 ms\\): cost [-+][0-9.]+ % of IPOPT's");
   EXPECT_TRUE(std::regex_search(r.err, line)) << r.err;
+}
+
+// --out DIR: bench.json holds the table's counts, cycles.csv one row per replayed cycle whose
+// `within` column agrees with them, and the two figures are drawn. The one-QP controller on
+// three attacks again: every compared cycle a miss, so a count that ignored the column fails.
+TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
+  test::ScratchDir dir("bench");
+  const std::filesystem::path out = dir / "out";
+  const test::CliResult r = test::run_cli(
+      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
+       "2", "--no-measured-delay", "--set", "controller.sqp_iterations=1", "--set",
+       "controller.sqp_retry=\"none\"", "--out", out.string()},
+      dir.path());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("([0-9]+) cycles replayed"))) << r.out;
+  const int cycles = std::stoi(m[1]);
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("tight: ([0-9]+) of ([0-9]+) cycles")));
+  const int ok = std::stoi(m[1]), compared = std::stoi(m[2]);
+
+  const nlohmann::json j = nlohmann::json::parse(test::read_text(out / "bench.json"));
+  EXPECT_EQ(j.at("cycles").get<int>(), cycles);
+  EXPECT_EQ(j.at("compared").get<int>(), compared);
+  EXPECT_EQ(j.at("within_1_percent").get<int>(), ok);
+  EXPECT_EQ(j.at("controller").get<std::string>(), "sqp");
+  EXPECT_GT(j.at("cycle_ms").at("p99").get<double>(), 0.0);
+  EXPECT_GE(j.at("ratio_ipopt_cold").at("median").get<double>(), 1.0);
+
+  std::istringstream csv(test::read_text(out / "cycles.csv"));
+  std::string line;
+  ASSERT_TRUE(std::getline(csv, line));
+  EXPECT_EQ(line.rfind("run,cycle,time_ms,rhe_ms,rhc_ms,", 0), 0u) << line;
+  int rows = 0, with_reference = 0, marked = 0, marked_within = 0;
+  while (std::getline(csv, line)) {
+    ++rows;
+    const std::string within = line.substr(line.rfind(',') + 1);
+    const std::string ipopt_ms = [&] {
+      std::istringstream f(line);
+      std::string cell;
+      for (int c = 0; c <= 8; ++c) std::getline(f, cell, ',');
+      return cell;
+    }();
+    with_reference += !ipopt_ms.empty();
+    marked += !within.empty();
+    marked_within += within == "1";
+  }
+  EXPECT_EQ(rows, cycles);
+  // IPOPT ran on every other cycle of each run, and converged on the compared ones.
+  EXPECT_GE(with_reference, compared);
+  EXPECT_LT(with_reference, cycles);
+  EXPECT_EQ(marked, compared);
+  EXPECT_EQ(marked_within, ok);
+
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  for (const char* f : {"cycle_time.svg", "cycle_time.png", "cost_gap.svg", "cost_gap.png"})
+    EXPECT_TRUE(std::filesystem::exists(out / "figures" / f)) << f;
+  const std::string gap = test::read_text(out / "figures" / "cost_gap.svg");
+  EXPECT_NE(gap.find(std::to_string(ok) + " of " + std::to_string(compared) + " compared cycles"),
+            std::string::npos);
 }
 
 TEST(BenchCommand, RejectsAnUnknownSolver) {

@@ -11,11 +11,17 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
+#include "bench_figures.hpp"
 #include "commands.hpp"
+#include "engarde/io/run_output.hpp"
+#include "engarde/viz/gnuplot.hpp"
 #include "engarde/control/rhc.hpp"
 #include "engarde/estimation/estimator.hpp"
 #include "engarde/io/study.hpp"
@@ -108,6 +114,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   int cycles = 0, compared = 0, within = 0, blocked = 0, blocked_measured = 0, hits = 0;
   int optimal = 0, suboptimal = 0, slack = 0, shifted = 0, stopped = 0;
   double worst_violation = 0.0, replay_mismatch = 0.0;
+  std::vector<BenchCycle> records;
   const auto t_all = Clock::now();
   for (size_t ri = 0; ri < runs.size(); ++ri) {
     const Scenario& s = runs[ri];
@@ -181,6 +188,17 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
                      cs.BriefReport().c_str());
       stopped += cs.status == RhcStatus::kStopped;
       ++cycles;
+      BenchCycle rec;
+      rec.run = static_cast<int>(ri);
+      rec.cycle = static_cast<int>(c);
+      rec.time_ms = in.time * 1e3;
+      rec.rhe_ms = t_rhe * 1e3;
+      rec.rhc_ms = t_rhc * 1e3;
+      rec.iterations = cs.iterations;
+      rec.qp_iterations = cs.qp_iterations;
+      rec.status = cs.status;
+      rec.cost = cs.cost;
+      rec.violation = cs.max_violation;
       if (every > 0 && c % every == 0) {
         t1 = Clock::now();
         reference.solve_cold(in, &rs);
@@ -188,11 +206,17 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
         ipopt.add(t_ref * 1e3);
         ratio.add(t_ref / std::max(1e-9, t_rhc));
         ipopt_iters.add(rs.iterations);
+        rec.has_reference = true;
+        rec.ipopt_ms = t_ref * 1e3;
         if (rs.status == RhcStatus::kOptimal) {
           ++compared;
           const double rel = (cs.cost - rs.cost) / std::max(1e-9, std::abs(rs.cost));
           const bool ok = rel <= 0.01 && cs.max_violation <= 1e-6 + rs.max_violation;
           within += ok;
+          rec.compared = true;
+          rec.within = ok;
+          rec.ipopt_cost = rs.cost;
+          rec.ipopt_violation = rs.max_violation;
           if (o.list_misses && !ok)
             std::fprintf(stderr,
                          "miss: run %zu cycle %zu (t = %.1f ms): cost %+.2f %% of IPOPT's, "
@@ -202,6 +226,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
           worst_violation = std::max(worst_violation, cs.max_violation);
         }
       }
+      records.push_back(rec);
     }
     if (o.progress && (ri + 1) % 10 == 0)
       std::fprintf(stderr, "bench: %zu/%zu runs, %.0f s\n", ri + 1, runs.size(), since(t_all));
@@ -261,6 +286,55 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   std::snprintf(buf, sizeof(buf), "  total %.1f s\n", since(t_all));
   out += buf;
   std::cout << out;
+  if (!o.out.empty()) {
+    // The table as data, every cycle, and the figures.
+    auto dist = [](const Sample& x) {
+      const Distribution d = x.d();
+      return nlohmann::json{{"median", d.median}, {"p99", d.p99}, {"max", d.max}, {"n", d.count}};
+    };
+    nlohmann::json j = {
+        {"label", label},
+        {"controller", sqp ? "sqp" : "ipopt"},
+        {"runs", runs.size()},
+        {"cycles", cycles},
+        {"rhe_ms", dist(rhe)},
+        {"rhc_ms", dist(rhc)},
+        {"cycle_ms", dist(cycle)},
+        {"iterations", dist(iters)},
+        {"closed_loop_cycle_ms", dist(loop_cycle_ms)},
+        {"status", {{"optimal", optimal}, {"suboptimal", suboptimal}, {"slack", slack},
+                    {"shifted", shifted}, {"stopped", stopped}}},
+        {"blocked", blocked},
+        {"hit", hits},
+        {"replay_mismatch_rad", replay_mismatch},
+        {"seconds", since(t_all)}};
+    if (sqp) j["qp_iterations"] = dist(qp_iters);
+    if (o.measured_delay) j["blocked_measured_delay"] = blocked_measured;
+    if (alloc_counter::counting()) {
+      j["allocations_rhe"] = dist(allocs_rhe);
+      j["allocations_rhc"] = dist(allocs_rhc);
+    }
+    if (every > 0) {
+      j["ipopt_every"] = every;
+      j["ipopt_cold_ms"] = dist(ipopt);
+      j["ratio_ipopt_cold"] = dist(ratio);
+      j["ipopt_iterations"] = dist(ipopt_iters);
+      j["compared"] = compared;
+      j["within_1_percent"] = within;
+      j["largest_violation_mm"] = worst_violation;
+    }
+    std::filesystem::create_directories(o.out);
+    write_file_atomic(o.out + "/bench.json", j.dump(2) + "\n");
+    write_file_atomic(o.out + "/cycles.csv", bench_cycles_csv(records));
+    std::cout << "wrote " << o.out << "/bench.json, cycles.csv\n";
+    try {
+      const auto files = write_bench_figures(label, sqp ? "sqp" : "ipopt (warm)", records,
+                                             1e3 * runs.front().defender.t_int, o.out + "/figures");
+      std::cout << "wrote " << files.size() << " figure files in " << o.out << "/figures\n";
+    } catch (const plot::FigureError& e) {
+      std::cerr << "warning: figures not written: " << e.what() << "\n";
+    }
+  }
   return 0;
 }
 

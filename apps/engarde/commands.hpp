@@ -35,6 +35,8 @@ struct BenchOptions {
   /// Name every compared cycle that misses IPOPT's optimum (cost, violation, status) and every
   /// cycle that fell back to the shifted plan, one line each on stderr.
   bool list_misses = false;
+  /// Also write DIR/bench.json, DIR/cycles.csv and DIR/figures (empty: print only).
+  std::string out;
   bool progress = true;
 };
 int bench_command(const std::string& path, const std::vector<Override>& sets, const BenchOptions& o);

@@ -71,6 +71,7 @@ int main(int argc, char** argv) {
   bench->add_option("--ipopt-every", bench_opt.ipopt_every, "IPOPT cold reference every K-th cycle (0: none)");
   bench->add_flag("!--no-measured-delay", bench_opt.measured_delay, "skip the run with sim.compute_delay = measured");
   bench->add_flag("--list-misses", bench_opt.list_misses, "name each cycle that misses IPOPT's optimum or falls back (stderr)");
+  bench->add_option("--out", bench_opt.out, "also write bench.json, cycles.csv and figures/ here");
 
   try {
     app.parse(argc, argv);
