@@ -40,8 +40,8 @@ plot::Figure cycle_time(const std::string& label, const std::string& controller,
     if (c.has_reference) ipopt.push_back(std::max(1e-3, c.ipopt_ms));
   }
   f.data.push_back({"cyc", cdf(cyc)});
-  // From a decade below the fastest cycle to past the slowest IPOPT solve, T_int and the
-  // targets always in view.
+  // Whole decades from the fastest cycle to the slowest IPOPT solve, with the targets (0.5 ms)
+  // and twice T_int always in view.
   double x_lo = 0.3, x_hi = 2.0 * t_int_ms;
   for (double t : cyc) x_lo = std::min(x_lo, t), x_hi = std::max(x_hi, t);
   for (double t : ipopt) x_hi = std::max(x_hi, t);
@@ -138,6 +138,7 @@ std::string bench_cycles_csv(const std::vector<BenchCycle>& cycles) {
 std::vector<std::string> write_bench_figures(const std::string& label, const std::string& controller,
                                              const std::vector<BenchCycle>& cycles, double t_int_ms,
                                              const std::string& dir) {
+  if (cycles.empty()) return {};  // nothing replayed (a defender without the RHC)
   std::filesystem::create_directories(dir);
   std::vector<plot::Figure> figs = {cycle_time(label, controller, cycles, t_int_ms)};
   bool any_compared = false;
