@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
@@ -130,6 +131,18 @@ TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   const std::string gap = test::read_text(out / "figures" / "cost_gap.svg");
   EXPECT_NE(gap.find(std::to_string(ok) + " of " + std::to_string(compared) + " compared cycles"),
             std::string::npos);
+}
+
+// A bad --out is refused before the runs (which can take minutes), naming the folder.
+TEST(BenchCommand, RefusesAnOutFolderItCannotCreate) {
+  test::ScratchDir dir("bench");
+  const std::filesystem::path file = dir / "a_file";
+  { std::ofstream(file) << "x"; }
+  const test::CliResult r = test::run_cli(
+      {"bench", "examples/example1.toml", "--out", (file / "out").string()}, dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--out " + (file / "out").string()), std::string::npos) << r.err;
+  EXPECT_EQ(r.out.find("cycles replayed"), std::string::npos) << r.out;
 }
 
 TEST(BenchCommand, RejectsAnUnknownSolver) {

@@ -76,6 +76,16 @@ std::vector<std::vector<Frame>> frames_per_cycle(const Scenario& s, const RunRes
 }  // namespace
 
 int bench_command(const std::string& path, const std::vector<Override>& sets, const BenchOptions& o) {
+  // --out is checked before the runs, which can take minutes.
+  if (!o.out.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.out, ec);
+    if (ec || !std::filesystem::is_directory(o.out)) {
+      std::cerr << "error: --out " << o.out << ": cannot create the folder ("
+                << (ec ? ec.message() : "a file of that name exists") << ")\n";
+      return 2;
+    }
+  }
   // A study (with [attacks]) or a single scenario.
   std::vector<Scenario> runs;
   std::string label;
@@ -323,7 +333,6 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       j["within_1_percent"] = within;
       j["largest_violation_mm"] = worst_violation;
     }
-    std::filesystem::create_directories(o.out);
     write_file_atomic(o.out + "/bench.json", j.dump(2) + "\n");
     write_file_atomic(o.out + "/cycles.csv", bench_cycles_csv(records));
     std::cout << "wrote " << o.out << "/bench.json, cycles.csv\n";
