@@ -744,8 +744,8 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     // iteration 26 on, one narrow two-sided row's value swinging between its two sides with
     // steps of 0.45-0.74 and the mean complementarity back at 5.5e-4 every fourth iteration,
     // to the iteration limit. When it has not halved over stall_iterations, one pure
-    // centring step breaks the cycle. On 40 baselines attacks the guard takes 2.6 % of the
-    // controller's interior-point iterations, with the same QP iterations per SQP solve
+    // centring step breaks the cycle. On 40 baselines attacks the guard takes 2.4 % of the
+    // controller's interior-point iterations (5275 of 215 778), with the same QP iterations per SQP solve
     // (median 89), the same cycles within 1 % and the same statuses.
     const int window = o.stall_iterations;
     const bool stalled =
