@@ -3,6 +3,8 @@
 // drawn where the data's medians are, and the 3-D replay's data and its error without three.js.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -146,6 +148,16 @@ TEST(BoxStats, QuartilesWhiskersAndOutliers) {
 
 TEST(Quote, EscapesQuotesAndBackslashes) {
   EXPECT_EQ(plot::quote("a \"b\" \\ c"), "\"a \\\"b\\\" \\\\ c\"");
+}
+
+// One formatter for every figure's numbers: significant digits, and gnuplot's missing value
+// for what is not finite.
+TEST(Number, SignificantDigitsAndNaNForTheMissing) {
+  EXPECT_EQ(plot::number(15.0), "15");
+  EXPECT_EQ(plot::number(0.123456789), "0.123457");
+  EXPECT_EQ(plot::number(1234.5678, 4), "1235");
+  EXPECT_EQ(plot::number(std::numeric_limits<double>::quiet_NaN()), "NaN");
+  EXPECT_EQ(plot::number(std::numeric_limits<double>::infinity()), "NaN");
 }
 
 TEST(SnapshotTimes, FiveInstantsFromStartToContact) {

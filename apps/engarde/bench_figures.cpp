@@ -11,13 +11,8 @@
 namespace engarde::cli {
 namespace {
 
+using plot::number;
 using plot::quote;
-
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.4g", v);
-  return buf;
-}
 
 // The empirical distribution function of `v` as "x F" rows: F = i / n at the i-th smallest.
 std::string cdf(std::vector<double> v) {
@@ -60,7 +55,7 @@ plot::Figure cycle_time(const std::string& label, const std::string& controller,
     << "set label 2 'target: p99 <= 1.5 ms' at first 1.5, first 0.99 offset 1,-1 textcolor rgb '#d62728'\n"
     << "set arrow 1 from first " << t_int_ms << ", graph 0 to first " << t_int_ms
     << ", graph 1 nohead dt 2 lw 2 lc rgb '#555555'\n"
-    << "set label 3 " << quote("T_int = " + num(t_int_ms) + " ms") << " at first " << t_int_ms
+    << "set label 3 " << quote("T_int = " + number(t_int_ms) + " ms") << " at first " << t_int_ms
     << ", graph 0.3 offset 0.5,0 textcolor rgb '#555555'\n"
     << "plot $cyc using 1:2 with steps lw 2 lc rgb '#1f77b4' title " << quote("controller: " + controller);
   if (!ipopt.empty()) {

@@ -745,8 +745,8 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
     // steps of 0.45-0.74 and the mean complementarity back at 5.5e-4 every fourth iteration,
     // to the iteration limit. When it has not halved over stall_iterations, one pure
     // centring step breaks the cycle. On 40 baselines attacks the guard takes 2.4 % of the
-    // controller's interior-point iterations (5275 of 215 778), with the same QP iterations per SQP solve
-    // (median 89), the same cycles within 1 % and the same statuses.
+    // controller's interior-point iterations (5275 of 215 778), with the same QP iterations
+    // per SQP solve (median 89), the same cycles within 1 % and the same statuses.
     const int window = o.stall_iterations;
     const bool stalled =
         window > 0 && it >= window && mu > 0.5 * mu_past[(it - window) % kStallMemory];

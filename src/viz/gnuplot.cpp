@@ -1,6 +1,8 @@
 #include "engarde/viz/gnuplot.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -36,6 +38,13 @@ bool gnuplot_available() {
   static const bool ok =
       std::system((shell_quote(gnuplot_program()) + " --version >/dev/null 2>&1").c_str()) == 0;
   return ok;
+}
+
+std::string number(double v, int precision) {
+  if (!std::isfinite(v)) return "NaN";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", precision, v);
+  return buf;
 }
 
 std::string quote(const std::string& text) {

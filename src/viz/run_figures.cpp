@@ -21,18 +21,12 @@ namespace {
 
 using plot::Datablock;
 using plot::Figure;
+using plot::number;
 using plot::quote;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-std::string num(double v, int precision = 6) {
-  if (!std::isfinite(v)) return "NaN";
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", precision, v);
-  return buf;
-}
-
-std::string ms_text(double t_s) { return num(std::round(t_s * 1e4) / 10.0, 6) + " ms"; }
+std::string ms_text(double t_s) { return number(std::round(t_s * 1e4) / 10.0, 6) + " ms"; }
 
 double attack_end(const RunResult& r) {
   if (r.contact_time) return *r.contact_time;
@@ -84,8 +78,8 @@ struct PanelGrid {
 };
 
 std::string margins(double l, double r, double b, double t) {
-  return "set lmargin at screen " + num(l) + "; set rmargin at screen " + num(r) +
-         "; set bmargin at screen " + num(b) + "; set tmargin at screen " + num(t) + "\n";
+  return "set lmargin at screen " + number(l) + "; set rmargin at screen " + number(r) +
+         "; set bmargin at screen " + number(b) + "; set tmargin at screen " + number(t) + "\n";
 }
 
 std::string PanelGrid::margins_of(int r, int c) const {
@@ -264,8 +258,8 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
         const Vec3 eb = in_sword_frame(Gd, row.base_est), et = in_sword_frame(Gd, row.tip_est);
         fig.data.push_back({"es" + id, seg(eb, et, false)});
         fig.data.push_back({"esp" + id, seg(eb, et, true)});
-        err = ", tip error " + num(std::round((et - tt).norm()), 4) + " mm, base error " +
-              num(std::round((eb - tb).norm()), 4) + " mm";
+        err = ", tip error " + number(std::round((et - tt).norm()), 4) + " mm, base error " +
+              number(std::round((eb - tb).norm()), 4) + " mm";
       } else {
         fig.data.push_back({"es" + id, "NaN NaN NaN\n"});
         fig.data.push_back({"esp" + id, "NaN NaN NaN\n"});
@@ -278,7 +272,7 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
           << bmax.x() << " " << bmax.y() << "\n0 " << bmin.x() << " " << bmax.y() << "\n0 " << bmin.x()
           << " " << bmin.y() << "\n";
       fig.data.push_back({"box" + id, box.str()});
-      fig.data.push_back({"def" + id, "0 0 0\n0 0 " + num(L) + "\n"});
+      fig.data.push_back({"def" + id, "0 0 0\n0 0 " + number(L) + "\n"});
       // Ranges around everything drawn (gnuplot's autoscale ignores part of it under
       // `view equal xyz`, and the defender's sword ran out of the box).
       Eigen::AlignedBox3d extent;
@@ -298,7 +292,7 @@ Figure estimate_figure(const std::vector<LabelledRun>& runs, const std::string& 
         << "]; set zrange [" << lo.z() << ":" << hi.z() << "]\n"
         << "set origin " << 0.5 * k << ", " << (key_px + (nrows - 1 - i) * panel_px) / H << "; set size 0.5, "
         << panel_px / H << "\n"
-        << (i == 0 && k == 0 ? "set key at screen 0.5, screen " + num((key_px - 16) / H) +
+        << (i == 0 && k == 0 ? "set key at screen 0.5, screen " + number((key_px - 16) / H) +
                                    " center top vertical maxrows 2 width 2 noopaque nobox font ',10' samplen 3\n"
                              : std::string("unset key\n"))
         << "unset label; set label 10 'attacker tip' at " << tt.x() << "," << tt.y() << "," << tt.z()
@@ -349,7 +343,7 @@ std::string series_table(const Scenario& s, const RunResult& r, double y_range[2
     auto deg = [&](const Vec6& v, bool ok, int a) {
       for (int j = 0; j < 6; ++j) {
         const double x = ok ? v[j] * kRadToDeg : kNaN;
-        os << " " << num(x);
+        os << " " << number(x);
         if (ok && a >= 0) {
           y_range[a][j][0] = std::min(y_range[a][j][0], x);
           y_range[a][j][1] = std::max(y_range[a][j][1], x);
@@ -366,11 +360,11 @@ std::string series_table(const Scenario& s, const RunResult& r, double y_range[2
     for (const auto& p : s.scene.targets) target = std::min(target, point_segment_distance(p, {row.base, row.tip}));
     double plane_target = 1e300;
     for (double v : m.plane_target) plane_target = std::min(plane_target, v);
-    os << " " << num(row.blade_distance * 1e3) << " " << num(target * 1e3) << " " << num(m.plane_tip) << " "
-       << num(m.plane_base) << " " << num(plane_target) << " " << num(m.box_y_tip) << " " << num(m.box_z_tip)
-       << " " << num(m.box_y_base) << " " << num(m.box_z_base) << " "
-       << num(row.has_estimate ? 1e3 * (row.tip_est - row.tip).norm() : kNaN) << " "
-       << num(row.has_estimate ? 1e3 * (row.base_est - row.base).norm() : kNaN) << "\n";
+    os << " " << number(row.blade_distance * 1e3) << " " << number(target * 1e3) << " " << number(m.plane_tip) << " "
+       << number(m.plane_base) << " " << number(plane_target) << " " << number(m.box_y_tip) << " " << number(m.box_z_tip)
+       << " " << number(m.box_y_base) << " " << number(m.box_z_base) << " "
+       << number(row.has_estimate ? 1e3 * (row.tip_est - row.tip).norm() : kNaN) << " "
+       << number(row.has_estimate ? 1e3 * (row.base_est - row.base).norm() : kNaN) << "\n";
   }
   return os.str();
 }
@@ -414,9 +408,9 @@ Figure joints_figure(const Scenario& s, const RunResult& r, const std::string& t
     const std::string unit = commands ? "deg/s" : "deg";
     std::string limit_note = "";
     if (!show_upper && !show_lower)
-      limit_note = " (limits +-" + num(bd, 4) + " deg off scale)";
+      limit_note = " (limits +-" + number(bd, 4) + " deg off scale)";
     else if (!show_upper || !show_lower)
-      limit_note = " (limit " + num(show_upper ? -bd : bd, 4) + " deg off scale)";
+      limit_note = " (limit " + number(show_upper ? -bd : bd, 4) + " deg off scale)";
     b << "set title " << quote("joint " + std::to_string(j + 1) + limit_note) << " font ',11'\n"
       << "set yrange [" << lo - pad << ":" << hi + pad << "]; set ylabel '" << (commands ? "u" : "theta")
       << "_" << j + 1 << " (" << unit << ")'\n"
@@ -552,7 +546,7 @@ std::string scenario_value(const Scenario& s, const std::string& key) {
     const toml::table t = toml::parse(to_toml(s));
     const toml::node_view<const toml::node> n = t.at_path(key);
     if (!n) return "?";
-    if (auto d = n.value<double>(); d && !n.is_string()) return num(*d);
+    if (auto d = n.value<double>(); d && !n.is_string()) return number(*d);
     std::ostringstream os;
     os << n;
     return os.str();

@@ -15,6 +15,7 @@ namespace {
 
 using plot::BoxStats;
 using plot::Figure;
+using plot::number;
 using plot::quote;
 
 // One colour per variant (then they repeat).
@@ -22,12 +23,6 @@ const char* kColours[] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd",
 const char* colour(int v) { return kColours[v % 7]; }
 // Medians are drawn in this colour alone, so tests can find them in the SVG.
 constexpr const char* kMedianColour = "#111111";
-
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
 
 struct VariantSamples {
   int runs = 0, valid = 0, blocked = 0;
@@ -70,9 +65,9 @@ std::string box_panel(Figure* fig, const std::string& id, const StudySpec& spec,
       const BoxStats b = plot::box_stats(groups[g][v]);
       if (b.n == 0) continue;
       const double x = g + 1 + (v - 0.5 * (V - 1)) * slot;
-      boxes[v] << x << " " << num(b.q1) << " " << num(b.whisker_low) << " " << num(b.whisker_high) << " "
-               << num(b.q3) << " " << num(b.median) << " " << b.n << "\n";
-      for (double o : b.outliers) outliers[v] << x << " " << num(o) << "\n";
+      boxes[v] << x << " " << number(b.q1) << " " << number(b.whisker_low) << " " << number(b.whisker_high) << " "
+               << number(b.q3) << " " << number(b.median) << " " << b.n << "\n";
+      for (double o : b.outliers) outliers[v] << x << " " << number(o) << "\n";
       max_q3 = std::max(max_q3, b.q3);
       max_all = std::max({max_all, b.whisker_high, b.outliers.empty() ? 0.0 : b.outliers.back()});
       if (b.median > 0) min_median = std::min(min_median, b.median);
@@ -141,7 +136,7 @@ Figure block_rate(const StudySpec& spec, const std::vector<VariantSamples>& vs) 
   for (int v = 0; v < V; ++v) {
     const auto ci = wilson95(vs[v].blocked, vs[v].valid);
     const double rate = vs[v].valid ? 100.0 * vs[v].blocked / vs[v].valid : 0.0;
-    data << v + 1 << " " << num(rate) << " " << num(100 * ci.first) << " " << num(100 * ci.second) << " "
+    data << v + 1 << " " << number(rate) << " " << number(100 * ci.first) << " " << number(100 * ci.second) << " "
          << vs[v].blocked << " " << vs[v].valid << "\n";
     tics << (v ? ", " : "") << quote(spec.variants[v].name) << " " << v + 1;
   }
@@ -230,7 +225,7 @@ Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, 
     << "set logscale y; set key top left font ',10'\n"
     << "set arrow 1 from graph 0, first " << budget_ms << " to graph 1, first " << budget_ms
     << " nohead lw 2 dt 2 lc rgb '#d62728'\n"
-    << "set label 1 " << quote("budget T_int = " + num(budget_ms) + " ms") << " at graph 0.99, first "
+    << "set label 1 " << quote("budget T_int = " + number(budget_ms) + " ms") << " at graph 0.99, first "
     << budget_ms * 1.5 << " right textcolor rgb '#d62728'\n";
   std::string panel = box_panel(&fig, "t", spec, groups, &log_scale);
   // box_panel sets and clears its own log scale; this figure keeps one throughout.

@@ -44,6 +44,10 @@ void render(const Figure& f, const std::string& dir);
 /// @brief A gnuplot double-quoted string literal of `text` (quotes and backslashes escaped).
 std::string quote(const std::string& text);
 
+/// @brief `v` for a script or a datablock: printf's %g with `precision` significant digits, or
+/// NaN (gnuplot's missing value) when it is not finite.
+std::string number(double v, int precision = 6);
+
 /// @brief Tukey box-plot statistics: quartiles by linear interpolation, whiskers to the furthest
 /// sample within 1.5 IQR of the box, the rest as outliers. All zero (n = 0) for an empty sample.
 struct BoxStats {
