@@ -2,12 +2,15 @@
 // and --list-misses names exactly the compared cycles that the summary counts as misses.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "cli_support.hpp"
 #include "engarde/viz/gnuplot.hpp"
@@ -75,8 +78,9 @@ TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
 }
 
 // --out DIR: bench.json holds the table's counts, cycles.csv one row per replayed cycle whose
-// `within` column agrees with them, and the two figures are drawn. The one-QP controller on
-// three attacks again: every compared cycle a miss, so a count that ignored the column fails.
+// `within` column agrees with them and with the row's own cost and violation columns, and the
+// two figures are drawn. The one-QP controller on three attacks, which is cheap (every
+// compared cycle a miss, so the within-1 % count itself is 0: the per-row check carries it).
 TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   test::ScratchDir dir("bench");
   const std::filesystem::path out = dir / "out";
@@ -107,16 +111,23 @@ TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   int rows = 0, with_reference = 0, marked = 0, marked_within = 0;
   while (std::getline(csv, line)) {
     ++rows;
-    const std::string within = line.substr(line.rfind(',') + 1);
-    const std::string ipopt_ms = [&] {
-      std::istringstream f(line);
-      std::string cell;
-      for (int c = 0; c <= 8; ++c) std::getline(f, cell, ',');
-      return cell;
-    }();
+    std::vector<std::string> cell;
+    std::istringstream f(line);
+    for (std::string c; std::getline(f, c, ',');) cell.push_back(c);
+    if (line.back() == ',') cell.push_back("");
+    ASSERT_EQ(cell.size(), 14u) << line;
+    const std::string& ipopt_ms = cell[8];
+    const std::string& within = cell[13];
     with_reference += !ipopt_ms.empty();
     marked += !within.empty();
     marked_within += within == "1";
+    if (within.empty()) continue;
+    // The within column follows from the row's own cost and violation columns, as the table's
+    // count does: cost at most 1 % above IPOPT's and no constraint looser by over 1e-6.
+    const double cost = std::stod(cell[9]), ref = std::stod(cell[10]);
+    const double viol = std::stod(cell[11]), ref_viol = std::stod(cell[12]);
+    const bool ok = (cost - ref) / std::max(1e-9, std::abs(ref)) <= 0.01 && viol <= 1e-6 + ref_viol;
+    EXPECT_EQ(within, ok ? "1" : "0") << line;
   }
   EXPECT_EQ(rows, cycles);
   // IPOPT ran on every other cycle of each run, and converged on the compared ones.

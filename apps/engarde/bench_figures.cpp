@@ -112,6 +112,7 @@ plot::Figure cost_gap(const std::string& label, const std::vector<BenchCycle>& c
 
 std::string bench_cycles_csv(const std::vector<BenchCycle>& cycles) {
   std::ostringstream o;
+  o.precision(10);  // enough to tell a cost 1e-6 above IPOPT's from an equal one
   o << "run,cycle,time_ms,rhe_ms,rhc_ms,iterations,qp_iterations,status,ipopt_ms,cost,ipopt_cost,"
        "violation_mm,ipopt_violation_mm,within\n";
   for (const BenchCycle& c : cycles) {
