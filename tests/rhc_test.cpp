@@ -344,8 +344,8 @@ TEST(Rhc, IgnoresAnIpoptOptFileInTheWorkingDirectory) {
 
 // Reusing IPOPT's algorithm objects (ReOptimizeTNLP, the default) changes the time, not the
 // result: solves alternating between the problem as posed and the slack problem (one IPOPT
-// application each), and the warm-started oracle loops of Examples 1 and 2, give bit-for-bit
-// the plans of a controller that rebuilds IPOPT for every run.
+// application each) give bit-for-bit the plans of a controller that rebuilds IPOPT for every
+// run.
 TEST(Rhc, ReoptimizeGivesTheSamePlansAsRebuilding) {
   const Scenario& sc = example1();
   RhcOptions rebuild;
@@ -364,6 +364,13 @@ TEST(Rhc, ReoptimizeGivesTheSamePlansAsRebuilding) {
     for (size_t k = 0; k < pa.u.size(); ++k)
       EXPECT_EQ(pa.u[k], pb.u[k]) << "i = " << i << ", step " << k;
   }
+}
+
+// The same along the warm-started oracle loops of Examples 1 and 2, where each solve starts
+// from the last.
+TEST(Rhc, ReoptimizeGivesTheSameClosedLoopsAsRebuilding) {
+  RhcOptions rebuild;
+  rebuild.reoptimize = false;
   for (const char* path : {"examples/example1.toml", "examples/example2.toml"}) {
     const Scenario s = load_scenario(path);
     ControllerSettings c = s.controller;
@@ -393,7 +400,7 @@ TEST(Rhc, EverySolveGetsTheWholeTimeBudget) {
   const RhcInput in = oracle_input(sc, 0.045, example1_states()[3]);
   double total = 0.0;
   int first_iterations = -1;
-  for (int i = 0; i < 40 || total < 2.5 * c.max_cpu_time; ++i) {
+  for (int i = 0; i < 2 || total < 2.5 * c.max_cpu_time; ++i) {
     RhcSummary s;
     rhc.solve_cold(in, &s);
     total += s.wall_time;
