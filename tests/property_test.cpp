@@ -29,26 +29,15 @@
 #include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/simulator.hpp"
+#include "sanitized_build.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
 namespace {
 
 // Sanitizer builds run 3-10 times slower: fewer cases (8 of them long) keep them within a
-// minute. GCC says ASan with __SANITIZE_ADDRESS__, clang (the CI's sanitizer build) with
-// __has_feature.
-#if defined(__SANITIZE_ADDRESS__)
-#define ENGARDE_PROPERTY_ASAN 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define ENGARDE_PROPERTY_ASAN 1
-#endif
-#endif
-#if defined(ENGARDE_PROPERTY_ASAN)
-constexpr int kDefaultCases = 40;
-#else
-constexpr int kDefaultCases = 160;
-#endif
+// minute.
+constexpr int kDefaultCases = test::kSanitized ? 40 : 160;
 constexpr int kLongEvery = 5;  // one case in kLongEvery is a long one
 
 int cases() {

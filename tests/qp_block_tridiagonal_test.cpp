@@ -11,6 +11,7 @@
 #include <random>
 
 #include "engarde/control/qp_block_tridiagonal.hpp"
+#include "sanitized_build.hpp"
 
 namespace engarde {
 namespace {
@@ -307,7 +308,7 @@ TEST(BlockTridiagonalQp, ElasticRowAbsorbsInfeasibility) {
 // a QP's last iterate.
 TEST(BlockTridiagonalQp, ManyInfeasibleElasticProblemsAllSolve) {
   std::mt19937 rng(seed() + 2);
-  const int trials = 2000;
+  const int trials = test::kSanitized ? 300 : 2000;  // 2000: 0.25 s in Release, 17 s with ASan
   int failed = 0, limited = 0;
   for (int trial = 0; trial < trials; ++trial) {
     const int N = 3 + trial % 10;
