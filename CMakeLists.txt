@@ -49,7 +49,9 @@ target_include_directories(engarde PUBLIC
 target_link_libraries(engarde
   PUBLIC Eigen3::Eigen Ceres::ceres Threads::Threads
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PkgConfig::IPOPT)
-target_compile_definitions(engarde PUBLIC ENGARDE_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+# The source tree (examples/, web/) for the tests, the benchmarks and the HTML replay's assets;
+# not passed on to programs built against an installed engarde.
+target_compile_definitions(engarde PUBLIC $<BUILD_INTERFACE:ENGARDE_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}">)
 
 # The heap-allocation counter (interposed malloc) for the executables that measure allocations:
 # the CLI's bench and tests/alloc_rhc_test. Never part of the library.
@@ -61,6 +63,26 @@ add_executable(engarde_cli ${ENGARDE_CLI_SOURCES})
 set_target_properties(engarde_cli PROPERTIES OUTPUT_NAME engarde)
 target_link_libraries(engarde_cli PRIVATE engarde::engarde CLI11::CLI11 nlohmann_json::nlohmann_json
   engarde_alloc_counter)
+
+# A program of a user's own that drives an arm through the library (README, "Your own program").
+add_subdirectory(examples/drive_an_arm)
+
+# cmake --install build --prefix PREFIX: the library, its headers, the CLI, and
+# PREFIX/lib/cmake/engarde for find_package(engarde) (scripts/test-install.sh checks it).
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS engarde EXPORT engardeTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/engarde DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS engarde_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set(ENGARDE_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/engarde)
+install(EXPORT engardeTargets NAMESPACE engarde:: DESTINATION ${ENGARDE_CMAKE_DIR})
+configure_package_config_file(cmake/engardeConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/engardeConfig.cmake INSTALL_DESTINATION ${ENGARDE_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/engardeConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/engardeConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/engardeConfigVersion.cmake DESTINATION ${ENGARDE_CMAKE_DIR})
 
 if(ENGARDE_BUILD_TESTS)
   enable_testing()
@@ -86,6 +108,12 @@ if(ENGARDE_BUILD_TESTS)
     endif()
     gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
   endforeach()
+  # The example program drives Example 1's arm to the end (with the SQP, which keeps it short
+  # under the sanitizers): every command finite and in bounds.
+  add_test(NAME DriveAnArm.Example1 COMMAND drive_an_arm examples/example1.toml
+    "controller.solver=\"sqp\"" WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(DriveAnArm.Example1 PROPERTIES
+    PASS_REGULAR_EXPRESSION "[1-9][0-9]* cycles, [0-9]+ optimal plans, [^;]*; 0 commands out of bounds")
 endif()
 
 if(ENGARDE_BUILD_BENCHMARKS)
