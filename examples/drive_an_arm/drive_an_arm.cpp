@@ -20,6 +20,7 @@
 #include <engarde/io/scenario.hpp>
 #include <engarde/model/scene.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
