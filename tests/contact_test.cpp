@@ -43,8 +43,9 @@ TEST(Contact, SegmentDistanceMatchesBruteForce) {
   for (int i = 0; i < 200; ++i) {
     const BladeSegment a{p(), p()}, b{p(), p()};
     // Sampling at 1/400 of each segment over-estimates by at most ~ |segment| / 400.
-    ASSERT_LE(segment_distance(a, b), brute_distance(a, b) + 1e-12);
-    ASSERT_GE(segment_distance(a, b), brute_distance(a, b) - 0.01);
+    const double brute = brute_distance(a, b);
+    ASSERT_LE(segment_distance(a, b), brute + 1e-12);
+    ASSERT_GE(segment_distance(a, b), brute - 0.01);
   }
 }
 

@@ -35,9 +35,9 @@
 namespace engarde {
 namespace {
 
-// Sanitizer builds run 3-10 times slower: fewer cases (8 of them long) keep them within a
-// minute.
-constexpr int kDefaultCases = test::kSanitized ? 40 : 160;
+// Sanitizer builds run 3-50 times slower (the long SQP cases the most): 24 cases, 4 of them
+// long, keep them within half a minute.
+constexpr int kDefaultCases = test::kSanitized ? 24 : 160;
 constexpr int kLongEvery = 5;  // one case in kLongEvery is a long one
 
 int cases() {
