@@ -44,6 +44,13 @@ file(GLOB ENGARDE_SOURCES CONFIGURE_DEPENDS
   src/model/*.cpp src/io/*.cpp src/estimation/*.cpp src/control/*.cpp src/simulation/*.cpp src/viz/*.cpp)
 add_library(engarde ${ENGARDE_SOURCES})
 add_library(engarde::engarde ALIAS engarde)
+if(ENGARDE_SANITIZE)
+  # The SQP's QP, its iterations and the NLP's derivatives at -O2 under the sanitizers (the rest
+  # is at scripts/sanitize.sh's -O1): they are most of the sanitizer tests' time, and -O2
+  # compiles them no slower. tests/sqp_rhc_test.cpp under ASan: 56 -> 46 s.
+  set_source_files_properties(src/control/qp_block_tridiagonal.cpp src/control/sqp_rhc.cpp
+    src/control/rhc_problem.cpp PROPERTIES COMPILE_OPTIONS "-O2")
+endif()
 target_include_directories(engarde PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(engarde
