@@ -27,7 +27,7 @@ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=cl
 cmake --build "$build" -j"$jobs"
 
 # Every test but three, each of which repeats under the sanitizers code that other tests run
-# there, at a cost the sanitizers multiply by ~10 (Release times in brackets):
+# there, at a cost the sanitizers multiply by 7-30 (Release times after the semicolons):
 #  - RhcClosedLoop.EveryTermIsNeededInExample2 runs Example 2's closed loop five times with
 #    IPOPT (the paper's claim that each cost term is needed: 107 s; 10 s). The loop's code runs
 #    in Simulator.ClosedLoopBlocksExample2WithinBounds, the gamma = 0 paths in
