@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Runs the libFuzzer targets (fuzz/) for SECONDS each (default 30), side by side, each on a copy
 # of its seed corpus (fuzz/corpus/<target>/; the copy, with what the run adds, stays in
-# build-asan/corpus/). The
-# targets are built with clang, ASan and UBSan in the sanitizer tree build-asan/ by
-# scripts/sanitize.sh, called here without its tests (nothing is rebuilt when it is current).
+# build-asan/corpus/). The targets are built with clang, ASan and UBSan in the sanitizer tree
+# build-asan/ by scripts/sanitize.sh, called here without its tests (nothing is rebuilt when it
+# is current).
 # A crash leaves its input in build-asan/ and makes the script fail.
 #   scripts/fuzz.sh [SECONDS]            FUZZ_JOBS=N sets the build's parallel jobs (default: cores)
 set -euo pipefail
