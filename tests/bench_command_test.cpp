@@ -156,6 +156,21 @@ TEST(BenchCommand, RefusesAnOutFolderItCannotCreate) {
   EXPECT_EQ(r.out.find("cycles replayed"), std::string::npos) << r.out;
 }
 
+// A study with a bad key is reported as a study (file, line, key), not as a scenario missing
+// its robot.
+TEST(BenchCommand, NamesTheBadKeyOfAStudy) {
+  test::ScratchDir dir("bench");
+  const std::filesystem::path study = dir / "bad_study.toml";
+  test::write_text(study, std::string("scenario = \"") + ENGARDE_SOURCE_DIR +
+                              "/examples/example1.toml\"\n[attacks]\nkind = \"generated\"\n"
+                              "count = 0\n[[variant]]\nname = \"rhe\"\n");
+  const test::CliResult r = test::run_cli({"bench", study.string()}, dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("bad_study.toml:4: attacks.count: expected an integer"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.err.find("robot"), std::string::npos) << r.err;
+}
+
 TEST(BenchCommand, RejectsAnUnknownSolver) {
   test::ScratchDir dir("bench");
   const test::CliResult r =

@@ -89,10 +89,8 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   // A study (with [attacks]) or a single scenario.
   std::vector<Scenario> runs;
   std::string label;
-  bool is_study = false;
-  try {
+  if (is_study_file(path)) {
     StudySpec spec = load_study(path);
-    is_study = true;
     // --set applies to every run's scenario, after the study's and the variant's own keys.
     for (StudyVariant& v : spec.variants) v.set.insert(v.set.end(), sets.begin(), sets.end());
     int variant = -1;
@@ -105,10 +103,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
     for (StudyRun& r : expand_study(spec))
       if (r.variant == variant && (o.attacks <= 0 || r.attack < o.attacks)) runs.push_back(r.scenario);
     label = spec.name + " (variant " + o.variant + ")";
-  } catch (const ScenarioError&) {
-    if (is_study) throw;
-  }
-  if (!is_study) {
+  } else {
     runs.push_back(load_scenario(path, sets));
     label = runs.back().name;
   }

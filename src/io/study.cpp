@@ -46,6 +46,10 @@ std::string path_key(Ctx& c, const toml::table& t, const std::string& prefix, co
 
 }  // namespace
 
+bool is_study_file(const std::string& path) {
+  return parse_toml(read_file(path, "scenario or study"), path).contains("attacks");
+}
+
 StudySpec load_study(const std::string& path, const std::vector<Override>& cli) {
   StudySpec spec;
   spec.source = path;

@@ -33,6 +33,11 @@ struct StudySpec {
 /// scenario is loaded once here, so a bad key fails before any run starts.
 StudySpec load_study(const std::string& path, const std::vector<Override>& overrides = {});
 
+/// @brief Whether `path` is a study file (it has an [attacks] table) rather than a scenario;
+/// throws ScenarioError when it cannot be read or is not TOML. Lets a command that takes
+/// either report a bad study as a study.
+bool is_study_file(const std::string& path);
+
 /// @brief One run of a study: which attack, which variant, and its resolved scenario.
 struct StudyRun {
   int attack = 0, variant = 0;
