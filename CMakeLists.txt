@@ -47,7 +47,8 @@ add_library(engarde::engarde ALIAS engarde)
 if(ENGARDE_SANITIZE)
   # The SQP's QP, its iterations and the NLP's derivatives at -O2 under the sanitizers (the rest
   # is at scripts/sanitize.sh's -O1): they are most of the sanitizer tests' time, and -O2
-  # compiles them no slower. tests/sqp_rhc_test.cpp under ASan: 56 -> 46 s.
+  # compiles them about as fast (the three alone: 49.7 s, 48.7 s at -O1). tests/sqp_rhc_test.cpp
+  # under ASan: 56 -> 46 s.
   set_source_files_properties(src/control/qp_block_tridiagonal.cpp src/control/sqp_rhc.cpp
     src/control/rhc_problem.cpp PROPERTIES COMPILE_OPTIONS "-O2")
 endif()
