@@ -2,10 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 
 #include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/simulator.hpp"
+#include "engarde/simulation/study.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
@@ -175,41 +180,164 @@ TEST(PhysicalLimit, DeterministicForAScenario) {
   EXPECT_EQ(a.blockable, b.blockable);
   EXPECT_EQ(a.earliest_block, b.earliest_block);
   EXPECT_EQ(a.witness_q, b.witness_q);
-  EXPECT_DOUBLE_EQ(default_reaction_time(s), s.camera.frame_period + s.defender.t_int);
 }
 
-// The bound must hold: no simulated defender meets the blade before the limit. Today's
-// simulator lets a defender move from t = 0 (its first cycle plans at once), so the limit it
-// must respect is the one with no reaction time.
-TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
+// sim.reaction_ms: unset, one frame period plus one T_int; set, the key (Example 1 sets 0, the
+// paper's timing); the simulator reports the one it held the defender to.
+TEST(PhysicalLimit, ReactionTimeIsTheKeyOrOneFramePlusOneCycle) {
+  Scenario s = test::example1();
+  ASSERT_TRUE(s.sim.reaction.has_value());
+  EXPECT_EQ(default_reaction_time(s), 0.0);
+  s.sim.reaction.reset();
+  EXPECT_DOUBLE_EQ(default_reaction_time(s), s.camera.frame_period + s.defender.t_int);
+  s.sim.reaction = 0.035;
+  EXPECT_EQ(default_reaction_time(s), 0.035);
+}
+
+// One generated attack of each kind, 1 px noise, the SQP controller, with the default reaction.
+std::vector<Scenario> one_attack_of_each_kind(Referee referee) {
   AttackGeneratorOptions g;
   g.count = 4;
   g.seed = 41;
   g.mix = {0.25, 0.25, 0.25, 0.25};
-  const Scenario& base = test::example1();
-  int contacts = 0;
+  Scenario base = test::example1();
+  base.sim.referee = referee;
+  std::vector<Scenario> out;
   for (const GeneratedAttack& a : generate_attack_set(base, g)) {
     Scenario s = base;
     s.attack = a.segments;
     s.sim.end = 0.32;
+    s.sim.reaction.reset();  // one frame period plus one T_int: 20 ms
     s.camera.noise_px = 1.0;
     s.controller.solver = RhcSolver::kSqp;
-    PhysicalLimitOptions o;
-    o.reaction = 0.0;
-    const PhysicalLimit lim = physical_limit(s, undefended_hit_time(s), o);
-    for (DefenderMode mode : {DefenderMode::kOracle, DefenderMode::kRhc}) {
+    out.push_back(s);
+  }
+  return out;
+}
+
+constexpr DefenderMode kAllModes[] = {DefenderMode::kRhc, DefenderMode::kOracle, DefenderMode::kBlind,
+                                      DefenderMode::kRandom, DefenderMode::kStatic};
+
+// No defender of any mode moves before sim.reaction_ms: every command before it is zero, and
+// the arm is still at Theta_0 (under physics the servo holds it there, under touch it does
+// not move); the moving modes do move after it.
+TEST(PhysicalLimit, NoDefenderMovesBeforeTheReactionTime) {
+  for (Referee referee : {Referee::kTouch, Referee::kPhysics}) {
+    Scenario s = one_attack_of_each_kind(referee)[0];
+    s.sim.end = 0.06;
+    const double tr = default_reaction_time(s);
+    ASSERT_NEAR(tr, 0.020, 1e-12);
+    for (DefenderMode mode : kAllModes) {
       s.defender.mode = mode;
       SimOptions so;
-      so.record_trajectory = false;
+      so.replay_undefended = false;
       so.physical_limit = false;
       const RunResult r = simulate(s, so);
-      if (!r.contact_time) continue;
-      ++contacts;
-      ASSERT_TRUE(lim.blockable) << to_string(a.kind);
-      EXPECT_GE(*r.contact_time, *lim.earliest_block) << to_string(a.kind);
+      EXPECT_DOUBLE_EQ(r.reaction, tr);
+      double moved_after = 0.0;
+      for (const TrajectoryRow& row : r.trajectory) {
+        if (row.t + 1e-9 < tr) {
+          EXPECT_EQ(row.ud, Vec6::Zero()) << to_string(mode) << " at " << row.t * 1e3 << " ms";
+          EXPECT_LE((row.qd - s.defender_q0).cwiseAbs().maxCoeff(), 1e-9)
+              << to_string(mode) << " at " << row.t * 1e3 << " ms";
+        } else {
+          moved_after = std::max(moved_after, row.ud.cwiseAbs().maxCoeff());
+        }
+      }
+      if (mode == DefenderMode::kStatic)
+        EXPECT_EQ(moved_after, 0.0);
+      else
+        EXPECT_GT(moved_after, 0.0) << to_string(mode) << ": never moved";
     }
   }
-  EXPECT_GT(contacts, 0);  // the check ran on some contact
+}
+
+// The bound must hold: with the reaction time the simulator enforces, no defender of any mode
+// meets the blade before its run's limit, under either referee.
+TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
+  int contacts = 0;
+  double margin = INFINITY;
+  for (Referee referee : {Referee::kTouch, Referee::kPhysics}) {
+    for (Scenario s : one_attack_of_each_kind(referee)) {
+      for (DefenderMode mode : kAllModes) {
+        s.defender.mode = mode;
+        SimOptions so;
+        so.record_trajectory = false;
+        const RunResult r = simulate(s, so);
+        ASSERT_TRUE(r.limit.has_value());
+        EXPECT_DOUBLE_EQ(r.limit_reaction, default_reaction_time(s));
+        if (!r.contact_time) continue;
+        ++contacts;
+        ASSERT_TRUE(r.limit->blockable) << to_string(mode);
+        EXPECT_GE(*r.contact_time, *r.limit->earliest_block)
+            << to_string(mode) << (referee == Referee::kTouch ? " touch" : " physics");
+        margin = std::min(margin, *r.contact_time - *r.limit->earliest_block);
+      }
+    }
+  }
+  std::printf("%d contacts, the earliest %.1f ms after its limit\n", contacts, margin * 1e3);
+  EXPECT_GT(contacts, 5);  // the check ran on contacts
+}
+
+// The same over a whole study as `engarde study` runs it (two workers): a small generated study
+// of every mode under the physics referee with the default reaction time; for every run the
+// first contact comes no earlier than that run's limit.earliest_block_ms.
+TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
+  const std::string example = std::filesystem::absolute("examples/example1.toml").string();
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("engarde_limit_study_" + std::to_string(::getpid()) + ".toml"))
+          .string();
+  std::ofstream(path) << "name = \"limit\"\nscenario = \"" << example << "\"\n"
+                      << R"(set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
+       "sim.hit_radius_mm=50", "sim.reaction_ms=20"]
+[attacks]
+kind = "generated"
+count = 6
+seed = 2026
+hit_min_ms = 150
+hit_max_ms = 300
+mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
+guard_clearance_mm = 80
+[[variant]]
+name = "static"
+set = ["defender.mode=\"static\""]
+[[variant]]
+name = "blind"
+set = ["defender.mode=\"blind\""]
+[[variant]]
+name = "random"
+set = ["defender.mode=\"random\""]
+[[variant]]
+name = "rhe"
+set = ["defender.mode=\"rhc\""]
+[[variant]]
+name = "oracle"
+set = ["defender.mode=\"oracle\""]
+)";
+  const StudySpec spec = load_study(path);
+  std::filesystem::remove(path);
+  const std::vector<StudyRun> runs = expand_study(spec);
+  ASSERT_EQ(runs.size(), 30u);
+  StudyOptions opt;
+  opt.jobs = 2;
+  const StudyOutcome out = run_study(runs, opt);
+  ASSERT_EQ(out.records.size(), runs.size());
+  int contacts = 0;
+  double margin = INFINITY;
+  for (const RunRecord& rec : out.records) {
+    const RunMetrics& m = rec.metrics;
+    const std::string who = spec.variants[rec.variant].name + "/attack" + std::to_string(rec.attack);
+    ASSERT_TRUE(rec.error.empty()) << who << ": " << rec.error;
+    ASSERT_TRUE(m.limit_computed) << who;
+    EXPECT_EQ(m.limit_reaction_ms, 20.0) << who;
+    if (!m.contact_time_ms) continue;
+    ++contacts;
+    ASSERT_TRUE(m.limit_blockable) << who;
+    EXPECT_GE(*m.contact_time_ms, *m.limit_earliest_block_ms) << who;
+    margin = std::min(margin, *m.contact_time_ms - *m.limit_earliest_block_ms);
+  }
+  std::printf("%d contacts, the earliest %.1f ms after its limit\n", contacts, margin);
+  EXPECT_GE(contacts, 5);
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -144,6 +145,46 @@ TEST(Scenario, RefereeKeysRoundTrip) {
   // A servo too fast for the MuJoCo step is refused, naming the key that was set.
   EXPECT_NE(error({{"sim.referee", "\"physics\""}, {"sim.servo_hz", "400"}}).find("sim.servo_hz"),
             std::string::npos);
+}
+
+// sim.reaction_ms (docs/scenario.md): Example 1 sets 0 (the paper's timing); unset it is one
+// frame period plus one T_int and stays unset through to_toml (written as a comment), so the
+// default follows the frame period; set it round-trips; a bad value names file:line:key.
+TEST(Scenario, ReactionKeyRoundTrips) {
+  const Scenario ex = load_scenario("examples/example1.toml");
+  ASSERT_TRUE(ex.sim.reaction.has_value());
+  EXPECT_EQ(*ex.sim.reaction, 0.0);
+  EXPECT_EQ(ex.reaction_time(), 0.0);
+  Scenario unset = ex;
+  unset.sim.reaction.reset();
+  EXPECT_DOUBLE_EQ(unset.reaction_time(), unset.camera.frame_period + unset.defender.t_int);
+  const std::string text = to_toml(unset);
+  EXPECT_NE(text.find("# reaction_ms = 20.0 (unset"), std::string::npos) << text;
+  const Scenario back = load_scenario_text(text, "resolved.toml");
+  EXPECT_FALSE(back.sim.reaction.has_value());
+  EXPECT_EQ(to_toml(back), text);
+  EXPECT_DOUBLE_EQ(load_scenario_text(text, "resolved.toml", {{"camera.frame_period_ms", "10"}}).reaction_time(),
+                   0.025);
+  const Scenario set = load_scenario("examples/example1.toml", {{"sim.reaction_ms", "35"}});
+  EXPECT_NEAR(*set.sim.reaction, 0.035, 1e-15);
+  const Scenario set_back = load_scenario_text(to_toml(set), "resolved.toml");
+  EXPECT_EQ(set_back.sim.reaction, set.sim.reaction);
+  EXPECT_EQ(to_toml(set_back), to_toml(set));
+  EXPECT_NE(describe(set).find("reaction 35.0000 ms"), std::string::npos) << describe(set);
+  EXPECT_NE(describe(unset).find("reaction 20.0000 ms (one frame period + T_int)"), std::string::npos);
+  std::string bad = to_toml(set);
+  const size_t at = bad.find("reaction_ms = 35");
+  ASSERT_NE(at, std::string::npos);
+  bad.replace(at, 16, "reaction_ms = -5");
+  const int line = 1 + static_cast<int>(std::count(bad.begin(), bad.begin() + static_cast<long>(at), '\n'));
+  try {
+    load_scenario_text(bad, "bad.toml");
+    ADD_FAILURE() << "a negative reaction time loaded";
+  } catch (const ScenarioError& x) {
+    EXPECT_NE(std::string(x.what()).find("bad.toml:" + std::to_string(line) + ": sim.reaction_ms: expected a number >= 0"),
+              std::string::npos)
+        << x.what();
+  }
 }
 
 // Each class of bad input: the message names the file, the line, the key, and what was expected.

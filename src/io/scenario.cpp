@@ -42,6 +42,10 @@ Vec6 Scenario::attack_qdot(double t) const {
   return u;
 }
 
+double Scenario::reaction_time() const {
+  return sim.reaction ? *sim.reaction : camera.frame_period + defender.t_int;
+}
+
 Vec6 Scenario::attacker_q(double t) const {
   Vec6 q = attacker_q0;
   for (size_t i = 0; i < attack.size(); ++i) {
@@ -260,6 +264,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   s.sim.servo_hz = number(c, ms, "sim", "servo_hz", s.sim.servo_hz, 1.0, kPositive);
   s.sim.blade_friction = number(c, ms, "sim", "blade_friction", s.sim.blade_friction, 1.0, kNonNegative);
   s.sim.contact_time = number(c, ms, "sim", "contact_time_ms", s.sim.contact_time, 1e-3, kPositive);
+  if (const toml::node* n = take(c, ms, "sim", "reaction_ms"))
+    s.sim.reaction = 1e-3 * as_number(c, "sim.reaction_ms", *n, kNonNegative);
 
   report_unknown(c, root, "");
   validate(s);

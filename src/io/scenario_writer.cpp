@@ -87,7 +87,9 @@ std::string describe(const Scenario& s) {
     os << "  from " << a.from * 1e3 << " ms  qdot_deg_s [" << (a.qdot * kRadToDeg).transpose()
        << "]\n";
   os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
-     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm, reaction "
+     << s.reaction_time() * 1e3 << " ms" << (s.sim.reaction ? "" : " (one frame period + T_int)")
+     << " (no defender moves before it)\n";
   const ArmDynamics& dyn = m.dynamics;
   os << "referee    " << (s.sim.referee == Referee::kTouch ? "touch (first touch ends the run)"
                                                           : "physics (MuJoCo)")
@@ -230,6 +232,13 @@ std::string to_toml(const Scenario& s) {
      << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz)
      << "\nblade_friction = " << num(s.sim.blade_friction)
      << "\ncontact_time_ms = " << num(s.sim.contact_time * 1e3) << "\n";
+  // Unset, the reaction follows the frame period and T_int: written as a comment, so a resolved
+  // scenario read back with another frame period still gets its own default.
+  if (s.sim.reaction)
+    os << "reaction_ms = " << num(*s.sim.reaction * 1e3) << "\n";
+  else
+    os << "# reaction_ms = " << num(s.reaction_time() * 1e3)
+       << " (unset: one camera frame period plus one T_int)\n";
   for (const AttackSegment& a : s.attack)
     os << "\n[[attack]]\nfrom_ms = " << num(a.from * 1e3) << "\nqdot_deg_s = " << arr(a.qdot, kRadToDeg)
        << "\n";

@@ -144,7 +144,7 @@ class ReachSolver {
 
 }  // namespace
 
-double default_reaction_time(const Scenario& s) { return s.camera.frame_period + s.defender.t_int; }
+double default_reaction_time(const Scenario& s) { return s.reaction_time(); }
 
 void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction, Vec6* lo, Vec6* hi) {
   const double moving = std::max(0.0, t - reaction);

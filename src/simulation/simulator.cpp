@@ -98,6 +98,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   const bool runs_estimator =
       s.defender.mode == DefenderMode::kRhc || s.defender.mode == DefenderMode::kBlind;
   const bool blind = s.defender.mode == DefenderMode::kBlind;
+  const double reaction = default_reaction_time(s);  // sim.reaction_ms: no defender moves before
+  r.reaction = reaction;
 
   Vec6 ud_prev = Vec6::Zero();  // the defender's velocity over the last step (the camera's blur)
   std::deque<std::pair<long, Frame>> in_flight;  // (delivery step, frame)
@@ -169,8 +171,11 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
         defender.take_effect_at((k + std::ceil(wall / dt)) * dt);
     }
 
-    // The arm follows what a real arm would be sent (Defender::command_at), held over the step.
-    const Vec6 ud = at_end_stops(model, qd, defender.command_at(t + 0.5 * dt), dt, &r.limit_violations);
+    // The arm follows what a real arm would be sent (Defender::command_at), held over the step;
+    // before the reaction time nothing is sent, whatever the mode (the step that starts at or
+    // after it is the first that moves).
+    const Vec6 sent = t + 1e-9 < reaction ? Vec6::Zero() : defender.command_at(t + 0.5 * dt);
+    const Vec6 ud = at_end_stops(model, qd, sent, dt, &r.limit_violations);
     if (o.record_trajectory) {
       row.qd = qd;
       row.ud = ud;

@@ -6,6 +6,7 @@
 /// part needs live beside that part (model/camera.hpp, estimation/settings.hpp,
 /// control/settings.hpp); a Scenario gathers them with the attack script and the simulator's.
 #include <map>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -55,6 +56,11 @@ struct SimSettings {
   /// `sim.contact_time_ms`: time constant of the blade contact (MuJoCo solref, critically
   /// damped); it stands for the blades' flex, which the rigid capsules lack (docs/referee.md), s
   double contact_time = 1e-3;
+  /// `sim.reaction_ms`: no defender of any mode moves before this (its commands are zero: the
+  /// physics servo holds Theta_0, the touch arm stands still), and the physical limit assumes
+  /// the same (docs/limit.md), s. Unset: one camera frame period plus one T_int (the first frame
+  /// must arrive, the first cycle must run on it); Scenario::reaction_time() resolves it.
+  std::optional<double> reaction;
 };
 
 struct Scenario {
@@ -80,6 +86,8 @@ struct Scenario {
   /// @brief True attacker joint angles at time t (s): exact integral of the piecewise-constant
   /// script from attacker_q0.
   Vec6 attacker_q(double t) const;
+  /// @brief `sim.reaction_ms` resolved (s): the key, or one frame period plus one T_int.
+  double reaction_time() const;
 };
 
 /// @brief One `--set KEY=VALUE` override; VALUE is TOML (`0`, `"ekf"`, `[1,2,3]`).

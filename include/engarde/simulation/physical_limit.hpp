@@ -30,9 +30,10 @@ struct PhysicalLimitOptions {
   unsigned seed = 1;       ///< of the random starts (the result is deterministic)
 };
 
-/// @brief The reaction time a scenario implies by default: one camera frame period (the first
-/// frame must arrive) plus one T_int (the first cycle must run). The one place to read
-/// `sim.reaction_ms` from once the simulator holds every defender still until then.
+/// @brief The reaction time of a scenario: `sim.reaction_ms`, unset one camera frame period
+/// (the first frame must arrive) plus one T_int (the first cycle must run). The simulator holds
+/// every defender still until then and the limit lets its defender move from then: both read it
+/// here, so they cannot disagree.
 double default_reaction_time(const Scenario& s);
 
 struct PhysicalLimit {

@@ -58,6 +58,7 @@ struct RunResult {
   /// The physical limit of this attack (SimOptions::physical_limit; docs/limit.md).
   std::optional<PhysicalLimit> limit;
   double limit_reaction = 0.0;  ///< s: the reaction time the limit assumed
+  double reaction = 0.0;  ///< s: sim.reaction_ms resolved; every command before it was zero
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
   int frames_tip_seen = 0, frames_base_seen = 0;  ///< frames in which that point was seen
   double end_time = 0.0;
