@@ -20,6 +20,7 @@ const Scenario& example1() {
 
 Scenario with_kind(int kind) {
   Scenario s = example1();
+  s.sim.reaction.reset();  // the default reaction (20 ms); example1.toml sets the paper's 0
   if (kind < 0) return s;
   AttackGeneratorOptions o;
   o.count = 1;
