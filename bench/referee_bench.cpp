@@ -1,17 +1,30 @@
-// What the physics referee costs (docs/referee.md, "Cost"): one closed-loop run of Example 1
-// with the SQP controller under sim.referee = "touch" and "physics".
-//  - BM_Run/<referee>/150: the run cut at 150 ms, before the blades meet or the attack lands
-//    under either referee, so both simulate the same stretch and do the same number of cycles;
-//    the ratio is the referee's own cost.
-//  - BM_Run/<referee>/400: the whole run as `engarde run` does it (touch ends at the first touch,
-//    physics goes on to the hit or sim.end, so it also runs more cycles).
-//  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone.
+// What the physics referee costs (docs/referee.md, "Cost"): closed-loop runs under
+// sim.referee = "touch" and "physics", the same scenarios, the SQP controller.
+//  - BM_Paired/<end_ms>/<limit>: the runs a study makes, timed whole, as run_one does them:
+//    the undefended replay, the physical limit and the closed loop (SimOptions defaults, except
+//    that nothing is reused from an earlier run: reuse_attack_facts = false, so every run pays
+//    for its limit and replay, as the first variant of an attack in a study does). Ten attacks
+//    of examples/referee.toml's generator (its seed and mix, 1 px noise, the RHE defender, the
+//    default 20 ms reaction), each run once under touch and then under physics, in thread CPU
+//    time; the counters are per run, and `ratio` is physics over touch. end_ms 150 cuts every run at 150 ms, before
+//    most attacks land under either referee, so both simulate about the same stretch; 0 is the
+//    whole run (touch ends at the first touch, physics goes on to the hit or sim.end). limit 0
+//    leaves the physical limit out (it is the same kinematic computation under both referees,
+//    and a study computes it once per attack, not once per run).
+//  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
+//  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone, arms apart.
 // Run: build/referee_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
-#include <string>
+#include <time.h>
 
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include "engarde/io/study.hpp"
 #include "engarde/simulation/referee.hpp"
+#include "engarde/simulation/study.hpp"
 #include "engarde/simulation/simulator.hpp"
 
 namespace {
@@ -23,6 +36,79 @@ engarde::Scenario scenario(bool physics, double end_ms) {
        {"sim.referee", physics ? "\"physics\"" : "\"touch\""},
        {"sim.end_ms", std::to_string(end_ms)}});
 }
+
+// The first ten runs of referee.toml's "rhe" variant, under the given referee.
+std::vector<engarde::Scenario> attacks(bool physics, double end_ms) {
+  const engarde::StudySpec spec = engarde::load_study(std::string(ENGARDE_SOURCE_DIR) + "/examples/referee.toml");
+  engarde::StudySpec small = spec;
+  small.generator.count = 10;
+  small.variants.clear();
+  for (const engarde::StudyVariant& v : spec.variants)
+    if (v.name == "rhe") small.variants.push_back(v);
+  std::vector<engarde::Scenario> out;
+  for (engarde::StudyRun& r : engarde::expand_study(small)) {
+    r.scenario.sim.referee = physics ? engarde::Referee::kPhysics : engarde::Referee::kTouch;
+    if (end_ms > 0) r.scenario.sim.end = end_ms * 1e-3;
+    out.push_back(r.scenario);
+  }
+  return out;
+}
+
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// Paired: each attack's touch run, then its physics run, timed in thread CPU seconds (the
+// machine is shared; wall time would count the other users), so a change of load between the
+// two halves does not bias the ratio.
+void BM_Paired(benchmark::State& state) {
+  const double end_ms = static_cast<double>(state.range(0));
+  const std::vector<engarde::Scenario> touch = attacks(false, end_ms), physics = attacks(true, end_ms);
+  engarde::SimOptions o;
+  o.record_trajectory = false;
+  o.reuse_attack_facts = false;
+  o.physical_limit = state.range(1) == 1;
+  double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
+  for (auto _ : state) {
+    for (size_t a = 0; a < touch.size(); ++a) {
+      for (int k = 0; k < 2; ++k) {
+        const double t0 = thread_cpu_seconds();
+        const auto w0 = std::chrono::steady_clock::now();
+        const engarde::RunResult r = engarde::simulate(k == 0 ? touch[a] : physics[a], o);
+        cpu[k] += thread_cpu_seconds() - t0;
+        wall[k] += std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+        simulated[k] += r.end_time;
+        cycles[k] += static_cast<double>(r.cycles.size());
+        world[k] += r.world_time;
+        if (k == 0 && r.limit) limit += r.limit->wall_time;
+        benchmark::DoNotOptimize(r.outcome);
+      }
+    }
+  }
+  const double n = static_cast<double>(touch.size() * state.iterations());
+  state.counters["touch_cpu_ms"] = cpu[0] / n * 1e3;
+  state.counters["physics_cpu_ms"] = cpu[1] / n * 1e3;
+  state.counters["ratio"] = cpu[1] / cpu[0];
+  state.counters["touch_sim_ms"] = simulated[0] / n * 1e3;
+  state.counters["physics_sim_ms"] = simulated[1] / n * 1e3;
+  state.counters["touch_cycles"] = cycles[0] / n;
+  state.counters["physics_cycles"] = cycles[1] / n;
+  state.counters["limit_wall_ms"] = limit / n * 1e3;
+  // The judged world's own time (RunResult::world_time: building it, its steps, the undefended
+  // replay; wall time, so on a shared machine read it against the same run's other counters).
+  state.counters["touch_wall_ms"] = wall[0] / n * 1e3;
+  state.counters["physics_wall_ms"] = wall[1] / n * 1e3;
+  state.counters["touch_world_ms"] = world[0] / n * 1e3;
+  state.counters["physics_world_ms"] = world[1] / n * 1e3;
+}
+BENCHMARK(BM_Paired)
+    ->ArgsProduct({{150, 0}, {1, 0}})
+    ->ArgNames({"end_ms", "limit"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->UseRealTime();
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
@@ -15,6 +16,11 @@ namespace {
 
 constexpr const char* kPrefix[2] = {"d", "a"};
 constexpr double kSeparation = 1e-3;  // s apart before a touch counts as a new contact
+// w h of a coarse MuJoCo step. Stability asks w h <= 0.2; accuracy asks less: semi-implicit
+// Euler's error in the servo's velocity lag (time constant 1 / w) grows with w h, and at 0.2
+// the arms' paths drifted 3.5 mm from the fine steps' within 140 ms. 0.05 (3 steps of 1 / 3 ms
+// at 20 Hz) keeps them within about a millimetre.
+constexpr double kCoarseWh = 0.05;
 
 // Numbers in the MJCF with every digit a double has, so MuJoCo's frames equal the DH model's
 // to rounding (tests/physics_world_test.cpp checks 1e-9 m).
@@ -108,6 +114,10 @@ std::string PhysicsWorld::mjcf(const Scenario& s) {
      // mj_step1 and mj_step2 (PhysicsWorld::advance).
      << "  <option timestep=\"" << num(s.sim.dt / n)
      << "\" gravity=\"0 0 -9.81\" integrator=\"Euler\"/>\n"
+     // Sizes for what can happen: the two blades touch in at most a few points (4 rows each,
+     // pyramidal friction) and the 12 joint limits; MuJoCo's default stack (10 MB for this
+     // model) would be zeroed by every mj_makeData, which cost more than the run's physics.
+     << "  <size njmax=\"64\" nconmax=\"16\" nstack=\"100000\"/>\n"
      << "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.7 1\"/></default>\n"
      << "  <worldbody>\n";
   write_arm(os, s, 0);
@@ -127,20 +137,63 @@ std::string PhysicsWorld::mjcf(const Scenario& s) {
   return os.str();
 }
 
-PhysicsWorld::PhysicsWorld(const Scenario& s) : s_(s) {
-  const std::string xml = mjcf(s);
-  // Loaded from memory through MuJoCo's virtual file system (mjVFS is ~2 MB: on the heap).
-  auto vfs = std::make_unique<mjVFS>();
-  mj_defaultVFS(vfs.get());
-  const char* name = "engarde.xml";
-  if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0)
-    throw std::runtime_error("MuJoCo: cannot make the model file in the VFS");
-  const int f = mj_findFileVFS(vfs.get(), name);
-  std::memcpy(vfs->filedata[f], xml.data(), xml.size());
-  char error[1000] = "";
-  m_ = mj_loadXML(name, vfs.get(), error, sizeof error);
-  mj_deleteVFS(vfs.get());
-  if (!m_) throw std::runtime_error(std::string("MuJoCo rejected the generated model: ") + error);
+namespace {
+
+// Compiling the MJCF (mj_loadXML: parse, compile, inertias) costs about 10 ms, more than 100
+// simulated milliseconds of the world far apart; the runs of a study share a few models (the
+// variants of one scene), so each process keeps the last compiled ones, keyed by their text,
+// and every world gets its own copy (mj_copyModel, microseconds): it sets its own time step.
+class ModelCache {
+ public:
+  ~ModelCache() {
+    for (auto& e : entries_) mj_deleteModel(e.second);
+  }
+  // A new model the caller owns (mj_deleteModel), compiled from `xml` or copied from the cache.
+  mjModel* copy(const std::string& xml) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto& e : entries_)
+      if (e.first == xml) return mj_copyModel(nullptr, e.second);
+    mjModel* m = compile(xml);
+    if (entries_.size() >= kEntries) {
+      mj_deleteModel(entries_.front().second);
+      entries_.erase(entries_.begin());
+    }
+    entries_.emplace_back(xml, m);
+    return mj_copyModel(nullptr, m);
+  }
+
+ private:
+  static constexpr size_t kEntries = 8;
+  static mjModel* compile(const std::string& xml) {
+    // Loaded from memory through MuJoCo's virtual file system (mjVFS is ~2 MB: on the heap).
+    auto vfs = std::make_unique<mjVFS>();
+    mj_defaultVFS(vfs.get());
+    const char* name = "engarde.xml";
+    if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0)
+      throw std::runtime_error("MuJoCo: cannot make the model file in the VFS");
+    const int f = mj_findFileVFS(vfs.get(), name);
+    std::memcpy(vfs->filedata[f], xml.data(), xml.size());
+    char error[1000] = "";
+    mjModel* m = mj_loadXML(name, vfs.get(), error, sizeof error);
+    mj_deleteVFS(vfs.get());
+    if (!m) throw std::runtime_error(std::string("MuJoCo rejected the generated model: ") + error);
+    return m;
+  }
+  std::mutex mutex_;
+  std::vector<std::pair<std::string, mjModel*>> entries_;
+};
+
+ModelCache& model_cache() {
+  static ModelCache cache;
+  return cache;
+}
+
+}  // namespace
+
+PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), stepping_(stepping) {
+  m_ = model_cache().copy(mjcf(s));
+  if (!m_) throw std::runtime_error("MuJoCo: cannot copy the model");
+  fine_h_ = m_->opt.timestep;
   d_ = mj_makeData(m_);
   if (!d_) {
     mj_deleteModel(m_);
@@ -168,6 +221,7 @@ void PhysicsWorld::set_pose(const Vec6& qd, const Vec6& qa) {
   }
   for (int i = 0; i < m_->nv; ++i) d_->qvel[i] = 0.0;
   mj_kinematics(m_, d_);
+  stage1_done_ = false;
 }
 
 double PhysicsWorld::time() const { return d_->time; }
@@ -201,7 +255,7 @@ BladeSegment PhysicsWorld::blade(Side side) const {
 }
 
 int PhysicsWorld::substeps(double dt) const {
-  return std::max(1, static_cast<int>(std::lround(dt / m_->opt.timestep)));
+  return std::max(1, static_cast<int>(std::lround(dt / fine_h_)));
 }
 
 // The servos (docs/referee.md), the same for both arms: a position loop feeding a velocity
@@ -271,15 +325,106 @@ double PhysicsWorld::blade_force() const {
   return f;
 }
 
+// Fastest point of a blade now: points of a segment move with velocities interpolated between
+// its ends (the blade is rigid), so its two ends bound it (MuJoCo's site velocities, after
+// mj_step1 or mj_fwdVelocity of the current state).
+double PhysicsWorld::blade_speed(Side side) const {
+  const int k = static_cast<int>(side);
+  double v = 0.0;
+  for (int site : {base_site_[k], tip_site_[k]}) {
+    mjtNum res[6];
+    mj_objectVelocity(m_, d_, mjOBJ_SITE, site, res, 0);
+    v = std::max(v, std::sqrt(res[3] * res[3] + res[4] * res[4] + res[5] * res[5]));
+  }
+  return v;
+}
+
+// How far the state is from anything the judge must see: the blades' gap (segment distance
+// minus twice the radius) and the attacker's blade's gap to the nearest target (minus the hit
+// radius), m, with the blades' speeds, m/s (state after mj_step1).
+PhysicsWorld::Clearance PhysicsWorld::clearance() const {
+  Clearance c;
+  const BladeSegment a = blade(Side::kAttacker), d = blade(Side::kDefender);
+  c.blades = segment_distance(a, d) - 2.0 * s_.sim.blade_radius;
+  c.target = INFINITY;
+  for (const Vec3& target : s_.scene.targets)
+    c.target = std::min(c.target, point_segment_distance(target, a) - s_.sim.hit_radius);
+  c.v_attacker = blade_speed(Side::kAttacker);
+  c.v_defender = blade_speed(Side::kDefender);
+  return c;
+}
+
+// One MuJoCo step of h from the state mj_step1 has just computed: servos, then integration.
+void PhysicsWorld::integrate(double h) {
+  m_->opt.timestep = h;
+  servo_torques();
+  mj_step2(m_, d_);
+}
+
+// Far from contact and from the targets, one step of sim.dt (or the fewest steps that keep the
+// explicit servo at w h <= 0.2) replaces the fine sub-steps. It is kept only if it provably
+// cannot have missed a touch or a hit: with speeds bounded over the step by 1.5 times the
+// larger of its start and end speeds (the touch referee's margin for the change of the
+// Jacobians within a step), a gap g(t) with |g'| <= L stays positive over [t, t + dt] when
+// g(t) + g(t + dt) > L dt. Otherwise the state goes back and the step is taken at
+// sim.physics_dt as before. Both decisions depend on the state only: runs stay deterministic.
+bool PhysicsWorld::try_coarse(double dt) {
+  const Clearance c0 = clearance();
+  const double margin = 1e-3;  // m: stay fine within a millimetre whatever the speeds
+  if (c0.blades < margin + 2.0 * (c0.v_attacker + c0.v_defender) * dt) return false;
+  if (c0.target < margin + 2.0 * c0.v_attacker * dt) return false;
+  const double w = 2.0 * kPi * s_.sim.servo_hz;
+  const int n = std::max(1, static_cast<int>(std::ceil(w * dt / kCoarseWh - 1e-9)));
+  if (n >= substeps(dt)) return false;  // no fewer steps than the fine ones
+  // Save what a step changes (no actuator state, mocap or sensors in this model).
+  const int nq = m_->nq, nv = m_->nv, nu = m_->nu;
+  saved_.assign(static_cast<size_t>(nq + 3 * nv + nu + 1), 0.0);
+  double* p = saved_.data();
+  std::memcpy(p, d_->qpos, sizeof(mjtNum) * nq);
+  std::memcpy(p + nq, d_->qvel, sizeof(mjtNum) * nv);
+  std::memcpy(p + nq + nv, d_->qacc_warmstart, sizeof(mjtNum) * nv);
+  std::memcpy(p + nq + 2 * nv, d_->qacc, sizeof(mjtNum) * nv);
+  std::memcpy(p + nq + 3 * nv, d_->ctrl, sizeof(mjtNum) * nu);
+  p[nq + 3 * nv + nu] = d_->time;
+  const Vec6 ref = qd_ref_;
+  for (int k = 0; k < n; ++k) {
+    if (k > 0) mj_step1(m_, d_);
+    integrate(dt / n);
+  }
+  mj_step1(m_, d_);  // the end state's positions and velocities (the next step's first stage)
+  const Clearance c1 = clearance();
+  const double va = 1.5 * std::max(c0.v_attacker, c1.v_attacker) + 1e-3;
+  const double vd = 1.5 * std::max(c0.v_defender, c1.v_defender) + 1e-3;
+  bool ok = c1.blades > 0 && c1.target > 0 && c0.blades + c1.blades > (va + vd) * dt &&
+            c0.target + c1.target > va * dt && !blades_touch();
+  if (ok) {
+    ++coarse_steps_;
+    stage1_done_ = true;
+    return true;
+  }
+  std::memcpy(d_->qpos, p, sizeof(mjtNum) * nq);
+  std::memcpy(d_->qvel, p + nq, sizeof(mjtNum) * nv);
+  std::memcpy(d_->qacc_warmstart, p + nq + nv, sizeof(mjtNum) * nv);
+  std::memcpy(d_->qacc, p + nq + 2 * nv, sizeof(mjtNum) * nv);
+  std::memcpy(d_->ctrl, p + nq + 3 * nv, sizeof(mjtNum) * nu);
+  d_->time = p[nq + 3 * nv + nu];
+  qd_ref_ = ref;
+  mj_step1(m_, d_);
+  return false;
+}
+
 PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
   PhysicsStep e;
   ud_ = ud;
+  // Position and velocity stages (kinematics, collisions, mass matrix, bias forces) for the
+  // state at d->time, unless a coarse step has just computed them for this state.
+  if (!stage1_done_) mj_step1(m_, d_);
+  stage1_done_ = false;
+  if (stepping_ == Stepping::kAdaptive && try_coarse(dt)) return e;  // state after mj_step1
   const int n = substeps(dt);
   for (int k = 0; k < n; ++k) {
-    // Position and velocity stages (kinematics, collisions, mass matrix, bias forces) for the
-    // state at d->time, then the judge's checks on that state, then the servos, then the
-    // integration.
-    mj_step1(m_, d_);
+    // The judge's checks on the state at d->time, then the servos, then the integration.
+    if (k > 0) mj_step1(m_, d_);
     const double t = d_->time;
     const bool touch = blades_touch();
     // Separate contacts: a touch after the blades were apart for at least 1 ms (shorter gaps are
@@ -295,13 +440,13 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
       for (const Vec3& target : s_.scene.targets)
         if (point_segment_distance(target, a) < s_.sim.hit_radius) e.hit = t;
     }
-    servo_torques();
-    mj_step2(m_, d_);
+    integrate(fine_h_);
     if (touch) {
       const double f = blade_force();
       e.max_contact_force = std::max(e.max_contact_force, f);
       max_force_ = std::max(max_force_, f);
     }
+    ++fine_steps_;
     if (e.hit) break;  // the judge has decided; the caller ends the run
   }
   mj_kinematics(m_, d_);  // sites for the state reached, so blade() matches q()

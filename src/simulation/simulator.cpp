@@ -2,8 +2,12 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <deque>
 #include <memory>
+#include <mutex>
+#include <string>
+#include <unordered_map>
 
 #include "engarde/io/defender_config.hpp"
 #include "engarde/simulation/camera_sensor.hpp"
@@ -60,6 +64,74 @@ AttackerEstimate truth_at(const Scenario& s, const RefereeWorld& world, double t
   return e;
 }
 
+// Everything the undefended hit and the physical limit depend on, exactly (every number with
+// 17 digits): both arms (models, dynamics, bases), Theta_0 of both, the targets, the attack,
+// the judged world's settings and the limit's options. Not the camera, the estimator, the
+// controller or the defender's mode: the variants of a study's attack differ only in those,
+// so they share one entry.
+std::string attack_key(const Scenario& s, const PhysicalLimitOptions* lo) {
+  std::string k;
+  k.reserve(4096);
+  char b[32];
+  auto add = [&](double v) {
+    std::snprintf(b, sizeof b, "%.17g,", v);
+    k += b;
+  };
+  auto vec = [&](const auto& v) {
+    for (int i = 0; i < v.size(); ++i) add(v[i]);
+    k += ';';
+  };
+  for (const Arm* a : {&s.scene.defender, &s.scene.attacker}) {
+    const ArmModel& m = a->model;
+    for (const DhRow& r : m.dh) add(r.alpha), add(r.a), add(r.d), add(r.theta_offset);
+    vec(m.q_max), vec(m.qdot_max), vec(m.q0), add(m.sword_length);
+    vec(m.dynamics.link_mass), add(m.dynamics.link_radius), vec(m.dynamics.torque_max);
+    add(m.dynamics.sword_mass);
+    vec(a->base.matrix().reshaped());
+  }
+  vec(s.defender_q0), vec(s.attacker_q0);
+  for (const Vec3& p : s.scene.targets) vec(p);
+  k += "attack;";
+  for (const AttackSegment& a : s.attack) add(a.from), vec(a.qdot);
+  const SimSettings& m = s.sim;
+  add(m.end), add(m.dt), add(m.blade_radius), add(m.hit_radius), add(static_cast<double>(m.referee));
+  add(m.physics_dt), add(m.servo_hz), add(m.blade_friction), add(m.contact_time);
+  if (lo) k += "limit;", add(lo->reaction), add(lo->random_starts), add(lo->tolerance), add(lo->seed);
+  return k;
+}
+
+// What a run of this attack computed before it in this process (the study's workers run the
+// variants of one attack in turn): the undefended hit, and the limit when it was asked for.
+struct AttackFacts {
+  std::optional<double> undefended_hit;
+  std::optional<PhysicalLimit> limit;
+};
+
+class AttackCache {
+ public:
+  std::optional<AttackFacts> find(const std::string& key) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = facts_.find(key);
+    if (it == facts_.end()) return std::nullopt;
+    return it->second;
+  }
+  void put(const std::string& key, AttackFacts f) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (facts_.size() >= kEntries) facts_.clear();  // a study's worker needs the last few
+    facts_.emplace(key, std::move(f));
+  }
+
+ private:
+  static constexpr size_t kEntries = 64;
+  std::mutex mutex_;
+  std::unordered_map<std::string, AttackFacts> facts_;
+};
+
+AttackCache& attack_cache() {
+  static AttackCache cache;
+  return cache;
+}
+
 }  // namespace
 
 std::optional<double> undefended_hit_time(const Scenario& s) {
@@ -78,15 +150,32 @@ std::optional<double> undefended_hit_time(const Scenario& s) {
 RunResult simulate(const Scenario& s, const SimOptions& o) {
   using Clock = std::chrono::steady_clock;
   RunResult r;
-  if (o.replay_undefended) r.undefended_hit_time = undefended_hit_time(s);
-  if (o.replay_undefended && o.physical_limit) {
+  if (o.replay_undefended) {
     PhysicalLimitOptions lo;
     lo.reaction = r.limit_reaction = o.limit_reaction >= 0 ? o.limit_reaction : default_reaction_time(s);
-    r.limit = physical_limit(s, r.undefended_hit_time, lo);
+    const std::string key = o.reuse_attack_facts ? attack_key(s, o.physical_limit ? &lo : nullptr) : "";
+    std::optional<AttackFacts> known;
+    if (o.reuse_attack_facts) known = attack_cache().find(key);
+    if (known) {
+      r.undefended_hit_time = known->undefended_hit;
+      r.limit = known->limit;
+      if (r.limit) {
+        r.limit->wall_time = 0.0;  // this run spent nothing on it
+        r.limit_reused = true;
+      }
+    } else {
+      const auto start = Clock::now();
+      r.undefended_hit_time = undefended_hit_time(s);
+      r.world_time += std::chrono::duration<double>(Clock::now() - start).count();
+      if (o.physical_limit) r.limit = physical_limit(s, r.undefended_hit_time, lo);
+      if (o.reuse_attack_facts) attack_cache().put(key, {r.undefended_hit_time, r.limit});
+    }
   }
 
   r.referee = s.sim.referee;
+  auto world_start = Clock::now();
   const std::unique_ptr<RefereeWorld> world = make_referee(s);
+  r.world_time += std::chrono::duration<double>(Clock::now() - world_start).count();
   Defender defender(defender_config(s));
   CameraSensor camera(s);
   const ArmModel& model = s.scene.defender.model;
@@ -198,7 +287,9 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     r.end_time = t;
     if (k == steps) break;
 
+    world_start = Clock::now();
     const RefereeStep e = world->advance(ud, t, dt);
+    r.world_time += std::chrono::duration<double>(Clock::now() - world_start).count();
     if (e.contact && !r.contact_time) r.contact_time = e.contact;
     if (e.contact && world->touch_ends_run()) {
       r.outcome = Outcome::kBlocked;

@@ -77,6 +77,21 @@ StudyOutcome run_study(const std::vector<StudyRun>& runs, const StudyOptions& op
   };
 
   const int jobs = std::max(1, std::min<int>(opt.jobs, static_cast<int>(todo.size())));
+  // Which worker runs which run: the variants of one attack go to the same worker in turn, so
+  // it computes the attack's undefended hit and physical limit once (SimOptions::
+  // reuse_attack_facts); the attacks are dealt out in turn. With fewer attacks than workers,
+  // the runs are dealt out one by one.
+  std::vector<int> worker_of(runs.size(), 0);
+  {
+    std::set<int> attacks;
+    for (int i : todo) attacks.insert(runs[i].attack);
+    int group = -1, last_attack = -1, k = 0;
+    for (int i : todo) {
+      if (runs[i].attack != last_attack) ++group, last_attack = runs[i].attack;
+      worker_of[i] = (static_cast<int>(attacks.size()) >= jobs ? group : k) % jobs;
+      ++k;
+    }
+  }
   if (jobs == 1) {
     for (int i : todo) {
       if (g_stop) break;
@@ -95,13 +110,13 @@ StudyOutcome run_study(const std::vector<StudyRun>& runs, const StudyOptions& op
       const pid_t pid = fork();
       if (pid < 0) throw std::runtime_error(std::string("fork: ") + std::strerror(errno));
       if (pid == 0) {
-        // Worker: runs w, w + jobs, ... of the to-do list; one JSON line each. The parent
+        // Worker: its runs of the to-do list (worker_of); one JSON line each. The parent
         // decides when to stop: a worker just ends on SIGTERM (default action).
         signal(SIGTERM, SIG_DFL);
         signal(SIGINT, SIG_IGN);
         ::close(p[0]);
-        for (size_t k = w; k < todo.size(); k += jobs)
-          if (!write_all(p[1], record_to_json_line(run_one(runs[todo[k]], todo[k])))) break;
+        for (int i : todo)
+          if (worker_of[i] == w && !write_all(p[1], record_to_json_line(run_one(runs[i], i)))) break;
         ::close(p[1]);
         _exit(0);
       }

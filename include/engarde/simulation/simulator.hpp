@@ -58,10 +58,16 @@ struct RunResult {
   /// The physical limit of this attack (SimOptions::physical_limit; docs/limit.md).
   std::optional<PhysicalLimit> limit;
   double limit_reaction = 0.0;  ///< s: the reaction time the limit assumed
+  /// The undefended hit and the limit came from an earlier run of the same attack in this
+  /// process (SimOptions::reuse_attack_facts); limit->wall_time is then 0.
+  bool limit_reused = false;
   double reaction = 0.0;  ///< s: sim.reaction_ms resolved; every command before it was zero
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
   int frames_tip_seen = 0, frames_base_seen = 0;  ///< frames in which that point was seen
   double end_time = 0.0;
+  /// Wall time spent in the judged world, s: building it, every step of the run, and the
+  /// undefended replay when this run made it (the referee's own cost; bench/referee_bench).
+  double world_time = 0.0;
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
   /// @brief Longest stretch, s, in which no frame with both tip and base seen reached the
   /// estimator (occlusion, dropped frames, latency at the start, a camera that sees nothing).
@@ -79,6 +85,10 @@ struct SimOptions {
   /// (negative: default_reaction_time(s)).
   bool physical_limit = true;
   double limit_reaction = -1.0;
+  /// Reuse the undefended hit and the limit an earlier run in this process computed for the
+  /// same attack, arms, targets, judged world and reaction (they depend on nothing else, so a
+  /// study computes them once per attack instead of once per variant). Off: always computed.
+  bool reuse_attack_facts = true;
 };
 
 /// @brief Run one scenario to its end. Deterministic for a given scenario (seeded), except the
