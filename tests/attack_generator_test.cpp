@@ -46,6 +46,22 @@ void expect_valid(const std::vector<AttackSegment>& a, const AttackGeneratorOpti
   *hit_out = *hit;
 }
 
+// An attack of a generated set with its undefended hit time, s.
+struct ValidAttack {
+  GeneratedAttack attack;
+  double hit = 0;
+};
+
+// generate_attack_set(example1, o) with every attack of the set checked by expect_valid.
+std::vector<ValidAttack> valid_attacks(const AttackGeneratorOptions& o) {
+  std::vector<ValidAttack> out;
+  for (const GeneratedAttack& a : generate_attack_set(test::example1(), o)) {
+    out.push_back({a});
+    expect_valid(a.segments, o, &out.back().hit);
+  }
+  return out;
+}
+
 TEST(AttackGenerator, KindCountsFollowTheMix) {
   EXPECT_EQ(kind_counts(10, {0.4, 0.2, 0.2, 0.2}), (std::array<int, 4>{4, 2, 2, 2}));
   EXPECT_EQ(kind_counts(7, {0.25, 0.25, 0.25, 0.25}), (std::array<int, 4>{2, 2, 2, 1}));
@@ -64,11 +80,9 @@ TEST(AttackGenerator, KindCountsFollowTheMix) {
 
 TEST(AttackGenerator, FeintsTurnPartWayToTheTarget) {
   const auto o = only(AttackKind::kFeint, 4, 21);
-  for (const GeneratedAttack& a : generate_attack_set(test::example1(), o)) {
+  for (const auto& [a, hit] : valid_attacks(o)) {
     EXPECT_EQ(a.kind, AttackKind::kFeint);
     ASSERT_EQ(a.segments.size(), 2u);
-    double hit = 0;
-    expect_valid(a.segments, o, &hit);
     const double turn = a.segments[1].from;
     EXPECT_GT(turn, 0.0);
     EXPECT_LT(turn, hit);  // the turn comes inside the attack
@@ -82,10 +96,8 @@ TEST(AttackGenerator, FeintsTurnPartWayToTheTarget) {
 
 TEST(AttackGenerator, AcceleratingThrustsSpeedUpSegmentBySegment) {
   const auto o = only(AttackKind::kAccelerating, 4, 22);
-  for (const GeneratedAttack& a : generate_attack_set(test::example1(), o)) {
+  for (const auto& [a, hit] : valid_attacks(o)) {
     ASSERT_GE(a.segments.size(), 3u);
-    double hit = 0;
-    expect_valid(a.segments, o, &hit);
     for (size_t k = 1; k < a.segments.size(); ++k) {
       EXPECT_GT(a.segments[k].from, a.segments[k - 1].from);
       EXPECT_GE(a.segments[k].qdot.norm(), 1.5 * a.segments[k - 1].qdot.norm() - 1e-12);
@@ -103,9 +115,7 @@ TEST(AttackGenerator, DisengagesKeepClearOfTheStillGuard) {
   o.guard_clearance = 0.08;
   const Scenario& base = test::example1();
   const SwordPoints g = sword_points(base.scene.defender, base.defender_q0);
-  for (const GeneratedAttack& a : generate_attack_set(base, o)) {
-    double hit = 0;
-    expect_valid(a.segments, o, &hit);
+  for (const auto& [a, hit] : valid_attacks(o)) {
     const Scenario s = with_attack(a.segments);
     double closest = INFINITY;
     for (double t = 0; t <= hit; t += 0.25e-3) {
@@ -121,11 +131,7 @@ TEST(AttackGenerator, DisengagesKeepClearOfTheStillGuard) {
 
 TEST(AttackGenerator, DirectAttacksAreOneConstantVelocity) {
   const auto o = only(AttackKind::kDirect, 3, 24);
-  for (const GeneratedAttack& a : generate_attack_set(test::example1(), o)) {
-    ASSERT_EQ(a.segments.size(), 1u);
-    double hit = 0;
-    expect_valid(a.segments, o, &hit);
-  }
+  for (const ValidAttack& v : valid_attacks(o)) ASSERT_EQ(v.attack.segments.size(), 1u);
 }
 
 TEST(AttackGenerator, SameSeedSameAttacksOfEveryKind) {

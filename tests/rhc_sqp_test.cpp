@@ -6,16 +6,22 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 
 #include "engarde/control/rhc.hpp"
 #include "engarde/control/rhc_problem.hpp"
 #include "engarde/control/rhc_sqp.hpp"
 #include "rhc_support.hpp"
+#include "test_support.hpp"
 
 namespace engarde::test {
 namespace {
@@ -76,61 +82,21 @@ struct Comparison {
 };
 
 // Fixed states: the defender's joint angles at every cycle (t = i T_int) of the IPOPT oracle loop
-// of each example, recorded by DISABLED_PrintOracleStates (run it with
-// --gtest_also_run_disabled_tests to record them again), with the attacker's true state of the
-// script at the same time. Fixed, so that the comparisons do not depend on the loop's outcome.
+// of each example, one line of six angles (rad) a cycle in tests/data/oracle_states_<example>.txt,
+// recorded by DISABLED_PrintOracleStates (run it with --gtest_also_run_disabled_tests to record
+// them again), with the attacker's true state of the script at the same time. Fixed, so that the
+// comparisons do not depend on the loop's outcome.
 const std::vector<Vec6>& oracle_states(const std::string& path) {
-  static const std::vector<Vec6> example1 = {
-      Vec6{0, 2.3561944901923448, 1.6580627893946132,
-           0, 2.0071286397934789, -0.26179938779914941},
-      Vec6{0.090824349396987331, 2.3173578289117902, 1.5533437034398856,
-           -0.11727087121530309, 2.0666444569139979, -0.073305056378948089},
-      Vec6{0.11932058674016571, 2.3588741788821821, 1.4486243564942205,
-           -0.23507525643827989, 2.0273645788915302, 0.11518962518438125},
-      Vec6{0.18000552614158399, 2.3201095630793711, 1.3439058347287327,
-           -0.35288185867402649, 2.1451616439881822, 0.30368486304600606},
-      Vec6{0.22134430616922085, 2.2284837914822608, 1.239188132226158,
-           -0.4529240767296619, 2.2627995398532748, 0.49217790946297202},
-      Vec6{0.23182086457069795, 2.1368542633370113, 1.1344693179395517,
-           -0.39463264285001159, 2.3761206909244814, 0.65293166172782935},
-      Vec6{0.2352563316976492, 2.0452246864897683, 1.0297508370578736,
-           -0.33320161868776871, 2.4902074430854615, 0.78161313577159741},
-      Vec6{0.23973511920816848, 1.9535950970947091, 0.92503194805643885,
-           -0.27532785329325876, 2.5949874204837853, 0.90100399729005543},
-      Vec6{0.24521051163128005, 1.8619657174954796, 0.82031280203853352,
-           -0.22934992402138116, 2.6904952798100146, 1.0159244274894987},
-      Vec6{0.23037176299777423, 1.9535897856200046, 0.84592895085502651,
-           -0.3471596338126523, 2.7645370687854864, 0.94439507454899507},
-      Vec6{0.1387419772680718, 2.0452195709207999, 0.90376089355477074,
-           -0.46496935832226888, 2.6584870817647532, 0.91113214811655596},
-      Vec6{0.047112206934875431, 2.1368493251256693, 0.907573947244668,
-           -0.58277906720634354, 2.5852770850059503, 0.73885266218312839},
-      Vec6{-0.040833948974933358, 2.228478767269455, 0.95002528559655564,
-           -0.70058879090301929, 2.4674673671973091, 0.55042377583715685},
-  };
-  static const std::vector<Vec6> example2 = {
-      Vec6{0, 2.3561944901923448, 1.6580627893946132,
-           0, 2.0071286397934789, -0.26179938779914941},
-      Vec6{0.037519883588836213, 2.4198566144688582, 1.5533431505967252,
-           -0.11780934124692341, 2.1249381202094946, -0.10750382581544804},
-      Vec6{0.10095506120249206, 2.4778634101751873, 1.4486233954770653,
-           -0.23561881315874117, 2.2427478447191178, -0.06069272781118118},
-      Vec6{0.1224950310595799, 2.5694931773323981, 1.3439036430708482,
-           -0.15328638991576526, 2.3605575651941195, -0.001329410593444603},
-      Vec6{0.21412480182303575, 2.4778687884830619, 1.2391838932462771,
-           -0.1465557514825564, 2.4783672816691613, 0.049235468649191441},
-      Vec6{0.30575457717260418, 2.3862390220631857, 1.1344641459096292,
-           -0.15003393597665621, 2.5712828113569683, 0.065540839830270411},
-      Vec6{0.39738436290230578, 2.2946092363334891, 1.0297443907899693,
-           -0.13200131389991215, 2.5882012647694905, 0.098020322687966871},
-      Vec6{0.30575490318940052, 2.3703051286103749, 1.0806829178166142,
-           -0.249810070804874, 2.4703916447905581, 0.24451485820098995},
-      Vec6{0.21412512298985797, 2.461934880805523, 1.0073487157955783,
-           -0.35818075871129568, 2.3525823950719724, 0.38312631662729418},
-      Vec6{0.12249533726015555, 2.5453717947103494, 0.92715534916482523,
-           -0.47599048222897733, 2.2678243662726336, 0.50568143412802813},
-  };
-  return path.find("example1") != std::string::npos ? example1 : example2;
+  static std::map<std::string, std::vector<Vec6>> states;
+  const std::string file =
+      "tests/data/oracle_states_" + std::filesystem::path(path).stem().string() + ".txt";
+  std::vector<Vec6>& v = states[file];
+  if (v.empty()) {
+    std::ifstream in(file);
+    for (Vec6 q; in >> q[0] >> q[1] >> q[2] >> q[3] >> q[4] >> q[5];) v.push_back(q);
+    if (v.empty()) throw std::runtime_error("no states in " + file);
+  }
+  return v;
 }
 
 TEST(RhcSqp, DISABLED_PrintOracleStates) {
@@ -138,10 +104,9 @@ TEST(RhcSqp, DISABLED_PrintOracleStates) {
     const Scenario sc = load_scenario(path);
     const ClosedLoopResult loop =
         run_oracle(sc, with_solver(sc.controller, RhcSolver::kIpopt), sc.defender.t_int);
-    std::printf("%s:\n", path);
+    std::printf("tests/data/oracle_states_%s.txt:\n", std::filesystem::path(path).stem().c_str());
     for (const Vec6& q : loop.q_defender)
-      std::printf("      Vec6{%.17g, %.17g, %.17g,\n           %.17g, %.17g, %.17g},\n", q[0],
-                  q[1], q[2], q[3], q[4], q[5]);
+      std::printf("%.17g %.17g %.17g %.17g %.17g %.17g\n", q[0], q[1], q[2], q[3], q[4], q[5]);
   }
 }
 
@@ -259,16 +224,22 @@ TEST(RhcSqp, MatchesIpoptAlongExample2) {
   EXPECT_LT(c.worst_violation, 1e-5);
 }
 
+// Along Example 2's states, the SQP with the `changed` options and with the defaults, in that
+// order, against the same IPOPT references.
+std::array<Comparison, 2> changed_and_default(const RhcOptions& changed) {
+  const std::vector<Comparison> c =
+      compare_along("examples/example2.toml", verbose(), {changed, options_from_env()});
+  EXPECT_EQ(c[0].states, c[1].states);
+  return {c[0], c[1]};
+}
+
 // The nonmonotone line search (SqpOptions::nonmonotone_memory) lets the SQP follow the curved
 // rows instead of crawling along them: on Example 2's states the monotone search ends two solves
 // at the iteration limit (90 and 105 ms, one of them 190 % above IPOPT's cost), the default none.
 TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
   RhcOptions monotone = options_from_env();
   monotone.sqp.nonmonotone_memory = 1;
-  const std::vector<Comparison> c =
-      compare_along("examples/example2.toml", verbose(), {monotone, options_from_env()});
-  const Comparison &m = c[0], &n = c[1];
-  ASSERT_EQ(m.states, n.states);
+  const auto [m, n] = changed_and_default(monotone);
   EXPECT_GT(m.limited, 0);
   EXPECT_LT(n.limited, m.limited);
   EXPECT_GE(n.within, m.within);
@@ -281,10 +252,7 @@ TEST(RhcSqp, NonmonotoneLineSearchEndsFewerSolvesAtTheLimit) {
 TEST(RhcSqp, PolishEndsSolvesInFewerIterations) {
   RhcOptions off = options_from_env();
   off.sqp.polish_steps = 0;
-  const std::vector<Comparison> c =
-      compare_along("examples/example2.toml", verbose(), {off, options_from_env()});
-  const Comparison &a = c[0], &b = c[1];
-  ASSERT_EQ(a.states, b.states);
+  const auto [a, b] = changed_and_default(off);
   std::printf("SQP iterations along Example 2: %d without the polish, %d with it\n", a.iterations,
               b.iterations);
   EXPECT_LT(b.iterations, a.iterations);
@@ -301,12 +269,7 @@ TEST(ControllerSolverKey, ReadWrittenAndChecked) {
   EXPECT_EQ(sqp.controller.solver, RhcSolver::kSqp);
   const Scenario again = load_scenario_text(to_toml(sqp), "roundtrip.toml");
   EXPECT_EQ(again.controller.solver, RhcSolver::kSqp);
-  try {
-    load_scenario("examples/example1.toml", {{"controller.solver", "\"osqp\""}});
-    FAIL() << "no error for controller.solver = osqp";
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("controller.solver"), std::string::npos) << e.what();
-  }
+  EXPECT_TRUE(error_names({{"controller.solver", "\"osqp\""}}, "controller.solver"));
 }
 
 // controller.sqp_iterations caps every SQP run of a solve (the warm run and its cold retry), and
@@ -329,14 +292,8 @@ TEST(ControllerSqpIterations, CapsTheSqpRuns) {
   EXPECT_EQ(b.status, RhcStatus::kOptimal) << b.BriefReport();
   EXPECT_NE(a.status, RhcStatus::kStopped) << a.BriefReport();
   ASSERT_FALSE(plan.u.empty());
-  for (const Vec6& u : plan.u)
-    EXPECT_TRUE(((u.cwiseAbs() - sc.scene.defender.model.qdot_max).array() <= 1e-9).all());
-  try {
-    load_scenario("examples/example1.toml", {{"controller.sqp_iterations", "0"}});
-    FAIL() << "no error for controller.sqp_iterations = 0";
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("controller.sqp_iterations"), std::string::npos) << e.what();
-  }
+  EXPECT_TRUE(within_speed_limits(sc.scene.defender.model, plan, 1e-9));
+  EXPECT_TRUE(error_names({{"controller.sqp_iterations", "0"}}, "controller.sqp_iterations"));
 }
 
 // controller.sqp_retry = "none" with one SQP iteration is a real-time iteration: every solve of
@@ -362,8 +319,7 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
     max_one = std::max(max_one, a.iterations);
     max_two = std::max(max_two, b.iterations);
     EXPECT_NE(a.status, RhcStatus::kStopped) << a.BriefReport();
-    for (const Vec6& u : plan.u)
-      EXPECT_TRUE(((u.cwiseAbs() - rti.scene.defender.model.qdot_max).array() <= 1e-9).all());
+    EXPECT_TRUE(within_speed_limits(rti.scene.defender.model, plan, 1e-9));
   }
   EXPECT_EQ(max_one, 1);
   EXPECT_EQ(max_two, 2);
@@ -376,12 +332,7 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
   capped.solve(oracle_input(rti, 0.0, rti.defender_q0), &c);
   EXPECT_EQ(c.iterations, 1) << c.BriefReport();
   EXPECT_EQ(c.limit, RhcLimit::kIterations) << c.BriefReport();
-  try {
-    load_scenario("examples/example1.toml", {{"controller.sqp_retry", "\"warm\""}});
-    FAIL() << "no error for controller.sqp_retry = warm";
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("controller.sqp_retry"), std::string::npos) << e.what();
-  }
+  EXPECT_TRUE(error_names({{"controller.sqp_retry", "\"warm\""}}, "controller.sqp_retry"));
 }
 
 // gamma1 = 0 leaves the epigraph variable s without cost or curvature; the SQP's QP must still
@@ -430,46 +381,42 @@ TEST(RhcSqp, InfeasibleStopGivesUpAfterItsIterations) {
 // A QP whose factorisation broke down, or that stopped at its iteration limit, at a nearly optimal
 // iterate is used; one that stopped far from it, or on a non-finite value, is not.
 TEST(SqpOptions, QpFailureUsableOnlyAtTheAcceptableLevel) {
+  struct Case {
+    const char* what;
+    QpStatus status;
+    double primal, dual, complementarity, gradient_norm;
+    bool usable;
+  };
+  constexpr QpStatus kSolved = QpStatus::kSolved, kFailed = QpStatus::kNumericalFailure,
+                     kLimit = QpStatus::kMaxIterations;
+  const double nan = std::nan("");
+  const Case cases[] = {
+      {"solved, whatever its residuals", kSolved, 0.0, 1.0, 0.0, 0.0, true},
+      {"failed, as measured on the baselines' failures", kFailed, 2e-13, 1.6e-5, 1e-10, 0.0, true},
+      {"failed, dual residual far off", kFailed, 2e-13, 1e-2, 1e-10, 0.0, false},
+      {"failed, primal residual far off", kFailed, 1e-3, 1e-6, 1e-10, 0.0, false},
+      {"failed, non-finite residual", kFailed, nan, 1e-6, 1e-10, 0.0, false},
+      {"failed, complementarity far off", kFailed, 0.0, 1e-6, 1e-3, 0.0, false},
+      // The complementarity is relative to 1 + |g|, as in the QP's own stopping test: 1.3e-5
+      // with |g| = 4000, as measured on an infeasible elastic QP of the 1000-attack study.
+      {"failed, complementarity relative to a large gradient", kFailed, 0.0, 1e-6, 1.3e-5, 4000.0, true},
+      {"failed, the same complementarity with |g| = 1", kFailed, 0.0, 1e-6, 1.3e-5, 1.0, false},
+      // A QP stopped at its iteration limit is held to the same level (it was taken whatever its
+      // residuals until issue 21).
+      {"iteration limit, near optimal", kLimit, 1e-12, 1e-6, 1e-9, 0.0, true},
+      {"iteration limit, dual residual far off", kLimit, 1e-12, 1e-2, 1e-9, 0.0, false},
+      {"iteration limit, primal residual far off", kLimit, 1e-4, 1e-6, 1e-9, 0.0, false},
+  };
   const SqpOptions o;
-  QpSummary s;
-  s.status = QpStatus::kSolved;
-  s.dual_residual = 1.0;
-  EXPECT_TRUE(qp_usable(s, o));
-  s.status = QpStatus::kNumericalFailure;
-  s.primal_residual = 2e-13;
-  s.dual_residual = 1.6e-5;  // as measured on the baselines' failures
-  s.complementarity = 1e-10;
-  EXPECT_TRUE(qp_usable(s, o));
-  s.dual_residual = 1e-2;
-  EXPECT_FALSE(qp_usable(s, o));
-  s.dual_residual = 1e-6;
-  s.primal_residual = 1e-3;
-  EXPECT_FALSE(qp_usable(s, o));
-  s.primal_residual = std::nan("");
-  EXPECT_FALSE(qp_usable(s, o));
-  s.primal_residual = 0.0;
-  s.complementarity = 1e-3;
-  EXPECT_FALSE(qp_usable(s, o));
-  // The complementarity is relative to 1 + |g|, as in the QP's own stopping test: 1.3e-5 with
-  // |g| = 4000, as measured on an infeasible elastic QP of the 1000-attack study, is usable.
-  s.complementarity = 1.3e-5;
-  s.gradient_norm = 4000.0;
-  EXPECT_TRUE(qp_usable(s, o));
-  s.gradient_norm = 1.0;
-  EXPECT_FALSE(qp_usable(s, o));
-  // A QP stopped at its iteration limit is held to the same level (it was taken whatever its
-  // residuals until issue 21).
-  QpSummary limited;
-  limited.status = QpStatus::kMaxIterations;
-  limited.primal_residual = 1e-12;
-  limited.dual_residual = 1e-6;
-  limited.complementarity = 1e-9;
-  EXPECT_TRUE(qp_usable(limited, o));
-  limited.dual_residual = 1e-2;
-  EXPECT_FALSE(qp_usable(limited, o));
-  limited.dual_residual = 1e-6;
-  limited.primal_residual = 1e-4;
-  EXPECT_FALSE(qp_usable(limited, o));
+  for (const Case& c : cases) {
+    QpSummary s;
+    s.status = c.status;
+    s.primal_residual = c.primal;
+    s.dual_residual = c.dual;
+    s.complementarity = c.complementarity;
+    s.gradient_norm = c.gradient_norm;
+    EXPECT_EQ(qp_usable(s, o), c.usable) << c.what;
+  }
 }
 
 TEST(SqpOptions, IsValid) {

@@ -13,6 +13,13 @@
 
 namespace engarde::test {
 
+/// Whether every command of `plan` is within the arm's speed limits, up to `tol` rad/s.
+inline bool within_speed_limits(const ArmModel& m, const Plan& plan, double tol) {
+  return std::all_of(plan.u.begin(), plan.u.end(), [&](const Vec6& u) {
+    return ((u.cwiseAbs() - m.qdot_max).array() <= tol).all();
+  });
+}
+
 /// The RHC's input at time t with the attacker's TRUE state and the defender at qd.
 inline RhcInput oracle_input(const Scenario& sc, double t, const Vec6& qd) {
   RhcInput in;

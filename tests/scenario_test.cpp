@@ -130,14 +130,7 @@ TEST(Scenario, RefereeKeysRoundTrip) {
   const std::string e = describe(a);
   EXPECT_NE(e.find("referee    physics"), std::string::npos) << e;
   EXPECT_NE(e.find("mode random"), std::string::npos) << e;
-  auto error = [](const std::vector<Override>& o) {
-    try {
-      load_scenario("examples/example1.toml", o);
-    } catch (const ScenarioError& x) {
-      return std::string(x.what());
-    }
-    return std::string();
-  };
+  const auto error = test::override_error;
   EXPECT_NE(error({{"sim.referee", "\"judge\""}}).find("sim.referee"), std::string::npos);
   EXPECT_NE(error({{"defender.mode", "\"lucky\""}}).find("defender.mode"), std::string::npos);
   EXPECT_NE(error({{"robot.torque_max_nm", "[1, 2, 3]"}}).find("robot.torque_max_nm"), std::string::npos);
@@ -252,14 +245,7 @@ TEST(Scenario, RenderedCameraKeys) {
 }
 
 TEST(ScenarioErrors, RenderedCameraKeys) {
-  auto error = [](const std::vector<Override>& o) {
-    try {
-      load_scenario("examples/example1.toml", o);
-    } catch (const ScenarioError& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
+  const auto error = test::override_error;
   EXPECT_NE(error({{"camera.model", "\"fisheye\""}}).find("camera.model: expected one of \"ideal\", \"rendered\""),
             std::string::npos);
   EXPECT_NE(error({{"camera.exposure_ms", "-1"}}).find("camera.exposure_ms: expected a number >= 0"), std::string::npos);

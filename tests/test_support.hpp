@@ -1,9 +1,13 @@
 #pragma once
-// Shared helpers for the tests: the example scenario, seeded random poses, and central
-// finite differences. The seed can be set with ENGARDE_TEST_SEED to reproduce a failure.
+// Shared helpers for the tests: the example scenario and its errors, seeded random poses, and
+// central finite differences. The seed can be set with ENGARDE_TEST_SEED to reproduce a failure.
+#include <gtest/gtest.h>
+
 #include <cstdlib>
 #include <functional>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "engarde/io/scenario.hpp"
 
@@ -17,6 +21,25 @@ inline unsigned test_seed() {
 inline const Scenario& example1() {
   static const Scenario s = load_scenario("examples/example1.toml");
   return s;
+}
+
+/// The message of the ScenarioError that loading Example 1 with `overrides` throws; "" when it loads.
+inline std::string override_error(const std::vector<Override>& overrides) {
+  try {
+    load_scenario("examples/example1.toml", overrides);
+  } catch (const ScenarioError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+/// Success when loading Example 1 with `overrides` fails with an error that names `key`.
+inline ::testing::AssertionResult error_names(const std::vector<Override>& overrides,
+                                              const std::string& key) {
+  const std::string e = override_error(overrides);
+  if (e.find(key) != std::string::npos) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << (e.empty() ? "no error" : "the error \"" + e + "\"")
+                                       << " does not name " << key;
 }
 
 /// Uniform random joint angles within the limits.
