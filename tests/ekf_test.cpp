@@ -9,14 +9,8 @@
 
 #include "estimation_support.hpp"
 
-namespace engarde {
+namespace engarde::testing_support {
 namespace {
-
-using testing_support::example;
-using testing_support::record;
-using testing_support::truth;
-
-double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
 
 // Feed frames and update every `every` s up to t_end; returns the last estimate.
 AttackerEstimate run(Estimator* est, const std::vector<Frame>& frames, double every, double t_end,
@@ -234,4 +228,4 @@ TEST(Ekf, InvalidOptionsThrow) {
 }
 
 }  // namespace
-}  // namespace engarde
+}  // namespace engarde::testing_support

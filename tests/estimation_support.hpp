@@ -46,14 +46,10 @@ inline std::vector<Frame> record(const Scenario& s, double t_begin, double t_end
 
 /// True attacker state at t, as an AttackerEstimate.
 inline AttackerEstimate truth(const Scenario& s, double t) {
-  AttackerEstimate e;
-  e.time = t;
-  e.q = s.attacker_q(t);
-  e.qdot = s.attack_qdot(t);
-  const SwordPoints sp = sword_points(s.scene.attacker, e.q);
-  e.tip = sp.tip;
-  e.base = sp.base;
-  return e;
+  return attacker_estimate(s.scene.attacker, t, s.attacker_q(t), s.attack_qdot(t));
 }
+
+/// Largest error over joints 1-5 (joint 6 turns the sword about its axis: unobservable).
+inline double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
 
 }  // namespace engarde::testing_support

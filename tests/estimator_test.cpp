@@ -12,12 +12,8 @@
 #include "engarde/io/defender_config.hpp"
 #include "estimation_support.hpp"
 
-namespace engarde {
+namespace engarde::testing_support {
 namespace {
-
-using testing_support::example;
-using testing_support::record;
-using testing_support::truth;
 
 TEST(Estimator, MakeEstimatorFollowsTheScenarioKind) {
   Scenario s = example(1);
@@ -189,4 +185,4 @@ TEST(Estimator, RheNoWorseThanEkfOnTheSameNoisyData) {
 }
 
 }  // namespace
-}  // namespace engarde
+}  // namespace engarde::testing_support

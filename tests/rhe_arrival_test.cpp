@@ -12,16 +12,12 @@
 #include "../src/estimation/rhe_costs.hpp"
 #include "engarde/estimation/rhe.hpp"
 #include "estimation_support.hpp"
+#include "test_support.hpp"
 
-namespace engarde {
+namespace engarde::testing_support {
 namespace {
 
-using testing_support::example;
-using testing_support::record;
-using testing_support::truth;
 using Vector12 = RheEstimator::Vector12;
-
-double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
 
 RheOptions options(const Scenario& s, RheFormulation f, RheLoss loss = RheLoss::kHuber) {
   RheOptions o = RheOptions::FromSettings(s.estimator, s.camera);
@@ -237,14 +233,9 @@ TEST(RheArrival, ScenarioKeysRoundTripAndBadValuesAreRefused) {
   EXPECT_EQ(back.estimator.loss, RheLoss::kCauchy);
   EXPECT_EQ(back.estimator.loss_scale_px, 2.5);
   EXPECT_EQ(back.estimator.arrival_accel_noise, 20.0);
-  try {
-    load_scenario("examples/example1.toml", {{"estimator.formulation", "\"mine\""}});
-    ADD_FAILURE() << "accepted a bad formulation";
-  } catch (const ScenarioError& e) {
-    EXPECT_NE(std::string(e.what()).find("estimator.formulation"), std::string::npos) << e.what();
-  }
+  EXPECT_TRUE(test::error_names({{"estimator.formulation", "\"mine\""}}, "estimator.formulation"));
   EXPECT_THROW(load_scenario("examples/example1.toml", {{"estimator.loss_scale_px", "0"}}), ScenarioError);
 }
 
 }  // namespace
-}  // namespace engarde
+}  // namespace engarde::testing_support

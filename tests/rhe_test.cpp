@@ -1,4 +1,4 @@
-// Tests of the receding-horizon estimator, eq. (rhe) (src/estimation/rhe.cpp).
+// Tests of the receding-horizon estimator, eq. (rhe) (src/estimation/rhe.cpp, rhe_problem.cpp).
 #include "engarde/estimation/rhe.hpp"
 
 #include <gtest/gtest.h>
@@ -9,12 +9,9 @@
 #include "../src/estimation/observation.hpp"
 #include "estimation_support.hpp"
 
-namespace engarde {
+namespace engarde::testing_support {
 namespace {
 
-using testing_support::example;
-using testing_support::record;
-using testing_support::truth;
 using Vector12 = RheEstimator::Vector12;
 
 // Example 1 with the defender standing at Theta_0: both tip and base are in view from 0 to
@@ -29,8 +26,6 @@ RheOptions paper_options(const Scenario& s) {
   o.formulation = RheFormulation::kPaper;
   return o;
 }
-
-double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
 
 // The true decision variables of the window ending at t: xi = Theta_a(t - T_obs) (Example 1's
 // attack is one constant u_a, so Theta_a extends linearly before 0) and u_a; xi_6 is the
@@ -405,4 +400,4 @@ TEST(Rhe, InvalidOptionsThrow) {
 }
 
 }  // namespace
-}  // namespace engarde
+}  // namespace engarde::testing_support

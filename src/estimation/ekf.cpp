@@ -43,16 +43,11 @@ bool EkfOptions::IsValid(std::string* error) const {
 }
 
 EkfOptions EkfOptions::FromSettings(const EstimatorSettings& e, const CameraSettings& camera) {
-  EkfOptions o;
+  EkfOptions o = estimation_detail::window_options<EkfOptions>(e, camera);
   o.accel_noise = e.ekf_q_noise;
   o.pixel_noise = e.ekf_pixel_noise > 0.0 ? e.ekf_pixel_noise
                                            : estimation_detail::default_pixel_noise(camera.noise_px);
   o.iterations = e.ekf_iterations;
-  o.t_obs = e.t_obs;
-  o.prior_q = e.prior_q;
-  o.prior_qdot = e.prior_qdot;
-  o.capacity = estimation_detail::frame_capacity(e.t_obs, camera.frame_period);
-  o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   return o;
 }
 
@@ -116,14 +111,8 @@ struct EkfEstimator::Impl {
   }
 
   AttackerEstimate predict(double t) const {
-    AttackerEstimate e;
-    e.time = t;
-    e.q = clamp_box(x.head<6>() + (t - tx) * x.tail<6>(), q_max);
-    e.qdot = x.tail<6>();
-    const SwordPoints sp = sword_points(scene.attacker, e.q);
-    e.tip = sp.tip;
-    e.base = sp.base;
-    return e;
+    return attacker_estimate(scene.attacker, t, clamp_box(x.head<6>() + (t - tx) * x.tail<6>(), q_max),
+                             x.tail<6>());
   }
 
   // Constant-velocity prediction with piecewise-constant white acceleration of std. dev. q.

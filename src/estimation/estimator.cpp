@@ -17,6 +17,17 @@ const char* to_string(EstimatorStatus s) {
   return "unknown";
 }
 
+AttackerEstimate attacker_estimate(const Arm& attacker, double t, const Vec6& q, const Vec6& qdot) {
+  AttackerEstimate e;
+  e.time = t;
+  e.q = q;
+  e.qdot = qdot;
+  const SwordPoints sp = sword_points(attacker, q);
+  e.tip = sp.tip;
+  e.base = sp.base;
+  return e;
+}
+
 std::string EstimatorSummary::BriefReport() const {
   char buf[384];
   std::snprintf(buf, sizeof(buf),

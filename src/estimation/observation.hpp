@@ -44,6 +44,19 @@ inline int frame_capacity(double t_obs, double frame_period) {
   return std::max(64, 4 * static_cast<int>(std::ceil(t_obs / frame_period)) + 8);
 }
 
+/// What the RHE's and the EKF's options take alike from the settings: the window T_obs and the
+/// prior, and from the camera the frame buffer's size and the image margin.
+template <class Options>
+Options window_options(const EstimatorSettings& e, const CameraSettings& camera) {
+  Options o;
+  o.t_obs = e.t_obs;
+  o.prior_q = e.prior_q;
+  o.prior_qdot = e.prior_qdot;
+  o.capacity = frame_capacity(e.t_obs, camera.frame_period);
+  o.image_margin_px = image_margin_px(camera.noise_px);
+  return o;
+}
+
 /// True when a point marked seen at centred pixel px is on the sensor, grown by margin_px.
 inline bool on_image(const PinholeCamera& cam, const Vec2& px, double margin_px) {
   return std::abs(px.x()) <= 0.5 * cam.width_px + margin_px &&

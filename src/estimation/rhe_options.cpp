@@ -36,17 +36,12 @@ bool RheOptions::IsValid(std::string* error) const {
 }
 
 RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSettings& camera) {
-  RheOptions o;
-  o.t_obs = e.t_obs;
+  RheOptions o = estimation_detail::window_options<RheOptions>(e, camera);
   o.alpha1 = e.alpha1;
   o.alpha2 = e.alpha2;
   o.min_frames = e.min_frames;
   o.max_iterations = e.max_iterations;
   o.frame_period = camera.frame_period;
-  o.prior_q = e.prior_q;
-  o.prior_qdot = e.prior_qdot;
-  o.capacity = estimation_detail::frame_capacity(e.t_obs, camera.frame_period);
-  o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   o.pixel_noise = estimation_detail::default_pixel_noise(camera.noise_px);
   o.formulation = e.formulation;
   o.loss = e.loss;

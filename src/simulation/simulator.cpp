@@ -50,14 +50,7 @@ Vec6 at_end_stops(const ArmModel& m, const Vec6& qd, Vec6 u, double dt, int* vio
 }
 
 AttackerEstimate truth_at(const Scenario& s, const RefereeWorld& world, double t) {
-  AttackerEstimate e;
-  e.time = t;
-  e.q = world.attacker_q(t);
-  e.qdot = world.attacker_qdot(t);
-  const SwordPoints p = sword_points(s.scene.attacker, e.q);
-  e.tip = p.tip;
-  e.base = p.base;
-  return e;
+  return attacker_estimate(s.scene.attacker, t, world.attacker_q(t), world.attacker_qdot(t));
 }
 
 }  // namespace

@@ -28,6 +28,11 @@ struct AttackerEstimate {
   Vec3 base = Vec3::Zero();   ///< world sword base implied by q, m
 };
 
+/// @brief The estimate of an attacker at Theta_a = q, u_a = qdot (rad, rad/s) at time t (s),
+/// with the sword tip and base q implies: an estimator's output, or the truth an estimate is
+/// judged against.
+AttackerEstimate attacker_estimate(const Arm& attacker, double t, const Vec6& q, const Vec6& qdot);
+
 enum class EstimatorStatus {
   kSolved,     ///< a solve converged (or stopped at its iteration limit with a usable result)
   kPredicted,  ///< too few observations: the last estimate was propagated with constant u_a
