@@ -3,13 +3,7 @@
 namespace engarde {
 
 DefenderConfig defender_config(const Scenario& s) {
-  DefenderConfig c;
-  c.scene = s.scene;
-  c.camera = s.camera;
-  c.estimator = s.estimator;
-  c.controller = s.controller;
-  c.defender = s.defender;
-  return c;
+  return {s.scene, s.camera, s.estimator, s.controller, s.defender};
 }
 
 std::unique_ptr<Estimator> make_estimator(const Scenario& s) {
