@@ -25,10 +25,7 @@ std::string cdf(std::vector<double> v) {
 
 plot::Figure cycle_time(const std::string& label, const std::string& controller,
                         const std::vector<BenchCycle>& cycles, double t_int_ms) {
-  plot::Figure f;
-  f.name = "cycle_time";
-  f.width_px = 1100;
-  f.height_px = 650;
+  plot::Figure f("cycle_time", 1100, 650);
   std::vector<double> cyc, ipopt;
   for (const BenchCycle& c : cycles) {
     cyc.push_back(std::max(1e-3, c.rhe_ms + c.rhc_ms));
@@ -69,10 +66,7 @@ plot::Figure cycle_time(const std::string& label, const std::string& controller,
 }
 
 plot::Figure cost_gap(const std::string& label, const std::vector<BenchCycle>& cycles) {
-  plot::Figure f;
-  f.name = "cost_gap";
-  f.width_px = 1100;
-  f.height_px = 650;
+  plot::Figure f("cost_gap", 1100, 650);
   constexpr double lo = -10.0, hi = 10.0;  // %, the axis; gaps beyond it sit at its ends
   std::vector<double> gap;
   int within = 0, below = 0, above = 0, looser = 0;

@@ -93,10 +93,7 @@ std::string box_panel(Figure* fig, const std::string& id, const StudySpec& spec,
 }
 
 Figure error_boxes(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
-  Figure fig;
-  fig.name = "error_boxes";
-  fig.width_px = 1400;
-  fig.height_px = 620;
+  Figure fig("error_boxes", 1400, 620);
   const int V = static_cast<int>(vs.size());
   std::vector<std::vector<std::vector<double>>> joints(5, std::vector<std::vector<double>>(V)),
       points(2, std::vector<std::vector<double>>(V));
@@ -127,11 +124,8 @@ Figure error_boxes(const StudySpec& spec, const std::vector<VariantSamples>& vs)
 }
 
 Figure block_rate(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
-  Figure fig;
-  fig.name = "block_rate";
   const int V = static_cast<int>(vs.size());
-  fig.width_px = std::max(700, 220 * V);
-  fig.height_px = 560;
+  Figure fig("block_rate", std::max(700, 220 * V), 560);
   std::ostringstream data, tics;
   for (int v = 0; v < V; ++v) {
     const auto ci = wilson95(vs[v].blocked, vs[v].valid);
@@ -154,10 +148,7 @@ Figure block_rate(const StudySpec& spec, const std::vector<VariantSamples>& vs) 
 }
 
 Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
-  Figure fig;
-  fig.name = "contact_time";
-  fig.width_px = 1000;
-  fig.height_px = 560;
+  Figure fig("contact_time", 1000, 560);
   const int V = static_cast<int>(vs.size());
   const double bin = 10.0;
   double t_max = bin;
@@ -194,10 +185,7 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
 }
 
 Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, double budget_ms) {
-  Figure fig;
-  fig.name = "solve_time";
-  fig.width_px = 1100;
-  fig.height_px = 600;
+  Figure fig("solve_time", 1100, 600);
   const int V = static_cast<int>(vs.size());
   std::vector<std::vector<std::vector<double>>> groups(3, std::vector<std::vector<double>>(V));
   std::string over;

@@ -7,6 +7,7 @@
 /// (`cd DIR/src && gnuplot NAME.gp`).
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace engarde::plot {
@@ -25,6 +26,11 @@ struct Datablock {
 };
 
 struct Figure {
+  Figure() = default;
+  /// @brief A figure named `name_` (its file stem), `width` x `height` px, without data or body.
+  Figure(std::string name_, int width, int height)
+      : name(std::move(name_)), width_px(width), height_px(height) {}
+
   std::string name;                 ///< file stem, e.g. "camera_view"
   int width_px = 1000, height_px = 700;
   std::vector<Datablock> data;
