@@ -1,5 +1,6 @@
 #pragma once
-// Internal to src/estimation/rhe.cpp: the Ceres cost functions of the RHE (docs/estimator.md).
+// Internal to the RHE (rhe_problem.cpp builds the problem from them, rhe.cpp solves it): the
+// Ceres cost functions of the RHE (docs/estimator.md).
 // Units: angles rad, velocities rad/s, time in the cost's unit (ms) inside the weights.
 #include <ceres/ceres.h>
 
