@@ -4,12 +4,10 @@
 // fused, then predicted). Run with --benchmark_repetitions=30 for median and spread.
 #include <benchmark/benchmark.h>
 
-#include <time.h>
-
-#include <algorithm>
 #include <random>
 #include <vector>
 
+#include "cpu_samples.hpp"
 #include "engarde/estimation/ekf.hpp"
 #include "engarde/estimation/rhe.hpp"
 #include "engarde/io/scenario.hpp"
@@ -36,37 +34,32 @@ std::vector<Frame> frames_of(const Scenario& s, double noise_px) {
   return out;
 }
 
-double thread_cpu_s() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-// Per-solve percentiles (us) of the thread CPU time and of the summary's wall time, as counters:
-// Google Benchmark's own statistics are over repetition means, not over single solves.
-struct Percentiles {
-  std::vector<double> cpu, wall;
-  Percentiles() {
-    cpu.reserve(1 << 20);
-    wall.reserve(1 << 20);
-  }
-  void add(double cpu_s, double wall_s) {
-    if (cpu.size() < cpu.capacity()) cpu.push_back(cpu_s), wall.push_back(wall_s);
-  }
-  static double at(std::vector<double> v, double p) {
-    if (v.empty()) return 0.0;
-    std::sort(v.begin(), v.end());
-    return 1e6 * v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
-  }
-  void report(benchmark::State& state) const {
-    state.counters["cpu_p50_us"] = at(cpu, 0.5);
-    state.counters["cpu_p99_us"] = at(cpu, 0.99);
-    state.counters["wall_p50_us"] = at(wall, 0.5);
-    state.counters["wall_p99_us"] = at(wall, 0.99);
-  }
-};
+using bench::Samples;
+using bench::thread_cpu_s;
 
 Scenario example1() { return load_scenario(ENGARDE_SOURCE_DIR "/examples/example1.toml"); }
+
+// Times est.update(kT) after `prepare` (untimed): per-update percentiles (us) of the thread CPU
+// time and of the summary's wall time, and the Ceres iterations per update.
+template <class Prepare>
+void time_updates(benchmark::State& state, RheEstimator& est, Prepare prepare) {
+  EstimatorSummary sum;
+  int iterations = 0;
+  Samples cpu, wall;
+  for (auto _ : state) {
+    prepare();
+    const double c0 = thread_cpu_s();
+    benchmark::DoNotOptimize(est.update(kT, &sum));
+    cpu.add(thread_cpu_s() - c0);
+    wall.add(sum.wall_time);
+    iterations += sum.iterations;
+  }
+  cpu.report(state, "cpu");
+  wall.report(state, "wall");
+  state.counters["ceres_iterations"] =
+      benchmark::Counter(iterations, benchmark::Counter::kAvgIterations);
+  if (sum.status != EstimatorStatus::kSolved) state.SkipWithError("RHE did not solve");
+}
 
 void BM_RheWarm(benchmark::State& state) {
   const Scenario s = example1();
@@ -81,19 +74,9 @@ void BM_RheWarm(benchmark::State& state) {
   const RheEstimator::Vector12 prev = est.solution();
   for (const Frame& f : frames)
     if (f.time > kT - 0.015 + 1e-9) est.add_frame(f);
-  int iterations = 0;
-  Percentiles pc;
-  for (auto _ : state) {
+  time_updates(state, est, [&] {
     est.set_warm_start(kT - 0.015 - s.estimator.t_obs, prev.head<6>(), prev.tail<6>());
-    const double c0 = thread_cpu_s();
-    benchmark::DoNotOptimize(est.update(kT, &sum));
-    pc.add(thread_cpu_s() - c0, sum.wall_time);
-    iterations += sum.iterations;
-  }
-  pc.report(state);
-  state.counters["ceres_iterations"] =
-      benchmark::Counter(iterations, benchmark::Counter::kAvgIterations);
-  if (sum.status != EstimatorStatus::kSolved) state.SkipWithError("RHE did not solve");
+  });
 }
 BENCHMARK(BM_RheWarm)->Unit(benchmark::kMicrosecond);
 
@@ -101,20 +84,7 @@ void BM_RheCold(benchmark::State& state) {
   const Scenario s = example1();
   RheEstimator est(s.scene, RheOptions::FromSettings(s.estimator, s.camera));
   for (const Frame& f : frames_of(s, 1.0)) est.add_frame(f);
-  EstimatorSummary sum;
-  int iterations = 0;
-  Percentiles pc;
-  for (auto _ : state) {
-    est.reset();
-    const double c0 = thread_cpu_s();
-    benchmark::DoNotOptimize(est.update(kT, &sum));
-    pc.add(thread_cpu_s() - c0, sum.wall_time);
-    iterations += sum.iterations;
-  }
-  pc.report(state);
-  state.counters["ceres_iterations"] =
-      benchmark::Counter(iterations, benchmark::Counter::kAvgIterations);
-  if (sum.status != EstimatorStatus::kSolved) state.SkipWithError("RHE did not solve");
+  time_updates(state, est, [&] { est.reset(); });
 }
 BENCHMARK(BM_RheCold)->Unit(benchmark::kMicrosecond);
 
@@ -126,7 +96,7 @@ void BM_EkfUpdate(benchmark::State& state) {
   // The pixels cycle through the 10 frames while the clock runs on: timing, not accuracy.
   double t = 0.0;
   size_t k = 0;
-  Percentiles pc;
+  Samples cpu, wall;
   for (auto _ : state) {
     Frame f = frames[k++ % frames.size()];
     t += s.camera.frame_period;
@@ -134,9 +104,11 @@ void BM_EkfUpdate(benchmark::State& state) {
     const double c0 = thread_cpu_s();
     est.add_frame(f);
     benchmark::DoNotOptimize(est.update(t, &sum));
-    pc.add(thread_cpu_s() - c0, sum.wall_time);
+    cpu.add(thread_cpu_s() - c0);
+    wall.add(sum.wall_time);
   }
-  pc.report(state);
+  cpu.report(state, "cpu");
+  wall.report(state, "wall");
 }
 BENCHMARK(BM_EkfUpdate)->Unit(benchmark::kMicrosecond);
 

@@ -4,11 +4,9 @@
 // rendered and segmented, for comparison. Counters: per-frame thread CPU percentiles, us.
 #include <benchmark/benchmark.h>
 
-#include <time.h>
-
-#include <algorithm>
 #include <vector>
 
+#include "cpu_samples.hpp"
 #include "engarde/simulation/frame_renderer.hpp"
 #include "engarde/simulation/simulator.hpp"
 
@@ -16,15 +14,11 @@ namespace {
 
 using namespace engarde;
 
-double thread_cpu_s() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
 struct Setup {
   Scenario s;
   std::vector<CameraShot> shots;
+  FrameRenderer renderer() const { return FrameRenderer(s.scene, s.camera, s.sim.blade_radius); }
+  MarkerSegmenter segmenter() const { return MarkerSegmenter(s.scene.camera, segmenter_options(s.camera)); }
 };
 
 const Setup& setup() {
@@ -42,31 +36,27 @@ const Setup& setup() {
   return st;
 }
 
-struct Samples {
-  std::vector<double> v;
-  void add(double s) {
-    if (v.size() < (1u << 20)) v.push_back(s);
+// Times `call(items[i])` with the items in turn, cycled: the thread CPU of each call.
+template <class T, class F>
+void time_each(benchmark::State& state, const std::vector<T>& items, F call) {
+  bench::Samples cpu;
+  size_t i = 0;
+  for (auto _ : state) {
+    const T& x = items[i++ % items.size()];
+    const double c0 = bench::thread_cpu_s();
+    call(x);
+    cpu.add(bench::thread_cpu_s() - c0);
   }
-  void report(benchmark::State& state) {
-    if (v.empty()) return;
-    std::sort(v.begin(), v.end());
-    state.counters["cpu_p50_us"] = 1e6 * v[v.size() / 2];
-    state.counters["cpu_p99_us"] = 1e6 * v[std::min(v.size() - 1, static_cast<size_t>(0.99 * v.size()))];
-  }
-};
+  cpu.report(state, "cpu");
+}
 
 void BM_RenderAndSegment(benchmark::State& state) {
   const Setup& st = setup();
   RenderedCamera cam(st.s.scene, st.s.camera, st.s.sim.blade_radius);
-  Samples t;
-  size_t i = 0;
-  for (auto _ : state) {
-    const double c0 = thread_cpu_s();
-    MarkerDetections d = cam.capture(st.shots[i++ % st.shots.size()]);
+  time_each(state, st.shots, [&](const CameraShot& shot) {
+    MarkerDetections d = cam.capture(shot);
     benchmark::DoNotOptimize(d);
-    t.add(thread_cpu_s() - c0);
-  }
-  t.report(state);
+  });
   state.counters["frames"] = static_cast<double>(st.shots.size());
 }
 BENCHMARK(BM_RenderAndSegment)->Unit(benchmark::kMicrosecond);
@@ -78,30 +68,8 @@ struct Tiles {
   std::vector<Marker> marker;
 };
 
-void BM_RenderRegions(benchmark::State& state) {
-  const Setup& st = setup();
-  FrameRenderer r(st.s.scene, st.s.camera, st.s.sim.blade_radius);
-  cv::Mat tile;
-  Samples t;
-  size_t i = 0;
-  for (auto _ : state) {
-    const double c0 = thread_cpu_s();
-    const CameraShot& shot = st.shots[i++ % st.shots.size()];
-    for (Marker m : {Marker::kTip, Marker::kBase}) {
-      const cv::Rect roi = r.marker_region(shot, m);
-      if (!roi.empty()) r.render_region(shot, roi, &tile);
-    }
-    benchmark::DoNotOptimize(tile.data);
-    t.add(thread_cpu_s() - c0);
-  }
-  t.report(state);
-}
-BENCHMARK(BM_RenderRegions)->Unit(benchmark::kMicrosecond);
-
-void BM_SegmentRegions(benchmark::State& state) {
-  const Setup& st = setup();
-  FrameRenderer r(st.s.scene, st.s.camera, st.s.sim.blade_radius);
-  MarkerSegmenter seg(st.s.scene.camera, segmenter_options(st.s.camera));
+std::vector<Tiles> region_tiles(const Setup& st) {
+  FrameRenderer r = st.renderer();
   std::vector<Tiles> frames(st.shots.size());
   for (size_t f = 0; f < st.shots.size(); ++f)
     for (Marker m : {Marker::kTip, Marker::kBase}) {
@@ -113,56 +81,65 @@ void BM_SegmentRegions(benchmark::State& state) {
       frames[f].origin.push_back(roi.tl());
       frames[f].marker.push_back(m);
     }
-  Samples t;
-  size_t i = 0;
-  for (auto _ : state) {
-    const Tiles& x = frames[i++ % frames.size()];
-    const double c0 = thread_cpu_s();
-    for (size_t k = 0; k < x.tile.size(); ++k) {
-      MarkerDetection d = seg.segment(x.tile[k], x.origin[k], x.marker[k]);
-      benchmark::DoNotOptimize(d);
-    }
-    t.add(thread_cpu_s() - c0);
-  }
-  t.report(state);
+  return frames;
 }
-BENCHMARK(BM_SegmentRegions)->Unit(benchmark::kMicrosecond);
 
-void BM_RenderWholeImage(benchmark::State& state) {
-  const Setup& st = setup();
-  FrameRenderer r(st.s.scene, st.s.camera, st.s.sim.blade_radius);
-  cv::Mat img;
-  Samples t;
-  size_t i = 0;
-  for (auto _ : state) {
-    const double c0 = thread_cpu_s();
-    r.render(st.shots[i++ % st.shots.size()], &img);
-    benchmark::DoNotOptimize(img.data);
-    t.add(thread_cpu_s() - c0);
-  }
-  t.report(state);
-}
-BENCHMARK(BM_RenderWholeImage)->Unit(benchmark::kMillisecond);
-
-void BM_SegmentWholeImage(benchmark::State& state) {
-  const Setup& st = setup();
-  FrameRenderer r(st.s.scene, st.s.camera, st.s.sim.blade_radius);
-  MarkerSegmenter seg(st.s.scene.camera, segmenter_options(st.s.camera));
+// Every fourth frame's whole image, rendered once for the segment-only benchmark.
+std::vector<cv::Mat> whole_images(const Setup& st) {
+  FrameRenderer r = st.renderer();
   std::vector<cv::Mat> images;
   for (size_t f = 0; f < st.shots.size(); f += 4) {
     cv::Mat img;
     r.render(st.shots[f], &img);
     images.push_back(img);
   }
-  Samples t;
-  size_t i = 0;
-  for (auto _ : state) {
-    const double c0 = thread_cpu_s();
-    MarkerDetections d = seg.segment(images[i++ % images.size()]);
+  return images;
+}
+
+void BM_RenderRegions(benchmark::State& state) {
+  const Setup& st = setup();
+  FrameRenderer r = st.renderer();
+  cv::Mat tile;
+  time_each(state, st.shots, [&](const CameraShot& shot) {
+    for (Marker m : {Marker::kTip, Marker::kBase}) {
+      const cv::Rect roi = r.marker_region(shot, m);
+      if (!roi.empty()) r.render_region(shot, roi, &tile);
+    }
+    benchmark::DoNotOptimize(tile.data);
+  });
+}
+BENCHMARK(BM_RenderRegions)->Unit(benchmark::kMicrosecond);
+
+void BM_SegmentRegions(benchmark::State& state) {
+  const Setup& st = setup();
+  MarkerSegmenter seg = st.segmenter();
+  time_each(state, region_tiles(st), [&](const Tiles& x) {
+    for (size_t k = 0; k < x.tile.size(); ++k) {
+      MarkerDetection d = seg.segment(x.tile[k], x.origin[k], x.marker[k]);
+      benchmark::DoNotOptimize(d);
+    }
+  });
+}
+BENCHMARK(BM_SegmentRegions)->Unit(benchmark::kMicrosecond);
+
+void BM_RenderWholeImage(benchmark::State& state) {
+  const Setup& st = setup();
+  FrameRenderer r = st.renderer();
+  cv::Mat img;
+  time_each(state, st.shots, [&](const CameraShot& shot) {
+    r.render(shot, &img);
+    benchmark::DoNotOptimize(img.data);
+  });
+}
+BENCHMARK(BM_RenderWholeImage)->Unit(benchmark::kMillisecond);
+
+void BM_SegmentWholeImage(benchmark::State& state) {
+  const Setup& st = setup();
+  MarkerSegmenter seg = st.segmenter();
+  time_each(state, whole_images(st), [&](const cv::Mat& img) {
+    MarkerDetections d = seg.segment(img);
     benchmark::DoNotOptimize(d);
-    t.add(thread_cpu_s() - c0);
-  }
-  t.report(state);
+  });
 }
 BENCHMARK(BM_SegmentWholeImage)->Unit(benchmark::kMillisecond);
 

@@ -72,4 +72,15 @@ inline double p99(const std::vector<double>& v) {
   return s[std::min(s.size() - 1, static_cast<size_t>(0.99 * (s.size() - 1) + 0.5))];
 }
 
+/// `b` with every solve one repetition, `repetitions` of them, so that the median and p99
+/// aggregates (reported alone) are over single solves, in ms of real time.
+inline benchmark::internal::Benchmark* single_solves(benchmark::internal::Benchmark* b, int repetitions) {
+  return b->Iterations(1)
+      ->Repetitions(repetitions)
+      ->ReportAggregatesOnly(true)
+      ->ComputeStatistics("p99", p99)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime();
+}
+
 }  // namespace engarde::bench

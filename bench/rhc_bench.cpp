@@ -22,6 +22,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "engarde/control/rhc.hpp"
@@ -40,13 +41,12 @@ int repetitions() {
   return e && std::atoi(e) > 0 ? std::atoi(e) : 1000;
 }
 
-using bench::p99;
-
-// One controller per value of RhcOptions::reoptimize, kept across repetitions (as in the loop).
-Rhc& controller(bool reoptimize, int which) {
+// One controller per value of RhcOptions::reoptimize, for warm and for cold solves, kept across
+// repetitions (as in the loop).
+Rhc& controller(bool reoptimize, bool cold) {
   Fixture& f = fixture();
   static std::unique_ptr<Rhc> rhc[2][2];
-  std::unique_ptr<Rhc>& r = rhc[which][reoptimize];
+  std::unique_ptr<Rhc>& r = rhc[cold][reoptimize];
   if (!r) {
     RhcOptions o;
     o.reoptimize = reoptimize;
@@ -58,31 +58,27 @@ Rhc& controller(bool reoptimize, int which) {
   return *r;
 }
 
-// Warm: solve the previous state (untimed) so the timed solve starts from its plan shifted by
-// T_int, as in the loop.
-void BM_RhcSolveWarm(benchmark::State& st) {
+// One solve per repetition with the controller of RhcOptions::reoptimize = st.range(0), the
+// inputs walked across repetitions. Warm: solve the previous state (untimed) so the timed solve
+// starts from its plan shifted by T_int, as in the loop. Cold: from standing still.
+void time_solves(benchmark::State& st, bool cold) {
   Fixture& f = fixture();
-  Rhc& rhc = controller(st.range(0) != 0, 0);
-  static size_t counter[2] = {1, 1};
-  size_t& n = counter[st.range(0) != 0];
+  const bool reoptimize = st.range(0) != 0;
+  Rhc& rhc = controller(reoptimize, cold);
+  static size_t counter[2][2] = {{1, 1}, {0, 0}};  // [cold][reoptimize]
+  size_t& n = counter[cold][reoptimize];
   RhcSummary s;
-  bench::time_warm_solves(st, rhc, f.inputs, n, &s);
-  st.counters["iterations"] = s.iterations;
-  st.counters["optimal"] = s.status == RhcStatus::kOptimal;
-}
-
-void BM_RhcSolveCold(benchmark::State& st) {
-  Fixture& f = fixture();
-  Rhc& rhc = controller(st.range(0) != 0, 1);
-  static size_t counter[2] = {0, 0};
-  size_t& n = counter[st.range(0) != 0];
-  RhcSummary s;
-  for (auto _ : st) {
-    rhc.solve_cold(f.inputs[n++ % f.inputs.size()], &s);
+  if (cold) {
+    for (auto _ : st) rhc.solve_cold(f.inputs[n++ % f.inputs.size()], &s);
+  } else {
+    bench::time_warm_solves(st, rhc, f.inputs, n, &s);
   }
   st.counters["iterations"] = s.iterations;
   st.counters["optimal"] = s.status == RhcStatus::kOptimal;
 }
+
+void BM_RhcSolveWarm(benchmark::State& st) { time_solves(st, false); }
+void BM_RhcSolveCold(benchmark::State& st) { time_solves(st, true); }
 
 // One IPOPT iteration's worth of our own work: cost, gradient, rows, Jacobian, Hessian.
 void BM_NlpEvaluations(benchmark::State& st) {
@@ -104,24 +100,11 @@ void BM_NlpEvaluations(benchmark::State& st) {
   }
 }
 
-BENCHMARK(BM_RhcSolveWarm)
-    ->Arg(0)
-    ->Arg(1)
-    ->Iterations(1)
-    ->Repetitions(repetitions())
-    ->ReportAggregatesOnly(true)
-    ->ComputeStatistics("p99", p99)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK(BM_RhcSolveCold)
-    ->Arg(0)
-    ->Arg(1)
-    ->Iterations(1)
-    ->Repetitions(repetitions())
-    ->ReportAggregatesOnly(true)
-    ->ComputeStatistics("p99", p99)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+[[maybe_unused]] const bool kRegistered = [] {
+  for (const auto& [name, fn] : {std::pair{"BM_RhcSolveWarm", &BM_RhcSolveWarm}, {"BM_RhcSolveCold", &BM_RhcSolveCold}})
+    bench::single_solves(benchmark::RegisterBenchmark(name, fn)->Arg(0)->Arg(1), repetitions());
+  return true;
+}();
 BENCHMARK(BM_NlpEvaluations)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

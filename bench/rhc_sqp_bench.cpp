@@ -19,8 +19,6 @@ using namespace engarde;
 using Fixture = bench::Example1;
 Fixture& fixture() { return bench::example1(); }
 
-using bench::p99;
-
 // Warm: the previous state solved first (untimed), so the timed solve starts from its plan.
 void BM_SqpSolveWarm(benchmark::State& st) {
   Fixture& f = fixture();
@@ -67,13 +65,8 @@ void BM_QpSolve(benchmark::State& st) {
   st.counters["iterations"] = s.iterations;
 }
 
-BENCHMARK(BM_SqpSolveWarm)
-    ->Iterations(1)
-    ->Repetitions(120)
-    ->ReportAggregatesOnly(true)
-    ->ComputeStatistics("p99", p99)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+[[maybe_unused]] benchmark::internal::Benchmark* const kWarm =
+    bench::single_solves(benchmark::RegisterBenchmark("BM_SqpSolveWarm", BM_SqpSolveWarm), 120);
 BENCHMARK(BM_QpSolve)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
