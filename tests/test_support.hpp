@@ -38,8 +38,9 @@ inline ::testing::AssertionResult error_names(const std::vector<Override>& overr
                                               const std::string& key) {
   const std::string e = override_error(overrides);
   if (e.find(key) != std::string::npos) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << (e.empty() ? "no error" : "the error \"" + e + "\"")
-                                       << " does not name " << key;
+  if (e.empty())
+    return ::testing::AssertionFailure() << "loaded without an error (expected one naming " << key << ")";
+  return ::testing::AssertionFailure() << "the error \"" << e << "\" does not name " << key;
 }
 
 /// Uniform random joint angles within the limits.
