@@ -6,8 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <vector>
 
 #include "engarde/simulation/simulator.hpp"
 #include "test_support.hpp"
@@ -62,6 +64,7 @@ TEST(FrameRenderer, SegmentationRecoversTheIdealPixelsWithoutBlurOrNoise) {
 struct Sweep {
   int partly_hidden = 0, at_edge = 0, seen = 0, hidden_seen = 0;
   double worst_seen = 0;  // px from the ideal projection, over the markers reported
+  std::vector<std::pair<double, double>> confidence_error;  // (confidence, px) of each reported
 };
 Sweep sweep(const Scenario& s, bool full_image, int every = 1) {
   RenderedCamera camera(s.scene, s.camera, s.sim.blade_radius);
@@ -91,7 +94,10 @@ Sweep sweep(const Scenario& s, bool full_image, int every = 1) {
         ++out.seen;
         out.hidden_seen += hidden_in_part;
         EXPECT_TRUE(ideal_seen(ideal, k)) << "t " << t << ": marker " << k << " reported off the image";
-        if (ideal_seen(ideal, k)) out.worst_seen = std::max(out.worst_seen, (m.pixel - ideal_px(ideal, k)).norm());
+        if (ideal_seen(ideal, k)) {
+          out.worst_seen = std::max(out.worst_seen, (m.pixel - ideal_px(ideal, k)).norm());
+          out.confidence_error.emplace_back(m.confidence, (m.pixel - ideal_px(ideal, k)).norm());
+        }
       }
     }
   }
@@ -119,6 +125,16 @@ TEST(FrameRenderer, BlurAndNoiseStayWithinTheDocumentedBound) {
   EXPECT_GT(w.seen, 100);
   EXPECT_EQ(w.hidden_seen, 0);
   EXPECT_LT(w.worst_seen, 0.5);
+  // The estimators take a point's noise as sigma / confidence (docs/estimator.md): what the
+  // sweep says of the error against the confidence.
+  std::vector<double> lo, hi;
+  for (const auto& [c, e] : w.confidence_error) (c < 0.8 ? lo : hi).push_back(e);
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? NAN : v[v.size() / 2];
+  };
+  std::printf("confidence < 0.8: %zu markers, median error %.3f px; >= 0.8: %zu, %.3f px\n", lo.size(),
+              median(lo), hi.size(), median(hi));
 }
 
 TEST(FrameRenderer, RegionsAreTheWholeImagesPixels) {

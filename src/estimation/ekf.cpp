@@ -48,6 +48,7 @@ EkfOptions EkfOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.pixel_noise = e.ekf_pixel_noise > 0.0 ? e.ekf_pixel_noise
                                            : estimation_detail::default_pixel_noise(camera.noise_px);
   o.iterations = e.ekf_iterations;
+  o.weigh_confidence = e.weigh_confidence;
   o.t_obs = e.t_obs;
   o.prior_q = e.prior_q;
   o.prior_qdot = e.prior_qdot;
@@ -155,7 +156,10 @@ struct EkfEstimator::Impl {
     using MatS = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 4, 4>;
     using MatK = Eigen::Matrix<double, 12, Eigen::Dynamic, 0, 12, 4>;
     const Vector12 x_prior = x;
+    // Measurement noise per row: (pixel_noise / confidence)^2 (observation.hpp, point_weights).
+    const estimation_detail::PointWeights c = estimation_detail::point_weights(f.pixels, opt.weigh_confidence);
     const double r2 = opt.pixel_noise * opt.pixel_noise;
+    VecZ R;  // diagonal of the measurement covariance, px^2
     MatZ H;
     VecZ z, hx;
     MatK K;
@@ -174,6 +178,9 @@ struct EkfEstimator::Impl {
         H.setZero(n, 12);
         z.resize(n);
         hx.resize(n);
+        R.resize(n);
+        if (use_tip) R.head<2>().setConstant(r2 / (c.tip * c.tip));
+        if (use_base) R.tail<2>().setConstant(r2 / (c.base * c.base));
       }
       int row = 0;
       if (use_tip) {
@@ -189,7 +196,7 @@ struct EkfEstimator::Impl {
       }
       const MatK PHt = P * H.transpose();
       MatS S = H * PHt;
-      S.diagonal().array() += r2;
+      S.diagonal() += R;
       const MatS S_inv = S.inverse();
       if (it == 0) {
         const VecZ nu = z - hx;
@@ -203,7 +210,7 @@ struct EkfEstimator::Impl {
     }
     // Joseph form keeps P symmetric positive semi-definite in finite precision.
     const Matrix12 IKH = Matrix12::Identity() - K * H;
-    P = IKH * P * IKH.transpose() + r2 * K * K.transpose();
+    P = IKH * P * IKH.transpose() + K * R.asDiagonal() * K.transpose();
     FrameModel m;
     estimation_detail::model_frame(scene, kin, f, x.head<6>(), 0.5 * scene.camera.eps_min, false,
                                    &m);

@@ -19,11 +19,31 @@ struct StoredFrame {
 
 /// Frames with non-finite time, defender angles, or pixels of a point marked seen are refused.
 /// Pixels of a point not seen are ignored (a source may leave NaN there).
+/// So are those with a non-finite confidence of a point marked seen.
 inline bool frame_is_finite(const Frame& f) {
   if (!std::isfinite(f.time) || !f.q_defender.allFinite()) return false;
-  if (f.pixels.tip_seen && !f.pixels.tip.allFinite()) return false;
-  if (f.pixels.base_seen && !f.pixels.base.allFinite()) return false;
+  if (f.pixels.tip_seen && !(f.pixels.tip.allFinite() && std::isfinite(f.pixels.tip_confidence)))
+    return false;
+  if (f.pixels.base_seen && !(f.pixels.base.allFinite() && std::isfinite(f.pixels.base_confidence)))
+    return false;
   return true;
+}
+
+/// The confidence model (docs/estimator.md, "Confidence"): a point seen with confidence c has
+/// pixel noise sigma / c, i.e. its pixel error counts c times, its squared error c^2 times. c is
+/// taken into [kMinConfidence, 1]: a point marked seen with confidence 0 (or below) still
+/// counts, as one 20 times noisier than a sure one, and above 1 is as sure as the ideal camera.
+constexpr double kMinConfidence = 0.05;
+inline double point_weight(double confidence) { return std::clamp(confidence, kMinConfidence, 1.0); }
+
+/// The weights an estimator gives the tip's and the base's pixel errors in a frame: their
+/// confidences (point_weight) when it weighs by confidence, else 1.
+struct PointWeights {
+  double tip = 1.0, base = 1.0;
+};
+inline PointWeights point_weights(const SwordPixels& p, bool weigh_confidence) {
+  if (!weigh_confidence) return {};
+  return {point_weight(p.tip_confidence), point_weight(p.base_confidence)};
 }
 
 /// Why add_frame refuses a frame, in the order the checks are made (a frame is counted once).

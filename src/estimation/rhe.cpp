@@ -98,6 +98,7 @@ struct RheEstimator::Impl {
       if (opt.loss == RheLoss::kHuber) loss = std::make_unique<ceres::HuberLoss>(opt.loss_scale_px);
       if (opt.loss == RheLoss::kCauchy) loss = std::make_unique<ceres::CauchyLoss>(opt.loss_scale_px);
       shared.loss = loss.get();
+      shared.weigh_confidence = opt.weigh_confidence;
       arrival_cost = new ArrivalCost(&arrival);
       problem.AddResidualBlock(arrival_cost, nullptr, xi, u);
     }
@@ -290,7 +291,8 @@ struct RheEstimator::Impl {
   }
 
   // Unweighted RMS reprojection error (px per point seen) of the loaded window at (xi, u);
-  // *robust: the sum of the robust loss rho(|e|^2) over those points (|e|^2 without a loss).
+  // *robust: the sum of the robust loss rho(|c e|^2) over those points (|e|^2 without a loss;
+  // c the point's confidence weight, 1 without them), what the solver minimises.
   double rms_px(const Vec6& x, const Vec6& v, int* points, double* robust = nullptr) const {
     double sum = 0.0, rsum = 0.0;
     int n = 0;
@@ -298,13 +300,15 @@ struct RheEstimator::Impl {
       if (!s.active) continue;
       FrameModel m;
       estimation_detail::model_frame(scene, kin, *s.frame, x + s.dt * v, shared.z_floor, false, &m);
-      auto add = [&](const Vec2& e) {
+      const estimation_detail::PointWeights c =
+          estimation_detail::point_weights(s.frame->pixels, shared.weigh_confidence);
+      auto add = [&](const Vec2& e, double w) {
         sum += e.squaredNorm();
-        rsum += rhe_detail::robust_cost(shared.loss, e);
+        rsum += rhe_detail::robust_cost(shared.loss, w * e);
         ++n;
       };
-      if (s.frame->pixels.tip_seen) add(m.tip_px - s.frame->pixels.tip);
-      if (s.frame->pixels.base_seen) add(m.base_px - s.frame->pixels.base);
+      if (s.frame->pixels.tip_seen) add(m.tip_px - s.frame->pixels.tip, c.tip);
+      if (s.frame->pixels.base_seen) add(m.base_px - s.frame->pixels.base, c.base);
     }
     if (points) *points = n;
     if (robust) *robust = rsum;

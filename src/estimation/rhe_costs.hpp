@@ -33,6 +33,9 @@ struct Shared {
   double z_floor = 0.025;     // m, projection floor (observation.hpp)
   // Robust loss rho(s) on a point's squared pixel error s (px^2); null: rho(s) = s (eq. (rhe)).
   const ceres::LossFunction* loss = nullptr;
+  // Arrival formulation: each point's pixel error times its confidence (observation.hpp,
+  // point_weights), so its noise is sigma / confidence; false: every point weighs 1 (eq. (rhe)).
+  bool weigh_confidence = false;
 };
 
 // The robust loss as a residual: for a point's pixel error e (px), s = |e|^2, the residual
@@ -71,9 +74,11 @@ inline double robust_cost(const ceres::LossFunction* loss, const Vec2& e) {
 }
 
 // Residuals of one frame (eq. (rhe) integrand at tau_k), Theta_a(tau_k) = xi + dt u_a:
-//   r[0:2] = sqrt(h lambda_k) g (q^_t - p^_t),  r[2:4] = same for the base (zero if not seen),
+//   r[0:2] = sqrt(h lambda_k) g(|c_t e_t|^2) c_t e_t,  e_t = q^_t - p^_t,
+//   r[2:4] = same for the base (zero if not seen),
 //   r[4], r[5] = sqrt(mu) max(0, eps_min - [q_j]_z) for tip and base seen (depth constraint);
-// g = 1 without a robust loss (robust_error).
+// g = 1 without a robust loss (robust_error), c_j = 1 without confidence weights (else the
+// point's confidence, so the loss sees the error in units of the point's own noise).
 class FrameCost final : public ceres::SizedCostFunction<6, 6, 6> {
  public:
   FrameCost(const Shared* shared, const Slot* slot) : sh_(shared), slot_(slot) {}
@@ -90,21 +95,22 @@ class FrameCost final : public ceres::SizedCostFunction<6, 6, 6> {
                                      want_j, &m);
       const SwordPixels& obs = slot_->frame->pixels;
       const double w = slot_->sqrt_w, mu = sh_->sqrt_penalty;
+      const estimation_detail::PointWeights c = estimation_detail::point_weights(obs, sh_->weigh_confidence);
       Vec2 re;
       Eigen::Matrix2d dre;
       if (obs.tip_seen) {
-        robust_error(sh_->loss, m.tip_px - obs.tip, &re, &dre);
+        robust_error(sh_->loss, c.tip * (m.tip_px - obs.tip), &re, &dre);
         r.segment<2>(0) = w * re;
-        if (want_j) J.block<2, 6>(0, 0) = w * dre * m.tip_J;
+        if (want_j) J.block<2, 6>(0, 0) = (w * c.tip) * dre * m.tip_J;
         if (m.tip_cam.z() < sh_->eps_min) {
           r[4] = mu * (sh_->eps_min - m.tip_cam.z());
           J.row(4) = -mu * m.tip_dz;
         }
       }
       if (obs.base_seen) {
-        robust_error(sh_->loss, m.base_px - obs.base, &re, &dre);
+        robust_error(sh_->loss, c.base * (m.base_px - obs.base), &re, &dre);
         r.segment<2>(2) = w * re;
-        if (want_j) J.block<2, 6>(2, 0) = w * dre * m.base_J;
+        if (want_j) J.block<2, 6>(2, 0) = (w * c.base) * dre * m.base_J;
         if (m.base_cam.z() < sh_->eps_min) {
           r[5] = mu * (sh_->eps_min - m.base_cam.z());
           J.row(5) = -mu * m.base_dz;

@@ -52,6 +52,7 @@ RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.loss = e.loss;
   o.loss_scale_px = e.loss_scale_px;
   o.arrival_accel_noise = e.arrival_accel_noise;
+  o.weigh_confidence = e.weigh_confidence;
   return o;
 }
 

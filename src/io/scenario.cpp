@@ -181,6 +181,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   e.loss_scale_px = number(c, es, "estimator", "loss_scale_px", e.loss_scale_px, 1.0, kPositive);
   e.arrival_accel_noise = number(c, es, "estimator", "arrival_accel_noise_rad_s2",
                                  e.arrival_accel_noise, 1.0, kPositive);
+  e.weigh_confidence =
+      choice(c, es, "estimator", "pixel_weights", "confidence", {"confidence", "equal"}) == "confidence";
 
   // Controller.
   const toml::table* kt = subtable(c, root, "", "controller");

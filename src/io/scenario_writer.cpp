@@ -74,7 +74,8 @@ std::string describe(const Scenario& s) {
   const EstimatorSettings& e = s.estimator;
   os << "estimator  " << (e.kind == EstimatorKind::kRhe ? "rhe" : "ekf") << ", T_obs "
      << e.t_obs * 1e3 << " ms, alpha1 " << std::defaultfloat << e.alpha1 << ", alpha2 "
-     << e.alpha2 << std::fixed << "\n";
+     << e.alpha2 << std::fixed << ", pixel weights "
+     << (e.weigh_confidence ? "by confidence" : "equal") << "\n";
   const ControllerSettings& k = s.controller;
   os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
@@ -206,7 +207,8 @@ std::string to_toml(const Scenario& s) {
      << "\"\nloss = \""
      << (e.loss == RheLoss::kNone ? "none" : e.loss == RheLoss::kCauchy ? "cauchy" : "huber")
      << "\"\nloss_scale_px = " << num(e.loss_scale_px)
-     << "\narrival_accel_noise_rad_s2 = " << num(e.arrival_accel_noise) << "\n";
+     << "\narrival_accel_noise_rad_s2 = " << num(e.arrival_accel_noise)
+     << "\npixel_weights = \"" << (e.weigh_confidence ? "confidence" : "equal") << "\"\n";
   const ControllerSettings& k = s.controller;
   os << "\n[controller]\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
      << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)

@@ -19,6 +19,13 @@ json dist(const Distribution& d) {
 }
 json median_max(const Distribution& d) { return {{"median", d.median}, {"max", d.max}}; }
 
+// The points the ideal camera sees that this one missed, by the segmenter's reason.
+json missed_by(const RunMetrics& m) {
+  json j = json::object();
+  for (int k = 1; k < kMissReasons; ++k) j[camera_miss_key(k)] = m.camera_missed_by[k];
+  return j;
+}
+
 }  // namespace
 
 std::string summary_json(const Scenario& s, const RunMetrics& m) {
@@ -72,8 +79,17 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
         {"points_in_view", m.camera_points_in_view},
         {"detected", m.camera_detected},
         {"missed", m.camera_missed},
+        {"detected_fraction", m.camera_points_in_view
+                                  ? json(double(m.camera_points_in_view - m.camera_missed) / m.camera_points_in_view)
+                                  : json(nullptr)},
+        {"missed_by", missed_by(m)},
+        {"hidden", camera_hidden(m)},
+        {"partly_hidden", camera_partly_hidden(m)},
         {"wrong", m.camera_wrong},
-        {"wrong_px", kWrongDetectionPx}}},
+        {"wrong_px", kWrongDetectionPx},
+        {"frames_rendered", m.camera_rendered},
+        {"frames_blurred", m.camera_blurred},
+        {"confidence", dist(m.camera_confidence)}}},
       {"cycles", m.cycles},
       {"limit_violations", m.limit_violations},
   };
@@ -168,6 +184,17 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                 m.camera_error_px.median, m.camera_error_px.p99, m.camera_missed, m.camera_wrong,
                 m.camera_points_in_view);
   os << line;
+  if (m.camera_rendered) {
+    // What the rendered camera could not see, by the segmenter's reason (docs/camera.md).
+    const int other = m.camera_missed - camera_hidden(m) - camera_partly_hidden(m) -
+                      camera_at_edge(m);
+    std::snprintf(line, sizeof line,
+                  "  %-28s %d rendered, %d blurred; missed %d hidden, %d partly hidden, %d at the "
+                  "edge, %d other; confidence median %.2f\n",
+                  "camera frames", m.camera_rendered, m.camera_blurred, camera_hidden(m),
+                  camera_partly_hidden(m), camera_at_edge(m), other, m.camera_confidence.median);
+    os << line;
+  }
   if (m.tip_error_mm.count) {
     std::snprintf(line, sizeof line, "  %-28s median %.3f, max %.3f\n", "joint 1-5 error [deg]",
                   m.joints_error_deg.median, m.joints_error_deg.max);

@@ -32,7 +32,34 @@ struct VariantTotals {
       limit_violations = 0, rhc_suboptimal = 0, est_diverged = 0, est_with_data = 0,
       est_solved_with_data = 0;
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
+  // The camera against the ideal projection (docs/camera.md), summed over the runs.
+  int frames = 0, rendered_runs = 0, cam_rendered = 0, cam_blurred = 0, cam_in_view = 0, cam_detected = 0,
+      cam_missed = 0, cam_wrong = 0;
+  std::array<int, kMissReasons> cam_missed_by{};
+  std::vector<double> cam_error, cam_confidence;
+  RunMetrics cam;  // the sums as one run's metrics, for camera_hidden() and friends
 };
+
+// The camera block of a variant: what was seen against the ideal projection, and why not.
+json camera_json(const VariantTotals& v) {
+  json missed_by = json::object();
+  for (int k = 1; k < kMissReasons; ++k) missed_by[camera_miss_key(k)] = v.cam_missed_by[k];
+  const char* model = v.rendered_runs == 0 ? "ideal" : v.rendered_runs == v.runs - v.failed_runs ? "rendered" : "mixed";
+  return {{"model", model},
+          {"frames", v.frames},
+          {"frames_rendered", v.cam_rendered},
+          {"frames_blurred", v.cam_blurred},
+          {"points_in_view", v.cam_in_view},
+          {"detected", v.cam_detected},
+          {"detected_fraction", v.cam_in_view ? json(double(v.cam_in_view - v.cam_missed) / v.cam_in_view) : json(nullptr)},
+          {"missed", v.cam_missed},
+          {"missed_by", missed_by},
+          {"hidden", camera_hidden(v.cam)},
+          {"partly_hidden", camera_partly_hidden(v.cam)},
+          {"wrong", v.cam_wrong},
+          {"error_px", spread(v.cam_error)},
+          {"confidence", spread(v.cam_confidence)}};
+}
 
 // Tip and base errors against the time since the last frame with both ends seen, in bins
 // (docs/estimator.md): a row per bin with its cycles and median errors.
@@ -109,7 +136,20 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.est_solved_with_data += m.est_solved_with_data;
     v.since_both.insert(v.since_both.end(), m.since_both_samples_ms.begin(), m.since_both_samples_ms.end());
     v.limit_violations += m.limit_violations;
+    v.frames += m.frames;
+    v.rendered_runs += m.camera_rendered > 0;
+    v.cam_rendered += m.camera_rendered;
+    v.cam_blurred += m.camera_blurred;
+    v.cam_in_view += m.camera_points_in_view;
+    v.cam_detected += m.camera_detected;
+    v.cam_missed += m.camera_missed;
+    v.cam_wrong += m.camera_wrong;
+    for (int k = 0; k < kMissReasons; ++k) v.cam_missed_by[k] += m.camera_missed_by[k];
+    v.cam_error.insert(v.cam_error.end(), m.camera_error_samples_px.begin(), m.camera_error_samples_px.end());
+    v.cam_confidence.insert(v.cam_confidence.end(), m.camera_confidence_samples.begin(),
+                            m.camera_confidence_samples.end());
   }
+  for (VariantTotals& v : t) v.cam.camera_missed_by = v.cam_missed_by;
   return t;
 }
 
@@ -130,7 +170,9 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "limit_blockable,limit_earliest_block_ms,visible_fraction,"
         "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
-        "estimator_failed,estimator_diverged,error\n";
+        "estimator_failed,estimator_diverged,camera_frames_rendered,camera_frames_blurred,"
+        "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
+        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   for (const RunRecord& r : records) {
     const RunMetrics& m = r.metrics;
@@ -147,7 +189,10 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.joints_error_deg.median << "," << m.joints_error_deg.max << "," << m.tip_error_mm.median
        << "," << m.base_error_mm.median << "," << m.cycle_ms.median << "," << m.cycle_ms.p99 << ","
        << m.rhc_ok << "," << m.rhc_suboptimal << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
-       << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << err << "\n";
+       << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << m.camera_rendered << ","
+       << m.camera_blurred << "," << m.camera_points_in_view << "," << camera_detected_fraction(m) << ","
+       << m.camera_error_px.median << "," << m.camera_error_px.p99 << "," << m.camera_missed << ","
+       << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << err << "\n";
   }
   return os.str();
 }
@@ -206,6 +251,7 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                     {"estimator_with_data", v.est_with_data},
                     {"estimator_solved_with_data", v.est_solved_with_data}}},
         {"error_by_time_since_both_ms", error_by_time_since_both(v)},
+        {"camera", camera_json(v)},
         {"limit_violations", v.limit_violations},
     });
   }
@@ -262,6 +308,25 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                     v.est_solved_with_data, v.est_with_data, 100.0 * v.est_solved_with_data / v.est_with_data,
                     v.base_err.empty() ? NAN : percentile(v.base_err, 50));
       os << line;
+    }
+    if (v.cam_in_view > 0 || v.cam_rendered > 0) {  // the camera against the ideal projection
+      const bool rendered = v.rendered_runs > 0;
+      std::snprintf(line, sizeof line,
+                    "    camera: %s, %d frames; %.1f%% of %d points in view found, error med %.3f p99 %.3f px, "
+                    "%d wrong",
+                    rendered ? "rendered" : "ideal", v.frames,
+                    v.cam_in_view ? 100.0 * (v.cam_in_view - v.cam_missed) / v.cam_in_view : 100.0, v.cam_in_view,
+                    v.cam_error.empty() ? NAN : percentile(v.cam_error, 50),
+                    v.cam_error.empty() ? NAN : percentile(v.cam_error, 99), v.cam_wrong);
+      os << line;
+      if (rendered) {
+        std::snprintf(line, sizeof line, "; missed %d hidden, %d partly hidden, %d at the edge, %d other; %d blurred",
+                      camera_hidden(v.cam), camera_partly_hidden(v.cam), camera_at_edge(v.cam),
+                      v.cam_missed - camera_hidden(v.cam) - camera_partly_hidden(v.cam) - camera_at_edge(v.cam),
+                      v.cam_blurred);
+        os << line;
+      }
+      os << "\n";
     }
     if (v.by_kind.size() > 1) {  // several kinds of attack: the block rate of each
       os << "    by kind:";

@@ -22,12 +22,18 @@ bool CameraSensor::capture(double t, const Vec6& qd, const Vec6& qa, Frame* out,
   out->q_defender = qd;
   const SwordPixels ideal = observe_attacker(s_.scene, qd, qa);
   double conf[2] = {ideal.tip_seen ? 1.0 : 0.0, ideal.base_seen ? 1.0 : 0.0};
+  int samples = 0;
+  MarkerMiss miss[2] = {MarkerMiss::kNone, MarkerMiss::kNone};
   if (rendered_) {
     // The image carries its own noise (camera.sensor_noise_dn); noise_px is not added.
-    const MarkerDetections d = rendered_->capture({qd, qd_dot, qa, s_.attack_qdot(t), frame});
+    const CameraShot shot{qd, qd_dot, qa, s_.attack_qdot(t), frame};
+    const MarkerDetections d = rendered_->capture(shot);
     out->pixels = d.pixels();
     conf[0] = d.tip().confidence;
     conf[1] = d.base().confidence;
+    miss[0] = d.tip().seen ? MarkerMiss::kNone : d.tip().miss;
+    miss[1] = d.base().seen ? MarkerMiss::kNone : d.base().miss;
+    if (record) samples = rendered_->renderer().exposure_samples(shot);
   } else {
     out->pixels = ideal;
     const double sd = s_.camera.noise_px;
@@ -36,7 +42,7 @@ bool CameraSensor::capture(double t, const Vec6& qd, const Vec6& qa, Frame* out,
   }
   const bool kept = drop >= s_.camera.dropout;
   if (record) {
-    *record = {t, frame, qd, qd_dot, ideal, out->pixels, conf[0], conf[1], !kept};
+    *record = {t, frame, qd, qd_dot, ideal, out->pixels, conf[0], conf[1], !kept, samples, miss[0], miss[1]};
   }
   return kept;
 }

@@ -3,7 +3,17 @@
 #include <algorithm>
 #include <cmath>
 
+#include "engarde/vision/marker_segmenter.hpp"
+
 namespace engarde {
+
+static_assert(static_cast<int>(MarkerMiss::kLowConfidence) + 1 == kMissReasons);
+
+const char* camera_miss_key(int reason) {
+  static const char* const keys[kMissReasons] = {"none",     "no_pixels",  "too_small",     "ambiguous",
+                                                 "at_edge",  "asymmetric", "low_confidence"};
+  return reason >= 0 && reason < kMissReasons ? keys[reason] : "unknown";
+}
 
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
@@ -12,6 +22,16 @@ double percentile(std::vector<double> v, double p) {
   const size_t i = static_cast<size_t>(std::floor(pos));
   const double f = pos - i;
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+int camera_hidden(const RunMetrics& m) { return m.camera_missed_by[static_cast<int>(MarkerMiss::kNoPixels)]; }
+int camera_partly_hidden(const RunMetrics& m) {
+  return m.camera_missed_by[static_cast<int>(MarkerMiss::kAsymmetric)] +
+         m.camera_missed_by[static_cast<int>(MarkerMiss::kAmbiguous)];
+}
+int camera_at_edge(const RunMetrics& m) { return m.camera_missed_by[static_cast<int>(MarkerMiss::kAtImageEdge)]; }
+double camera_detected_fraction(const RunMetrics& m) {
+  return m.camera_points_in_view ? double(m.camera_points_in_view - m.camera_missed) / m.camera_points_in_view : 1.0;
 }
 
 Distribution distribution(const std::vector<double>& v) {
@@ -97,10 +117,19 @@ RunMetrics compute_metrics(const RunResult& r) {
     const bool ideal_seen[2] = {f.ideal.tip_seen, f.ideal.base_seen};
     const bool seen[2] = {f.seen.tip_seen, f.seen.base_seen};
     const Vec2 ideal[2] = {f.ideal.tip, f.ideal.base}, px[2] = {f.seen.tip, f.seen.base};
+    const double confidence[2] = {f.tip_confidence, f.base_confidence};
+    const MarkerMiss miss[2] = {f.tip_miss, f.base_miss};
+    m.camera_rendered += f.exposure_samples > 0;
+    m.camera_blurred += f.exposure_samples > 1;
     for (int k = 0; k < 2; ++k) {
       m.camera_points_in_view += ideal_seen[k];
       m.camera_detected += seen[k];
-      if (ideal_seen[k] && !seen[k]) ++m.camera_missed;
+      if (seen[k]) m.camera_confidence_samples.push_back(confidence[k]);
+      if (ideal_seen[k] && !seen[k]) {
+        ++m.camera_missed;
+        const int why = static_cast<int>(miss[k]);
+        if (why >= 0 && why < kMissReasons) ++m.camera_missed_by[why];
+      }
       if (seen[k] && !ideal_seen[k]) ++m.camera_wrong;
       if (seen[k] && ideal_seen[k]) {
         const double e = (px[k] - ideal[k]).norm();
@@ -128,6 +157,7 @@ void update_distributions(RunMetrics* mp) {
   m.rhc_ms = distribution(m.rhc_samples_ms);
   m.cycle_ms = distribution(m.cycle_samples_ms);
   m.camera_error_px = distribution(m.camera_error_samples_px);
+  m.camera_confidence = distribution(m.camera_confidence_samples);
 }
 
 }  // namespace engarde

@@ -42,6 +42,13 @@ std::string record_to_json_line(const RunRecord& r) {
                            m.est_with_data, m.est_solved_with_data}},
             {"since_both_ms", m.since_both_samples_ms},
             {"limit_violations", m.limit_violations}};
+  // The camera against the ideal projection (docs/camera.md): counts, misses by the segmenter's
+  // reason, and the samples its distributions are made of.
+  j["camera"] = {{"counts", {m.camera_points_in_view, m.camera_detected, m.camera_missed, m.camera_wrong,
+                             m.camera_rendered, m.camera_blurred}},
+                 {"missed_by", m.camera_missed_by},
+                 {"error_px", m.camera_error_samples_px},
+                 {"confidence", m.camera_confidence_samples}};
   if (m.limit_computed)
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
@@ -95,6 +102,15 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.limit_violations = j.at("limit_violations");
     // Added later: lines written before them have no kind and no limit.
     r->attack_kind = j.value("attack_kind", std::string("file"));
+    if (j.contains("camera")) {  // added later: older lines have no camera block
+      const auto& c = j.at("camera");
+      const auto& n = c.at("counts");
+      m.camera_points_in_view = n.at(0), m.camera_detected = n.at(1), m.camera_missed = n.at(2);
+      m.camera_wrong = n.at(3), m.camera_rendered = n.at(4), m.camera_blurred = n.at(5);
+      m.camera_missed_by = c.at("missed_by").get<std::array<int, kMissReasons>>();
+      m.camera_error_samples_px = c.at("error_px").get<std::vector<double>>();
+      m.camera_confidence_samples = c.at("confidence").get<std::vector<double>>();
+    }
     if (j.contains("limit")) {
       const auto& l = j.at("limit");
       m.limit_computed = true;

@@ -25,6 +25,8 @@ SwordPixels MarkerDetections::pixels() const {
   p.base_seen = base().seen;
   if (p.tip_seen) p.tip = tip().pixel;
   if (p.base_seen) p.base = base().pixel;
+  p.tip_confidence = p.tip_seen ? tip().confidence : 1.0;
+  p.base_confidence = p.base_seen ? base().confidence : 1.0;
   return p;
 }
 

@@ -31,6 +31,9 @@ namespace engarde {
 struct EkfOptions {
   double accel_noise = 50.0;     ///< q, std. dev. of the white joint acceleration, rad/s^2
   double pixel_noise = 1.0;      ///< measurement std. dev. assumed by the filter, px
+  /// A point's measurement std. dev. is pixel_noise over its confidence (SwordPixels,
+  /// docs/estimator.md); false: pixel_noise for every point.
+  bool weigh_confidence = true;
   double prior_q_std = 0.2;      ///< initial std. dev. of Theta_a, rad
   double prior_qdot_std = 5.0;   ///< initial std. dev. of u_a, rad/s
   double t_obs = 50e-3;          ///< no frame seen in [t - T_obs, t]: status kPredicted, s

@@ -83,6 +83,10 @@ struct RheOptions {
   double prior_q_std = 0.2;
   double prior_qdot_std = 5.0;
   double arrival_accel_noise = 200.0;
+  /// @brief Arrival formulation: each point's pixel error is multiplied by its confidence
+  /// (SwordPixels; its noise taken as pixel_noise / confidence) before the robust loss. The
+  /// paper's formulation weighs every point alike, as eq. (rhe) does.
+  bool weigh_confidence = true;
 
   /// @brief False, with the reason in *error, when a setting is out of range.
   bool IsValid(std::string* error) const;

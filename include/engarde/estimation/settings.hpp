@@ -32,6 +32,9 @@ struct EstimatorSettings {
   /// `estimator.arrival_accel_noise_rad_s2`: white joint acceleration by which the arrival
   /// cost's covariance grows between windows, rad/s^2.
   double arrival_accel_noise = 200.0;
+  /// `estimator.pixel_weights`: "confidence" (default) takes each point's pixel noise as sigma
+  /// over its confidence (SwordPixels, docs/estimator.md); "equal" gives every point sigma.
+  bool weigh_confidence = true;
 };
 
 }  // namespace engarde

@@ -40,10 +40,15 @@ struct SwordInCamera {
 SwordInCamera attacker_sword_in_camera(const Scene& scene, const ArmFrames& defender_frames,
                                        const ArmFrames& attacker_frames);
 
-/// @brief Pixel observation of the attacker's sword: centred pixels, and whether each was seen.
+/// @brief Pixel observation of the attacker's sword: centred pixels, whether each was seen,
+/// and how far the camera trusts each point seen.
 struct SwordPixels {
   Vec2 base = Vec2::Zero(), tip = Vec2::Zero();
   bool base_seen = false, tip_seen = false;
+  /// Confidence of each point seen, in (0, 1]: 1 for the ideal camera, the segmenter's
+  /// (MarkerDetection::confidence) for the rendered one. The estimators take a point's pixel
+  /// noise as sigma / confidence (docs/estimator.md, "Confidence").
+  double base_confidence = 1.0, tip_confidence = 1.0;
 };
 /// @brief Noise-free, ideal observation of the attacker's sword at the given configurations.
 SwordPixels observe_attacker(const Scene& scene, const Vec6& q_defender, const Vec6& q_attacker);

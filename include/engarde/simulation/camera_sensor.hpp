@@ -13,6 +13,7 @@
 namespace engarde {
 
 class RenderedCamera;
+enum class MarkerMiss;  // vision/marker_segmenter.hpp (kept out of this header: OpenCV)
 
 /// @brief One exposure as the run records it: what the ideal camera sees and what this camera
 /// reported, for the segmentation error in summary.json and for `engarde run --frames`.
@@ -24,6 +25,11 @@ struct CameraRecord {
   SwordPixels seen;                        ///< what the camera reported (before a dropout)
   double tip_confidence = 0.0, base_confidence = 0.0;  ///< segmenter's (rendered); 1 ideal
   bool dropped = false;
+  /// Rendered camera: sub-exposures averaged for the motion blur (FrameRenderer::exposure_samples:
+  /// more than 1 when a marker moved over 1.5 px during the exposure); 0 for the ideal camera.
+  int exposure_samples = 0;
+  /// Rendered camera: why the segmenter did not report each marker ({} = kNone when it did).
+  MarkerMiss tip_miss{}, base_miss{};
 };
 
 class CameraSensor {

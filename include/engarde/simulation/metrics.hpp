@@ -9,6 +9,11 @@
 
 namespace engarde {
 
+/// The segmenter's reasons for a miss (MarkerMiss, vision/marker_segmenter.hpp), kNone included.
+constexpr int kMissReasons = 7;
+/// @brief The key of a MarkerMiss value in summary.json ("no_pixels", "asymmetric", ...).
+const char* camera_miss_key(int reason);
+
 /// @brief Median, 99th percentile and maximum of a sample (all zero when empty).
 struct Distribution {
   int count = 0;
@@ -67,11 +72,30 @@ struct RunMetrics {
   Distribution camera_error_px;
   std::vector<double> camera_error_samples_px;
   int camera_points_in_view = 0, camera_detected = 0, camera_missed = 0, camera_wrong = 0;
+  /// Rendered camera (docs/camera.md): exposures rendered and segmented (0 with the ideal
+  /// camera), and those blurred over more than one sub-exposure (a marker moved over 1.5 px).
+  int camera_rendered = 0, camera_blurred = 0;
+  /// Points the ideal camera sees that the rendered one missed, by the segmenter's reason
+  /// (indexed by MarkerMiss; [0], kNone, counts misses with no reason: nothing was drawn).
+  std::array<int, kMissReasons> camera_missed_by{};
+  /// The segmenter's confidence of every point it reported (1 for the ideal camera's).
+  Distribution camera_confidence;
+  std::vector<double> camera_confidence_samples;
   double longest_blind_ms = 0.0;  ///< longest stretch without a usable frame (RunResult::longest_blind)
 };
 
 /// A reported point farther than this from the ideal projection is a wrong detection, px.
 constexpr double kWrongDetectionPx = 3.0;
+
+/// @brief The rendered camera's misses of a marker hidden whole (no pixels of its colour in its
+/// region: behind the defender's arm or blade) and in part (asymmetric or ambiguous: cut or
+/// split by an occluder), of the points the ideal camera sees (docs/camera.md).
+int camera_hidden(const RunMetrics& m);
+int camera_partly_hidden(const RunMetrics& m);
+/// @brief ... and of a marker cut by the image's edge (not seen whole).
+int camera_at_edge(const RunMetrics& m);
+/// @brief Fraction of the points the ideal camera sees that this camera reported (1 when none).
+double camera_detected_fraction(const RunMetrics& m);
 
 RunMetrics compute_metrics(const RunResult& r);
 /// @brief Recompute every Distribution of `m` from its samples (after reading them back).
