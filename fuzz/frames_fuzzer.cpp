@@ -2,9 +2,11 @@
 // Input: one header byte, then records of 97 bytes, each a Frame made of raw doubles
 //   time (8) | q_defender (6 x 8) | tip px (2 x 8) | base px (2 x 8) | flags (1) | t_update (8)
 // flags: bit 0 tip seen, bit 1 base seen, bit 2 call update(t_update) after adding the frame,
-// bit 3 call predict(t_update). Header bit 0 picks the EKF (else the RHE), bit 1 a prior of
+// bit 3 call predict(t_update), bits 4-5 the tip's and bits 6-7 the base's confidence (1, 0.3,
+// 0 or NaN: confidence() below). Header bit 0 picks the EKF (else the RHE), bit 1 a prior of
 // the attacker's joint limits instead of Theta_0.
-// Properties: no crash or sanitizer report; add_frame refuses exactly the non-finite frames,
+// Properties: no crash or sanitizer report; add_frame refuses exactly the non-finite frames (a
+// NaN confidence of a point seen included),
 // the frames older than the newest, and the frames with a point marked seen off the sensor
 // (beyond 1 px: Example 1 is noiseless), and the next summary counts each kind; every estimate
 // update() returns and every predict() of a finite time is finite, whatever the status.
@@ -71,9 +73,16 @@ void check_finite(const AttackerEstimate& e, const char* what, double t) {
 
 bool finite(const Frame& f) {
   if (!std::isfinite(f.time) || !f.q_defender.allFinite()) return false;
-  if (f.pixels.tip_seen && !f.pixels.tip.allFinite()) return false;
-  if (f.pixels.base_seen && !f.pixels.base.allFinite()) return false;
+  if (f.pixels.tip_seen && !(f.pixels.tip.allFinite() && std::isfinite(f.pixels.tip_confidence))) return false;
+  if (f.pixels.base_seen && !(f.pixels.base.allFinite() && std::isfinite(f.pixels.base_confidence))) return false;
   return true;
+}
+
+// A point's confidence from two bits of the flags: 1 (the ideal camera), 0.3 (the segmenter's
+// least), 0 (below the estimators' floor) or NaN (a frame to refuse when the point is seen).
+double confidence(unsigned bits) {
+  const double c[4] = {1.0, 0.3, 0.0, NAN};
+  return c[bits & 3];
 }
 
 // On Example 1's 1600 x 1200 px sensor (centred), with the 1 px margin of a noiseless camera.
@@ -142,6 +151,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const uint8_t flags = p[88];
     f.pixels.tip_seen = flags & 1;
     f.pixels.base_seen = flags & 2;
+    f.pixels.tip_confidence = confidence(flags >> 4);
+    f.pixels.base_confidence = confidence(flags >> 6);
     const double t_update = read_double(p + 89);
     const bool is_finite = finite(f), in_order = is_finite && f.time >= newest;
     const bool expect = in_order && on_sensor(f);
