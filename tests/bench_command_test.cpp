@@ -31,7 +31,8 @@ TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
       {"bench", "examples/baselines.toml", "--attacks", "2", "--solver", "sqp", "--ipopt-every",
-       "4", "--no-measured-delay", "--list-misses"},
+       "4", "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=20", "--set",
+       "controller.sqp_retry=\"cold\""},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   for (const char* row : {"RHE (estimator update)", "RHC (sqp)", "cycle (RHE + RHC)",
@@ -115,7 +116,7 @@ TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
     std::istringstream f(line);
     for (std::string c; std::getline(f, c, ',');) cell.push_back(c);
     if (line.back() == ',') cell.push_back("");
-    ASSERT_EQ(cell.size(), 14u) << line;
+    ASSERT_EQ(cell.size(), 18u) << line;
     const std::string& ipopt_ms = cell[8];
     const std::string& within = cell[13];
     with_reference += !ipopt_ms.empty();

@@ -296,7 +296,7 @@ TEST(RhcSqp, PolishEndsSolvesInFewerIterations) {
 // controller.solver: read, written back by to_toml, and a bad value named in the error.
 TEST(ControllerSolverKey, ReadWrittenAndChecked) {
   const Scenario base = load_scenario("examples/example1.toml");
-  EXPECT_EQ(base.controller.solver, RhcSolver::kIpopt);  // the default until the targets are met
+  EXPECT_EQ(base.controller.solver, RhcSolver::kIpopt);  // Example 1 pins the paper's controller
   const Scenario sqp = load_scenario("examples/example1.toml", {{"controller.solver", "\"sqp\""}});
   EXPECT_EQ(sqp.controller.solver, RhcSolver::kSqp);
   const Scenario again = load_scenario_text(to_toml(sqp), "roundtrip.toml");

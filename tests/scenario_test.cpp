@@ -57,6 +57,69 @@ TEST(Scenario, DefaultsAreTableI) {
   EXPECT_NEAR(s.attack[0].qdot[2], -400 * kDegToRad, 1e-12);
 }
 
+// Issue 19: a scenario that says nothing gets the product's real-time defender (the SQP's
+// real-time iteration: one QP per cycle, no cold retry, phi2 running; the RHE that uses every
+// frame) and a deterministic compute budget (each plan 1.5 ms after its cycle); Examples 1 and 2
+// pin the paper's controller and free compute instead.
+TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
+  // The robot, Example 1's scene and one attack segment; nothing else.
+  const std::string minimal =
+      "robot = \"robots/lrmate200ic.toml\"\n[scene]\n"
+      "attacker_base = { xyz_m = [0.985, 0.965, -0.180], rpy_deg = [0.0, 0.0, 240.0] }\n"
+      "camera_mount = { xyz_m = [-0.3391, -0.0528, 0.1791], rpy_deg = [127.33, -41.42, 108.12] }\n"
+      "targets_m = [[0.4067, -0.2057, -0.3499], [0.2959, -0.1644, -0.0971], [0.3513, -0.1851, -0.2235]]\n"
+      "[[attack]]\nqdot_deg_s = [-21, -210, -400, 345, -63, 0]\n";
+  for (const Scenario& s : {load_scenario_text(minimal, "examples/minimal.toml"), load_scenario("examples/guard.toml")}) {
+    SCOPED_TRACE(s.name);
+    EXPECT_EQ(s.controller.solver, RhcSolver::kSqp);
+    EXPECT_EQ(s.controller.sqp_iterations, 1);
+    EXPECT_FALSE(s.controller.sqp_cold_retry);
+    EXPECT_TRUE(s.controller.phi2_running);
+    EXPECT_EQ(s.sim.compute_delay, ComputeDelay::kBudget);
+    EXPECT_DOUBLE_EQ(s.sim.compute_budget, 1.5e-3);
+    EXPECT_EQ(s.sim.referee, Referee::kPhysics);
+    EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
+    EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
+  }
+  for (const char* paper : {"examples/example1.toml", "examples/example2.toml"}) {
+    const Scenario s = load_scenario(paper);
+    EXPECT_EQ(s.controller.solver, RhcSolver::kIpopt) << paper;
+    EXPECT_FALSE(s.controller.phi2_running) << paper;
+    EXPECT_EQ(s.sim.compute_delay, ComputeDelay::kNone) << paper;
+    EXPECT_EQ(s.sim.referee, Referee::kTouch) << paper;
+  }
+}
+
+// sim.compute_delay and sim.compute_budget_ms: read, written back, described, and refused when
+// wrong, naming the key.
+TEST(Scenario, ComputeDelayKeys) {
+  const Scenario a = load_scenario("examples/example1.toml",
+                                   {{"sim.compute_delay", "\"budget\""}, {"sim.compute_budget_ms", "2.5"}});
+  EXPECT_EQ(a.sim.compute_delay, ComputeDelay::kBudget);
+  EXPECT_NEAR(a.sim.compute_budget, 2.5e-3, 1e-18);
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_EQ(b.sim.compute_delay, ComputeDelay::kBudget);
+  EXPECT_NEAR(b.sim.compute_budget, 2.5e-3, 1e-18);
+  EXPECT_EQ(load_scenario_text(to_toml(load_scenario("examples/example1.toml",
+                                                     {{"sim.compute_delay", "\"measured\""}})),
+                               "resolved.toml")
+                .sim.compute_delay,
+            ComputeDelay::kMeasured);
+  EXPECT_NE(describe(a).find("compute delay budget (every plan takes effect 2.5000 ms after its cycle)"),
+            std::string::npos)
+      << describe(a);
+  const std::string text = example_text();
+  EXPECT_NE(error_of(text, {{"sim.compute_delay", "\"later\""}}).find("sim.compute_delay"), std::string::npos);
+  EXPECT_NE(error_of(text, {{"sim.compute_budget_ms", "0"}}).find("sim.compute_budget_ms"), std::string::npos);
+  // The budget, rounded up to sim.dt, must end before the next cycle's plan replaces it.
+  const std::string late =
+      error_of(text, {{"sim.compute_delay", "\"budget\""}, {"sim.compute_budget_ms", "14.5"}});
+  EXPECT_NE(late.find("sim.compute_budget_ms"), std::string::npos) << late;
+  EXPECT_NE(late.find("shorter than T_int"), std::string::npos) << late;
+  EXPECT_EQ(error_of(text, {{"sim.compute_delay", "\"budget\""}, {"sim.compute_budget_ms", "14"}}), "");
+}
+
 TEST(Scenario, AttackIsPiecewiseConstantAndIntegratedExactly) {
   const Scenario s = load_scenario("examples/example2.toml");
   ASSERT_EQ(s.attack.size(), 2u);

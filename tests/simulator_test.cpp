@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "engarde/control/defender.hpp"
+#include "engarde/io/defender_config.hpp"
 #include "engarde/report/run_output.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "test_support.hpp"
@@ -122,6 +124,109 @@ TEST(Simulator, TrajectoryCsvHasOneRowPerStep) {
   const std::string csv = trajectory_csv(r);
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), static_cast<long>(r.trajectory.size()) + 1);
   EXPECT_EQ(csv.rfind("t_ms,qd1,", 0), 0u);
+}
+
+
+// sim.compute_delay = "budget" (SPEC 6.5): each cycle's plan drives the arm from exactly the
+// cycle's time plus the budget, rounded up to sim.dt, and the plan before it until then. The
+// oracle on Example 1 under the touch referee (kinematic arms, the attack exactly the script) is
+// replayed here by a Defender of its own, fed the run's recorded joint angles: every step's
+// command must be the one command_at gives with the plan taking effect at that time, and
+// taking effect one step earlier must not give the run's commands.
+long replay_mismatches(const Scenario& s, const RunResult& r, long effect_steps) {
+  Defender d(defender_config(s));
+  const double dt = s.sim.dt;
+  const long cycle_every = std::lround(s.defender.t_int / dt);
+  const long steps = std::lround(s.sim.end / dt);
+  long mismatches = 0;
+  for (size_t k = 0; k + 1 < r.trajectory.size(); ++k) {
+    const double t = k * dt;
+    if (static_cast<long>(k) % cycle_every == 0 && static_cast<long>(k) < steps) {
+      AttackerEstimate truth;
+      truth.time = t;
+      truth.q = s.attacker_q(t);
+      truth.qdot = s.attack_qdot(t);
+      const SwordPoints p = sword_points(s.scene.attacker, truth.q);
+      truth.tip = p.tip;
+      truth.base = p.base;
+      d.step(t, r.trajectory[k].qd, {}, &truth);
+      d.take_effect_at((k + effect_steps) * dt);
+    }
+    mismatches += r.trajectory[k].ud != d.command_at(t + 0.5 * dt);
+  }
+  return mismatches;
+}
+
+TEST(Simulator, BudgetedPlanTakesEffectExactlyTheBudgetLater) {
+  // budget (ms) and the steps of 1 ms it takes: rounded up, a whole number of steps kept.
+  for (const auto& [budget, effect] : {std::pair{"1.5", 2L}, {"2", 2L}, {"3.2", 4L}}) {
+    const Scenario s = load_scenario("examples/example1.toml",
+                                     {{"defender.mode", "\"oracle\""}, {"controller.solver", "\"sqp\""},
+                                      {"sim.compute_delay", "\"budget\""},
+                                      {"sim.compute_budget_ms", budget}, {"sim.end_ms", "120"}});
+    const RunResult r = simulate(s, {true, false});
+    ASSERT_EQ(r.limit_violations, 0);  // no end stop changed a command
+    ASSERT_GT(r.trajectory.size(), 60u);
+    EXPECT_EQ(replay_mismatches(s, r, effect), 0) << "budget " << budget << " ms";
+    EXPECT_GT(replay_mismatches(s, r, effect - 1), 0) << "budget " << budget << " ms";
+    // The first plan waits for its budget behind the empty plan: the arm stands still.
+    for (long k = 0; k < effect; ++k) EXPECT_EQ(r.trajectory[k].ud.norm(), 0.0) << "step " << k;
+    EXPECT_GT(r.trajectory[effect].ud.norm(), 0.0);
+  }
+}
+
+// Every cycle whose wall time exceeded the budget is an overrun: the count is exactly the
+// cycles over it (a budget between the cycles' times so that some are over and some not), 0
+// with the other delays, all of them with a budget of 1 ns, which no cycle meets.
+TEST(Simulator, BudgetOverrunsAreTheCyclesOverTheBudget) {
+  // The product's defender (examples/guard.toml: the physics referee runs every attack to its end).
+  auto with = [&](std::vector<Override> more) { return load_scenario("examples/guard.toml", more); };
+  const RunResult tiny = simulate(with({{"sim.compute_budget_ms", "0.000001"}}), {false, false});
+  ASSERT_GT(tiny.cycles.size(), 10u);
+  EXPECT_EQ(tiny.compute_overruns, static_cast<int>(tiny.cycles.size()));
+  std::vector<double> wall;
+  for (const CycleRecord& c : tiny.cycles) wall.push_back(c.cycle_time);
+  // (a loaded machine may stretch the cycles past T_int: the budget must stay below it)
+  const double median_ms = std::min(10.0, 1e3 * percentile(wall, 50));
+  char budget[32];
+  std::snprintf(budget, sizeof budget, "%.6f", median_ms);
+  const Scenario sm = with({{"sim.compute_budget_ms", budget}});
+  const RunResult mid = simulate(sm, {false, false});
+  int over = 0;
+  for (const CycleRecord& c : mid.cycles) over += c.cycle_time > sm.sim.compute_budget;
+  EXPECT_EQ(mid.compute_overruns, over);
+  EXPECT_GT(over, 0);
+  EXPECT_LT(over, static_cast<int>(mid.cycles.size()));
+  EXPECT_EQ(compute_metrics(mid).compute_overruns, over);
+  for (const char* other : {"\"none\"", "\"measured\""})
+    EXPECT_EQ(simulate(with({{"sim.compute_budget_ms", "0.000001"}, {"sim.compute_delay", other}}), {false, false})
+                  .compute_overruns,
+              0)
+        << other;
+  // Reported: the run's summary and report say how many.
+  const RunMetrics m = compute_metrics(tiny);
+  const Scenario st = with({{"sim.compute_budget_ms", "0.000001"}});
+  EXPECT_NE(summary_json(st, m).find("\"overruns\": " + std::to_string(tiny.compute_overruns)), std::string::npos);
+  EXPECT_NE(run_report(st, m).find(std::to_string(tiny.compute_overruns) + " of " + std::to_string(m.cycles) +
+                                   " cycles overran"),
+            std::string::npos)
+      << run_report(st, m);
+}
+
+// The default delay depends on no clock: the same scenario twice gives the same trajectories,
+// step for step (the RHE with 1 px noise and the default controller, under the physics referee).
+TEST(Simulator, BudgetedRunsRepeatExactly) {
+  const Scenario s = load_scenario("examples/guard.toml", {{"camera.noise_px", "1"}, {"sim.end_ms", "200"}});
+  ASSERT_EQ(s.sim.compute_delay, ComputeDelay::kBudget);
+  const RunResult a = simulate(s, {true, false}), b = simulate(s, {true, false});
+  ASSERT_EQ(a.trajectory.size(), b.trajectory.size());
+  for (size_t k = 0; k < a.trajectory.size(); ++k) {
+    ASSERT_EQ(a.trajectory[k].qd, b.trajectory[k].qd) << "step " << k;
+    ASSERT_EQ(a.trajectory[k].ud, b.trajectory[k].ud) << "step " << k;
+    ASSERT_EQ(a.trajectory[k].qa, b.trajectory[k].qa) << "step " << k;
+  }
+  EXPECT_EQ(a.outcome, b.outcome);
+  EXPECT_GT((a.trajectory.back().qd - s.defender_q0).norm(), 0.05);  // the defender moved
 }
 
 }  // namespace

@@ -69,8 +69,8 @@ test::CliResult engarde(const std::vector<std::string>& args, const fs::path& io
 }
 
 // The outputs without what depends on the machine's speed: summary.json without each variant's
-// "timing", runs.csv without the cycle-time columns, runs.jsonl without the per-cycle times and
-// the physical limit's wall time.
+// "timing", runs.csv without the cycle-time and overrun columns, runs.jsonl without the per-cycle
+// times, the overruns and the physical limit's wall time.
 json summary_sans_timing(const fs::path& dir) {
   json j = json::parse(read_text(dir / "summary.json"));
   for (json& v : j.at("variants")) v.erase("timing");
@@ -85,7 +85,8 @@ std::vector<std::vector<std::string>> csv_sans_timing(const fs::path& dir) {
     std::stringstream ls(line);
     for (std::string c; std::getline(ls, c, ',');) cells.push_back(c);
     if (keep.empty())
-      for (const std::string& c : cells) keep.push_back(c.rfind("cycle_ms", 0) != 0);
+      for (const std::string& c : cells)
+        keep.push_back(c.rfind("cycle_ms", 0) != 0 && c != "compute_overruns");
     for (size_t i = 0; i < cells.size(); ++i)
       if (i >= keep.size() || keep[i]) kept.push_back(cells[i]);
     rows.push_back(kept);
@@ -97,7 +98,7 @@ std::vector<json> jsonl_sans_timing(const fs::path& dir) {
   std::istringstream in(read_text(dir / "runs.jsonl"));
   for (std::string line; std::getline(in, line);) {
     json j = json::parse(line);
-    for (const char* k : {"rhe_ms", "rhc_ms", "cycle_ms"}) j.erase(k);
+    for (const char* k : {"rhe_ms", "rhc_ms", "cycle_ms", "compute_overruns"}) j.erase(k);
     if (j.contains("limit")) j["limit"].at(3) = nullptr;  // the physical limit's wall_ms
     out.push_back(j);
   }

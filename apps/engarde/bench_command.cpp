@@ -3,8 +3,12 @@
 // recorded: the defender's joint angles and the camera frames each cycle received); then every
 // cycle is re-solved in order by a fresh estimator and controller, timed one by one, with the
 // heap allocations counted, and the same RhcInput is also solved by IPOPT from a cold start as
-// the reference (cost within 1 %, constraints, and the time ratio, all in the same run).
+// the reference (cost within 1 %, constraints, and the time ratio, all in the same run). The
+// real-time defaults are also compared with the converged references on the same cycles (the
+// converged SQP on the same RhcInput, the RHE solved to convergence by Ceres on the same
+// frames), and each attack is also run with the other compute delays (issue 19).
 #include <malloc.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -35,6 +39,13 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+// The calling thread's CPU time, s: what a core spent on it, without the time other processes
+// had the core (the wall time under load).
+double thread_cpu() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 struct Sample {
   std::vector<double> v;
@@ -117,7 +128,12 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
 
   Sample rhe, rhc, cycle, ipopt, ratio, iters, qp_iters, ipopt_iters, allocs_rhe, allocs_rhc;
   Sample sim_ms, undefended_ms, loop_cycle_ms;
+  Sample rhe_cpu, rhc_cpu, cycle_cpu, rhe_iters;
+  // The converged references on the same cycles: the SQP to convergence (20 iterations, the cold
+  // retry) on the same RhcInput, the RHE solved by Ceres to convergence on the same frames.
+  Sample sqp_ref_ms, sqp_ref_ratio, rhe_ref_ms, rhe_ref_ratio, rhe_ref_tip_mm;
   int cycles = 0, compared = 0, within = 0, blocked = 0, blocked_measured = 0, hits = 0;
+  int blocked_free = 0, overruns = 0, loop_cycles = 0;  // compute_delay = "none"; budget overruns
   int optimal = 0, suboptimal = 0, slack = 0, shifted = 0, stopped = 0, qp_refused = 0;
   double worst_violation = 0.0, replay_mismatch = 0.0;
   std::vector<BenchCycle> records;
@@ -139,13 +155,23 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
     sim_ms.add((t_sim - t_cycles) * 1e3);  // the simulator's own cost, with the replay
     blocked += r.outcome == Outcome::kBlocked;
     hits += r.outcome == Outcome::kHit;
+    overruns += r.compute_overruns;
+    loop_cycles += static_cast<int>(r.cycles.size());
     if (o.measured_delay) {
-      Scenario sm = s;
-      sm.sim.compute_delay = ComputeDelay::kMeasured;
+      // The same attack with the other delays: the plan after the measured wall time, and
+      // (unless the scenario already says so) at the cycle's time, compute taken as free.
       SimOptions sq;
       sq.record_trajectory = false;
       sq.replay_undefended = false;
+      Scenario sm = s;
+      sm.sim.compute_delay = ComputeDelay::kMeasured;
       blocked_measured += simulate(sm, sq).outcome == Outcome::kBlocked;
+      if (s.sim.compute_delay == ComputeDelay::kNone) {
+        blocked_free += r.outcome == Outcome::kBlocked;
+      } else {
+        sm.sim.compute_delay = ComputeDelay::kNone;
+        blocked_free += simulate(sm, sq).outcome == Outcome::kBlocked;
+      }
     }
 
     // 2. Replay every cycle in order with a fresh estimator and controller.
@@ -162,18 +188,43 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
     RhcOptions ref_options;
     ref_options.acceptable_iter = 0;
     Rhc reference(s.scene, ref, ref_options);
+    // The converged SQP, when the controller is the SQP stopped short of it.
+    ControllerSettings converged = s.controller;
+    converged.sqp_iterations = 20;
+    converged.sqp_cold_retry = true;
+    const bool sqp_ref = sqp && (s.controller.sqp_iterations < 20 || !s.controller.sqp_cold_retry);
+    std::unique_ptr<Rhc> sqp_reference = sqp_ref ? std::make_unique<Rhc>(s.scene, converged) : nullptr;
+    // The RHE to convergence with Ceres, when the estimator is the RHE solved otherwise.
+    EstimatorSettings rhe_converged = s.estimator;
+    rhe_converged.solver = RheSolver::kCeres;
+    rhe_converged.max_iterations = 50;
+    const bool rhe_ref = s.estimator.kind == EstimatorKind::kRhe &&
+                         (s.estimator.solver != RheSolver::kCeres || s.estimator.max_iterations < 50);
+    std::unique_ptr<Estimator> est_reference =
+        rhe_ref ? make_estimator(s.scene, rhe_converged, s.camera) : nullptr;
     const long cycle_every = std::max(1L, std::lround(s.defender.t_int / s.sim.dt));
-    EstimatorSummary es;
-    RhcSummary cs, rs;
+    EstimatorSummary es, res;
+    RhcSummary cs, rs, qs;
     for (size_t c = 0; c < r.cycles.size(); ++c) {
       const double t = r.cycles[c].step.time;
       const size_t k = std::min(r.trajectory.size() - 1, static_cast<size_t>(c * cycle_every));
       for (const Frame& f : frames[c]) est->add_frame(f);
       unsigned long long a0 = alloc_counter::count();
+      double c1 = thread_cpu();
       auto t1 = Clock::now();
       const AttackerEstimate e = est->update(t, &es);
       const double t_rhe = since(t1);
+      const double cpu_rhe = thread_cpu() - c1;
       allocs_rhe.add(static_cast<double>(alloc_counter::count() - a0));
+      if (est_reference) {
+        for (const Frame& f : frames[c]) est_reference->add_frame(f);
+        t1 = Clock::now();
+        const AttackerEstimate er = est_reference->update(t, &res);
+        const double t_ref = since(t1);
+        rhe_ref_ms.add(t_ref * 1e3);
+        rhe_ref_ratio.add(t_ref / std::max(1e-9, t_rhe));
+        rhe_ref_tip_mm.add(1e3 * (er.tip - e.tip).norm());
+      }
       replay_mismatch = std::max(replay_mismatch, (e.q - r.cycles[c].step.estimate.q).cwiseAbs().maxCoeff());
       RhcInput in;
       in.time = t;
@@ -181,13 +232,26 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       in.q_attacker = e.q;
       in.qdot_attacker = e.qdot;
       a0 = alloc_counter::count();
+      c1 = thread_cpu();
       t1 = Clock::now();
       controller.solve(in, &cs);
       const double t_rhc = since(t1);
+      const double cpu_rhc = thread_cpu() - c1;
       allocs_rhc.add(static_cast<double>(alloc_counter::count() - a0));
+      if (sqp_reference) {
+        t1 = Clock::now();
+        sqp_reference->solve(in, &qs);
+        const double t_ref = since(t1);
+        sqp_ref_ms.add(t_ref * 1e3);
+        sqp_ref_ratio.add(t_ref / std::max(1e-9, t_rhc));
+      }
       rhe.add(t_rhe * 1e3);
       rhc.add(t_rhc * 1e3);
       cycle.add((t_rhe + t_rhc) * 1e3);
+      rhe_cpu.add(cpu_rhe * 1e3);
+      rhc_cpu.add(cpu_rhc * 1e3);
+      cycle_cpu.add((cpu_rhe + cpu_rhc) * 1e3);
+      rhe_iters.add(es.iterations);
       iters.add(cs.iterations);
       qp_iters.add(cs.qp_iterations);
       optimal += cs.status == RhcStatus::kOptimal;
@@ -206,6 +270,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       rec.time_ms = in.time * 1e3;
       rec.rhe_ms = t_rhe * 1e3;
       rec.rhc_ms = t_rhc * 1e3;
+      rec.rhe_cpu_ms = cpu_rhe * 1e3;
+      rec.rhc_cpu_ms = cpu_rhc * 1e3;
+      rec.rhe_iterations = es.iterations;
+      rec.rhe_status = es.status;
       rec.iterations = cs.iterations;
       rec.qp_iterations = cs.qp_iterations;
       rec.status = cs.status;
@@ -249,10 +317,52 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   std::snprintf(buf, sizeof(buf), "bench %s: %zu runs, %d cycles replayed, controller %s\n",
                 label.c_str(), runs.size(), cycles, sqp ? "sqp" : "ipopt");
   out += buf;
+  {
+    const ControllerSettings& k = runs.front().controller;
+    const EstimatorSettings& e = runs.front().estimator;
+    std::snprintf(buf, sizeof(buf), "  controller: %s, phi2 %s; estimator: %s\n",
+                  !sqp ? "ipopt"
+                  : k.sqp_iterations == 1 && !k.sqp_cold_retry
+                      ? "sqp, one QP per cycle (real-time iteration)"
+                      : ("sqp, up to " + std::to_string(k.sqp_iterations) + " iterations, retry " +
+                         (k.sqp_cold_retry ? "cold" : "none")).c_str(),
+                  k.phi2_running ? "running" : "terminal",
+                  e.kind == EstimatorKind::kEkf ? "ekf"
+                  : ("rhe " + std::string(e.formulation == RheFormulation::kPaper ? "paper" : "arrival") +
+                     ", solver " + (e.solver == RheSolver::kCeres ? "ceres" : "lm") + ", up to " +
+                     std::to_string(e.max_iterations) + " iterations").c_str());
+    out += buf;
+  }
   out += "                                        median       p99       max\n";
   out += row("RHE (estimator update)", rhe, 1.0, "ms");
   out += row(sqp ? "RHC (sqp)" : "RHC (ipopt, warm)", rhc, 1.0, "ms");
   out += row("cycle (RHE + RHC)", cycle, 1.0, "ms");
+  out += "  thread CPU time of the same calls (without the time other processes had the core):\n";
+  out += row("RHE, CPU", rhe_cpu, 1.0, "ms");
+  out += row("RHC, CPU", rhc_cpu, 1.0, "ms");
+  out += row("cycle (RHE + RHC), CPU", cycle_cpu, 1.0, "ms");
+  {
+    // Issue 19's targets for the whole cycle on one core, wall time and CPU time.
+    const Distribution w = cycle.d(), c = cycle_cpu.d();
+    std::snprintf(buf, sizeof(buf),
+                  "  real-time target (median <= 0.5 ms, p99 <= 1.5 ms): wall %s (%.3f / %.3f ms), "
+                  "CPU %s (%.3f / %.3f ms)\n",
+                  w.median <= 0.5 && w.p99 <= 1.5 ? "met" : "NOT met", w.median, w.p99,
+                  c.median <= 0.5 && c.p99 <= 1.5 ? "met" : "NOT met", c.median, c.p99);
+    out += buf;
+  }
+  out += row("RHE iterations per update", rhe_iters, 1.0, "");
+  if (!rhe_ref_ms.v.empty()) {
+    out += "  the RHE to convergence (Ceres, 50 iterations) on the same frames:\n";
+    out += row("RHE (ceres, converged)", rhe_ref_ms, 1.0, "ms");
+    out += row("ratio converged RHE / RHE", rhe_ref_ratio, 1.0, "x");
+    out += row("tip estimate apart from it", rhe_ref_tip_mm, 1.0, "mm");
+  }
+  if (!sqp_ref_ms.v.empty()) {
+    out += "  the converged SQP (20 iterations, cold retry) on the same states:\n";
+    out += row("RHC (sqp, converged)", sqp_ref_ms, 1.0, "ms");
+    out += row("ratio converged SQP / controller", sqp_ref_ratio, 1.0, "x");
+  }
   if (every > 0) {
     std::snprintf(buf, sizeof(buf), "  IPOPT cold from the same states (every %d%s cycle):\n", every,
                   every == 1 ? "st" : "th");
@@ -284,15 +394,26 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
                   within, compared, 100.0 * within / compared, worst_violation);
     out += buf;
   }
-  std::snprintf(buf, sizeof(buf), "  closed loop: %d of %zu blocked (%.1f %%), %d hit", blocked, runs.size(),
-                100.0 * blocked / runs.size(), hits);
+  const ComputeDelay delay = runs.front().sim.compute_delay;
+  std::snprintf(buf, sizeof(buf), "  closed loop (sim.compute_delay = \"%s\"): %d of %zu blocked (%.1f %%), %d hit",
+                to_string(delay), blocked, runs.size(), 100.0 * blocked / runs.size(), hits);
   out += buf;
-  if (o.measured_delay) {
-    std::snprintf(buf, sizeof(buf), "; with sim.compute_delay = \"measured\": %d of %zu blocked (%.1f %%)",
-                  blocked_measured, runs.size(), 100.0 * blocked_measured / runs.size());
+  if (delay == ComputeDelay::kBudget) {
+    std::snprintf(buf, sizeof(buf), "; %d of %d cycles overran the %.3g ms budget", overruns, loop_cycles,
+                  1e3 * runs.front().sim.compute_budget);
     out += buf;
   }
   out += "\n";
+  if (o.measured_delay) {
+    // Issue 19: the block count must not depend on whether compute is free (within 1 %).
+    const double n = static_cast<double>(runs.size());
+    std::snprintf(buf, sizeof(buf),
+                  "  with sim.compute_delay = \"measured\": %d of %zu blocked (%.1f %%); \"none\": %d of %zu "
+                  "(%.1f %%); measured - none = %+.1f %% of the runs\n",
+                  blocked_measured, runs.size(), 100.0 * blocked_measured / n, blocked_free, runs.size(),
+                  100.0 * blocked_free / n, 100.0 * (blocked_measured - blocked_free) / n);
+    out += buf;
+  }
   std::snprintf(buf, sizeof(buf), "  replay check: largest estimate difference from the closed loop %.2g rad\n",
                 replay_mismatch);
   out += buf;
@@ -315,6 +436,12 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
         {"cycle_ms", dist(cycle)},
         {"iterations", dist(iters)},
         {"closed_loop_cycle_ms", dist(loop_cycle_ms)},
+        {"rhe_cpu_ms", dist(rhe_cpu)},
+        {"rhc_cpu_ms", dist(rhc_cpu)},
+        {"cycle_cpu_ms", dist(cycle_cpu)},
+        {"rhe_iterations", dist(rhe_iters)},
+        {"compute_delay", to_string(delay)},
+        {"compute_overruns", overruns},
         {"status", {{"optimal", optimal}, {"suboptimal", suboptimal}, {"slack", slack},
                     {"shifted", shifted}, {"stopped", stopped}}},
         {"qp_refused", qp_refused},
@@ -323,7 +450,19 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
         {"replay_mismatch_rad", replay_mismatch},
         {"seconds", since(t_all)}};
     if (sqp) j["qp_iterations"] = dist(qp_iters);
-    if (o.measured_delay) j["blocked_measured_delay"] = blocked_measured;
+    if (o.measured_delay) {
+      j["blocked_measured_delay"] = blocked_measured;
+      j["blocked_no_delay"] = blocked_free;
+    }
+    if (!rhe_ref_ms.v.empty()) {
+      j["rhe_converged_ms"] = dist(rhe_ref_ms);
+      j["ratio_rhe_converged"] = dist(rhe_ref_ratio);
+      j["rhe_converged_tip_apart_mm"] = dist(rhe_ref_tip_mm);
+    }
+    if (!sqp_ref_ms.v.empty()) {
+      j["sqp_converged_ms"] = dist(sqp_ref_ms);
+      j["ratio_sqp_converged"] = dist(sqp_ref_ratio);
+    }
     if (alloc_counter::counting()) {
       j["allocations_rhe"] = dist(allocs_rhe);
       j["allocations_rhc"] = dist(allocs_rhc);

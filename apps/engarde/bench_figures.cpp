@@ -114,7 +114,7 @@ std::string bench_cycles_csv(const std::vector<BenchCycle>& cycles) {
   std::ostringstream o;
   o.precision(10);  // enough to tell a cost 1e-6 above IPOPT's from an equal one
   o << "run,cycle,time_ms,rhe_ms,rhc_ms,iterations,qp_iterations,status,ipopt_ms,cost,ipopt_cost,"
-       "violation_mm,ipopt_violation_mm,within\n";
+       "violation_mm,ipopt_violation_mm,within,rhe_cpu_ms,rhc_cpu_ms,rhe_iterations,rhe_status\n";
   for (const BenchCycle& c : cycles) {
     o << c.run << ',' << c.cycle << ',' << c.time_ms << ',' << c.rhe_ms << ',' << c.rhc_ms << ','
       << c.iterations << ',' << c.qp_iterations << ',' << to_string(c.status) << ',';
@@ -126,7 +126,8 @@ std::string bench_cycles_csv(const std::vector<BenchCycle>& cycles) {
     if (c.compared) o << c.ipopt_violation;
     o << ',';
     if (c.compared) o << (c.within ? 1 : 0);
-    o << '\n';
+    o << ',' << c.rhe_cpu_ms << ',' << c.rhc_cpu_ms << ',' << c.rhe_iterations << ',' << to_string(c.rhe_status)
+      << '\n';
   }
   return o.str();
 }

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engarde/control/rhc.hpp"
+#include "engarde/estimation/estimator.hpp"
 
 namespace engarde::cli {
 
@@ -22,6 +23,9 @@ struct BenchCycle {
   double violation = 0.0, ipopt_violation = 0.0;
   bool within = false;  ///< cost within 1 % of IPOPT's, constraints as tight
   bool has_reference = false;  ///< IPOPT ran on this cycle (converged or not)
+  double rhe_cpu_ms = 0.0, rhc_cpu_ms = 0.0;  ///< thread CPU time of the same two calls
+  int rhe_iterations = 0;                     ///< the estimator's iterations (EstimatorSummary)
+  EstimatorStatus rhe_status = EstimatorStatus::kPredicted;
 };
 
 /// @brief DIR/cycles.csv: one row per cycle, a header naming each column and its unit.

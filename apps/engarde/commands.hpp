@@ -40,7 +40,8 @@ struct BenchOptions {
   int attacks = 0;              ///< the first N attacks only (0: all)
   std::string solver;           ///< "sqp" or "ipopt" overrides controller.solver; empty keeps it
   int ipopt_every = 1;          ///< IPOPT cold reference on every K-th cycle (0: none)
-  bool measured_delay = true;   ///< also run each attack with sim.compute_delay = "measured"
+  /// Also run each attack with sim.compute_delay = "measured" and (unless the scenario says so) "none".
+  bool measured_delay = true;
   /// Name every compared cycle that misses IPOPT's optimum (cost, violation, status) and every
   /// cycle that fell back to the shifted plan, one line each on stderr.
   bool list_misses = false;

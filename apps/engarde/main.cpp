@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
   bench->add_option("--attacks", bench_opt.attacks, "first N attacks of a study only (default all)");
   bench->add_option("--solver", bench_opt.solver, "controller.solver for the replay")->check(CLI::IsMember({"sqp", "ipopt"}));
   bench->add_option("--ipopt-every", bench_opt.ipopt_every, "IPOPT cold reference every K-th cycle (0: none)");
-  bench->add_flag("!--no-measured-delay", bench_opt.measured_delay, "skip the run with sim.compute_delay = measured");
+  bench->add_flag("!--no-measured-delay", bench_opt.measured_delay, "skip the runs with sim.compute_delay = measured and none");
   bench->add_flag("--list-misses", bench_opt.list_misses, "name each cycle that misses IPOPT's optimum or falls back (stderr)");
   bench->add_option("--out", bench_opt.out, "also write bench.json, cycles.csv and figures/ here");
 

@@ -8,10 +8,12 @@
 #include <deque>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #include "observation.hpp"
 #include "rhe_costs.hpp"
+#include "rhe_lm.hpp"
 
 namespace engarde {
 namespace {
@@ -58,6 +60,14 @@ struct RheEstimator::Impl {
   ceres::Problem problem;
   ceres::Solver::Options solver_options;
   ceres::Solver::Summary solver_summary;
+  rhe_detail::LmOptions lm_options;
+  // The last solve, whichever solver ran it: usable, eq. (rhe)'s J before and after (px^2 ms),
+  // and how it ended.
+  struct SolveReport {
+    bool usable = false;
+    double initial_cost = 0.0, final_cost = 0.0;
+    std::string termination, message;
+  } last_solve;
 
   // Last solution (or warm start) and estimate.
   bool have_solution = false;
@@ -112,6 +122,11 @@ struct RheEstimator::Impl {
     solver_options.num_threads = 1;
     solver_options.logging_type = ceres::SILENT;
     solver_options.minimizer_progress_to_stdout = false;
+    lm_options.max_iterations = opt.max_iterations;
+    lm_options.function_tolerance = opt.function_tolerance;
+    lm_options.gradient_tolerance = opt.gradient_tolerance;
+    lm_options.parameter_tolerance = opt.parameter_tolerance;
+    lm_options.held = 5;  // xi_6, as the SubsetManifold holds it for Ceres
 
     reset_estimate();
   }
@@ -311,6 +326,52 @@ struct RheEstimator::Impl {
     return n > 0 ? std::sqrt(sum / n) : 0.0;
   }
 
+  // The loaded window's J = sum r^2 at x = (xi, u_a) and its Gauss-Newton normal equations
+  // H = J^T J, g = J^T r (estimator.solver = "lm"), block by block in fixed sizes: nothing is
+  // allocated. +inf when a residual is not finite.
+  double normal_equations(const RheEstimator::Vector12& x, Matrix12* H, RheEstimator::Vector12* g) const {
+    double xv[6], uv[6];
+    Vec6Map{xv} = x.head<6>();
+    Vec6Map{uv} = x.tail<6>();
+    const double* params[2] = {xv, uv};
+    double r[18], j0[108], j1[108];
+    double* jac[2] = {j0, j1};
+    H->setZero();
+    g->setZero();
+    double cost = 0.0;
+    auto add = [&]<int N>(std::integral_constant<int, N>, bool with_xi) {
+      using JN = Eigen::Matrix<double, N, 6, Eigen::RowMajor>;
+      const Eigen::Map<const Eigen::Matrix<double, N, 1>> rv(r);
+      const Eigen::Map<const JN> Ju(j1);
+      cost += rv.squaredNorm();
+      H->template bottomRightCorner<6, 6>().noalias() += Ju.transpose() * Ju;
+      g->template tail<6>().noalias() += Ju.transpose() * rv;
+      if (!with_xi) return;
+      const Eigen::Map<const JN> Jx(j0);
+      H->template topLeftCorner<6, 6>().noalias() += Jx.transpose() * Jx;
+      H->template topRightCorner<6, 6>().noalias() += Jx.transpose() * Ju;
+      g->template head<6>().noalias() += Jx.transpose() * rv;
+    };
+    for (size_t i = 0; i < frame_costs.size(); ++i) {
+      if (!slots[i].active) continue;
+      frame_costs[i]->Evaluate(params, r, jac);
+      add(std::integral_constant<int, 6>{}, true);
+    }
+    bounds_cost->Evaluate(params, r, jac);
+    add(std::integral_constant<int, 18>{}, true);
+    const double* pu[1] = {uv};
+    double* ju[1] = {j1};
+    velocity_cost->Evaluate(pu, r, ju);
+    add(std::integral_constant<int, 6>{}, false);
+    if (arrival_cost) {
+      arrival_cost->Evaluate(params, r, jac);
+      add(std::integral_constant<int, 12>{}, true);
+    }
+    H->template bottomLeftCorner<6, 6>() = H->template topRightCorner<6, 6>().transpose();
+    return std::isfinite(cost) && g->allFinite() && H->allFinite() ? cost
+                                                                   : std::numeric_limits<double>::infinity();
+  }
+
   // Every residual block with its full Jacobians (row-major, n x 6 per parameter block; xi_6
   // included), for window_cost and window_jacobian. f(kind, frame, n, r, J_xi, J_u) with kind
   // 0 = frame (frame null when the slot is inactive), 1 = bounds, 2 = velocity, 3 = arrival.
@@ -437,9 +498,28 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     return finish();
   }
 
-  // One Ceres solve from (x0, v0); false when its result is unusable.
+  // One solve (Ceres, or the own Levenberg-Marquardt) from (x0, v0); false when its result is
+  // unusable.
   const bool warm = m.have_solution;
+  const std::string solver_name = m.opt.solver == RheSolver::kLm ? "lm: " : "ceres: ";
   auto solve = [&](const Vec6& x0, const Vec6& v0, Vec6* x, Vec6* v) {
+    Impl::SolveReport& last = m.last_solve;
+    if (m.opt.solver == RheSolver::kLm) {
+      Vector12 z;
+      z << x0, v0;
+      const rhe_detail::LmReport lm = rhe_detail::levenberg_marquardt(
+          [&](const Vector12& p, Matrix12* H, Vector12* g) { return m.normal_equations(p, H, g); }, &z,
+          m.lm_options);
+      *x = z.head<6>();
+      *v = z.tail<6>();
+      s.iterations += lm.iterations;
+      last.usable = lm.termination != rhe_detail::LmTermination::kFailure;
+      last.initial_cost = lm.initial_cost;
+      last.final_cost = lm.final_cost;
+      last.termination = rhe_detail::to_string(lm.termination);
+      last.message = last.termination;
+      return last.usable && x->allFinite() && v->allFinite() && std::isfinite(lm.final_cost);
+    }
     Vec6Map{m.xi} = x0;
     Vec6Map{m.u} = v0;
     ceres::Solve(m.solver_options, &m.problem, &m.solver_summary);
@@ -447,6 +527,12 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     *x = Vec6Map(m.xi);
     *v = Vec6Map(m.u);
     s.iterations += cs.num_successful_steps + cs.num_unsuccessful_steps;
+    // Ceres minimises 1/2 sum r^2; the summary reports eq. (rhe)'s J = sum r^2 (px^2 ms).
+    last.usable = cs.IsSolutionUsable();
+    last.initial_cost = 2.0 * cs.initial_cost;
+    last.final_cost = 2.0 * cs.final_cost;
+    last.termination = ceres::TerminationTypeToString(cs.termination_type);
+    last.message = cs.message;
     return cs.IsSolutionUsable() && x->allFinite() && v->allFinite() && std::isfinite(cs.final_cost);
   };
   // Divergence test: the squared reprojection errors (px^2 / pixel_noise^2; in the arrival
@@ -462,23 +548,22 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
                    estimation_detail::chi2_bound(std::max(1, 2 * points - 10), m.opt.divergence_z));
   };
   auto termination = [&] {
-    return std::string(ceres::TerminationTypeToString(m.solver_summary.termination_type));
+    return m.last_solve.termination;
   };
 
   Vec6 xi, u;
   const bool usable = solve(xi0, u0, &xi, &u);
-  // Ceres minimises 1/2 sum r^2; the summary reports eq. (rhe)'s J = sum r^2 (px^2 ms).
-  s.initial_cost = 2.0 * m.solver_summary.initial_cost;
-  s.final_cost = 2.0 * m.solver_summary.final_cost;
+  s.initial_cost = m.last_solve.initial_cost;
+  s.final_cost = m.last_solve.final_cost;
   if (!usable) {
     m.est = m.predict(t);
     s.status = EstimatorStatus::kFailed;
-    s.message = "ceres: " + m.solver_summary.message + "; predicted from the last estimate";
+    s.message = solver_name + m.last_solve.message + "; predicted from the last estimate";
     return finish();
   }
   double rms = 0.0;
   s.consistency = consistency(xi, u, &rms);
-  std::string how = "ceres: " + termination();
+  std::string how = solver_name + termination();
   Matrix12 info_used = m.arrival_info;
   if (warm && (!(s.consistency <= 1.0) || m.recovering)) {
     // The warm start may have led into a wrong basin (or starts from a diverged estimate): one
@@ -498,17 +583,17 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     bool better = solve(xp, up, &xi_c, &u_c);
     if (better) {
       consistency_c = consistency(xi_c, u_c, &rms_c);
-      better = paper ? 2.0 * m.solver_summary.final_cost < warm_final
+      better = paper ? m.last_solve.final_cost < warm_final
                      : consistency_c < s.consistency;
     }
     if (better) {
       xi = xi_c, u = u_c;
       s.consistency = consistency_c;
       rms = rms_c;
-      s.initial_cost = 2.0 * m.solver_summary.initial_cost;
-      s.final_cost = 2.0 * m.solver_summary.final_cost;
+      s.initial_cost = m.last_solve.initial_cost;
+      s.final_cost = m.last_solve.final_cost;
       info_used = m.arrival_info;
-      how = "ceres: " + termination() +
+      how = solver_name + termination() +
             (paper ? " (cold from the prior, below the warm start's cost)"
                    : " (cold from the prior, closer to the pixels than the warm start)");
     } else {

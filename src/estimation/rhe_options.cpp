@@ -49,6 +49,7 @@ RheOptions RheOptions::FromSettings(const EstimatorSettings& e, const CameraSett
   o.image_margin_px = estimation_detail::image_margin_px(camera.noise_px);
   o.pixel_noise = estimation_detail::default_pixel_noise(camera.noise_px);
   o.formulation = e.formulation;
+  o.solver = e.solver;
   o.loss = e.loss;
   o.loss_scale_px = e.loss_scale_px;
   o.arrival_accel_noise = e.arrival_accel_noise;

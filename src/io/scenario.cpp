@@ -174,6 +174,10 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   e.formulation = choice(c, es, "estimator", "formulation", "arrival", {"arrival", "paper"}) == "paper"
                       ? RheFormulation::kPaper
                       : RheFormulation::kArrival;
+  e.solver = choice(c, es, "estimator", "solver", e.solver == RheSolver::kCeres ? "ceres" : "lm",
+                    {"lm", "ceres"}) == "ceres"
+                 ? RheSolver::kCeres
+                 : RheSolver::kLm;
   {
     const std::string loss = choice(c, es, "estimator", "loss", "huber", {"huber", "cauchy", "none"});
     e.loss = loss == "none" ? RheLoss::kNone : loss == "cauchy" ? RheLoss::kCauchy : RheLoss::kHuber;
@@ -250,9 +254,13 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   s.sim.dt = number(c, ms, "sim", "dt_ms", s.sim.dt, 1e-3, kPositive);
   s.sim.blade_radius = number(c, ms, "sim", "blade_radius_mm", s.sim.blade_radius, 1e-3, kNonNegative);
   s.sim.hit_radius = number(c, ms, "sim", "hit_radius_mm", s.sim.hit_radius, 1e-3, kPositive);
-  s.sim.compute_delay = choice(c, ms, "sim", "compute_delay", "none", {"none", "measured"}) == "measured"
-                            ? ComputeDelay::kMeasured
-                            : ComputeDelay::kNone;
+  {
+    const std::string delay = choice(c, ms, "sim", "compute_delay", to_string(s.sim.compute_delay),
+                                     {"budget", "measured", "none"});
+    for (ComputeDelay d : {ComputeDelay::kNone, ComputeDelay::kMeasured, ComputeDelay::kBudget})
+      if (delay == to_string(d)) s.sim.compute_delay = d;
+  }
+  s.sim.compute_budget = number(c, ms, "sim", "compute_budget_ms", s.sim.compute_budget, 1e-3, kPositive);
   s.sim.referee = choice(c, ms, "sim", "referee", "physics", {"physics", "touch"}) == "touch"
                       ? Referee::kTouch
                       : Referee::kPhysics;

@@ -84,6 +84,14 @@ void validate(const Scenario& s) {
     fail(given("defender.t_int_ms", "controller.t_con_ms"),
          "T_int (" + num_ms(s.defender.t_int) + " ms) must not exceed T_con (" +
              num_ms(s.controller.t_con) + " ms)");
+  // A budgeted plan must take effect before the next cycle's replaces it (SPEC 6.5).
+  if (s.sim.compute_delay == ComputeDelay::kBudget) {
+    const double effect = std::ceil(s.sim.compute_budget / s.sim.dt - 1e-9) * s.sim.dt;
+    if (effect >= s.defender.t_int - 1e-12)
+      fail(given("sim.compute_budget_ms", "defender.t_int_ms"),
+           "the compute budget, rounded up to sim.dt (" + num_ms(effect) +
+               " ms), must be shorter than T_int (" + num_ms(s.defender.t_int) + " ms)");
+  }
   if (steps > 1000.0)
     fail(given("controller.t_disc_ms", "controller.t_con_ms"),
          "T_con / T_disc = " + std::to_string(std::lround(steps)) + " steps, expected at most 1000");

@@ -74,7 +74,12 @@ std::string describe(const Scenario& s) {
   const EstimatorSettings& e = s.estimator;
   os << "estimator  " << (e.kind == EstimatorKind::kRhe ? "rhe" : "ekf") << ", T_obs "
      << e.t_obs * 1e3 << " ms, alpha1 " << std::defaultfloat << e.alpha1 << ", alpha2 "
-     << e.alpha2 << std::fixed << "\n";
+     << e.alpha2 << std::fixed;
+  if (e.kind == EstimatorKind::kRhe)
+    os << ", " << (e.formulation == RheFormulation::kPaper ? "eq. (rhe)" : "arrival") << " formulation, solver "
+       << (e.solver == RheSolver::kCeres ? "ceres" : "lm") << ", at most " << e.max_iterations
+       << " iterations";
+  os << "\n";
   const ControllerSettings& k = s.controller;
   os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
@@ -87,7 +92,11 @@ std::string describe(const Scenario& s) {
     os << "  from " << a.from * 1e3 << " ms  qdot_deg_s [" << (a.qdot * kRadToDeg).transpose()
        << "]\n";
   os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
-     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm, compute delay "
+     << to_string(s.sim.compute_delay);
+  if (s.sim.compute_delay == ComputeDelay::kBudget)
+    os << " (every plan takes effect " << s.sim.compute_budget * 1e3 << " ms after its cycle)";
+  os << "\n";
   const ArmDynamics& dyn = m.dynamics;
   os << "referee    " << (s.sim.referee == Referee::kTouch ? "touch (first touch ends the run)"
                                                           : "physics (MuJoCo)")
@@ -203,6 +212,7 @@ std::string to_toml(const Scenario& s) {
      << "\nekf_accel_noise_rad_s2 = " << num(e.ekf_q_noise)
      << "\nekf_pixel_noise_px = " << num(e.ekf_pixel_noise) << "\nekf_iterations = " << e.ekf_iterations
      << "\nformulation = \"" << (e.formulation == RheFormulation::kPaper ? "paper" : "arrival")
+     << "\"\nsolver = \"" << (e.solver == RheSolver::kCeres ? "ceres" : "lm")
      << "\"\nloss = \""
      << (e.loss == RheLoss::kNone ? "none" : e.loss == RheLoss::kCauchy ? "cauchy" : "huber")
      << "\"\nloss_scale_px = " << num(e.loss_scale_px)
@@ -225,7 +235,8 @@ std::string to_toml(const Scenario& s) {
   os << "\n[sim]\nend_ms = " << num(s.sim.end * 1e3) << "\ndt_ms = " << num(s.sim.dt * 1e3)
      << "\nblade_radius_mm = " << num(s.sim.blade_radius * 1e3)
      << "\nhit_radius_mm = " << num(s.sim.hit_radius * 1e3) << "\ncompute_delay = \""
-     << (s.sim.compute_delay == ComputeDelay::kMeasured ? "measured" : "none") << "\""
+     << to_string(s.sim.compute_delay) << "\""
+     << "\ncompute_budget_ms = " << num(s.sim.compute_budget * 1e3)
      << "\nreferee = \"" << (s.sim.referee == Referee::kTouch ? "touch" : "physics") << "\""
      << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz)
      << "\nblade_friction = " << num(s.sim.blade_friction)

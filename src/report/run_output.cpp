@@ -76,6 +76,11 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
         {"wrong_px", kWrongDetectionPx}}},
       {"cycles", m.cycles},
       {"limit_violations", m.limit_violations},
+      {"compute",
+       {{"delay", to_string(s.sim.compute_delay)},
+        {"budget_ms", s.sim.compute_delay == ComputeDelay::kBudget ? json(s.sim.compute_budget * 1e3)
+                                                                   : json(nullptr)},
+        {"overruns", m.compute_overruns}}},
   };
   return j.dump(2) + "\n";
 }
@@ -213,6 +218,16 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
     }
     os << "\n";
   }
+  // When each plan took effect (sim.compute_delay), and the cycles the budget did not cover.
+  if (s.sim.compute_delay == ComputeDelay::kBudget)
+    std::snprintf(line, sizeof line, "  %-28s budget %.3g ms after each cycle; %d of %d cycles overran it\n",
+                  "plans take effect", s.sim.compute_budget * 1e3, m.compute_overruns, m.cycles);
+  else if (s.sim.compute_delay == ComputeDelay::kMeasured)
+    std::snprintf(line, sizeof line, "  %-28s after each cycle's measured wall time\n", "plans take effect");
+  else
+    std::snprintf(line, sizeof line, "  %-28s at each cycle's time (compute taken as free)\n",
+                  "plans take effect");
+  os << line;
   if (m.limit_violations) {
     std::snprintf(line, sizeof line, "  %-28s %d (commands clipped to the bounds)\n",
                   "limit violations", m.limit_violations);

@@ -31,6 +31,7 @@ struct VariantTotals {
   int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
       limit_violations = 0, rhc_suboptimal = 0, est_diverged = 0, est_with_data = 0,
       est_solved_with_data = 0;
+  int cycles = 0, compute_overruns = 0;  ///< sim.compute_delay = "budget": cycles over the budget
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
 };
 
@@ -109,6 +110,8 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.est_solved_with_data += m.est_solved_with_data;
     v.since_both.insert(v.since_both.end(), m.since_both_samples_ms.begin(), m.since_both_samples_ms.end());
     v.limit_violations += m.limit_violations;
+    v.cycles += m.cycles;
+    v.compute_overruns += m.compute_overruns;
   }
   return t;
 }
@@ -130,7 +133,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "limit_blockable,limit_earliest_block_ms,visible_fraction,"
         "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
-        "estimator_failed,estimator_diverged,error\n";
+        "estimator_failed,estimator_diverged,compute_overruns,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   for (const RunRecord& r : records) {
     const RunMetrics& m = r.metrics;
@@ -147,7 +150,8 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.joints_error_deg.median << "," << m.joints_error_deg.max << "," << m.tip_error_mm.median
        << "," << m.base_error_mm.median << "," << m.cycle_ms.median << "," << m.cycle_ms.p99 << ","
        << m.rhc_ok << "," << m.rhc_suboptimal << "," << m.rhc_slack << "," << m.rhc_shifted << "," << m.rhc_stopped << ","
-       << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << err << "\n";
+       << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << m.compute_overruns << ","
+       << err << "\n";
   }
   return os.str();
 }
@@ -197,7 +201,9 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"base_visible_fraction", spread(v.base_visible)},
         {"estimation_error", {{"per_joint_deg", joints}, {"joints_deg", spread(v.joints_err)},
                               {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
-        {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)}}},
+        // Overruns depend on the machine as the times do (sim.compute_delay = "budget").
+        {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)},
+                    {"cycles", v.cycles}, {"compute_overruns", v.compute_overruns}}},
         {"solves", {{"ok", v.rhc_ok}, {"suboptimal", v.rhc_suboptimal}, {"slack", v.rhc_slack},
                     {"shifted", v.rhc_shifted},
                     {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
@@ -230,12 +236,13 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
   std::ostringstream os;
   char line[512];
   os << spec.name << ": " << records.size() << " of " << total_runs << " runs\n";
-  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s\n", "variant",
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s %9s\n", "variant",
                 "runs", "blocked (95%)", "of blockable", "contact", "joint err", "tip err", "visible", "cycle",
-                "cycle p99", "fallback");
+                "cycle p99", "fallback", "overruns");
   os << line;
-  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s\n", "", "", "", "",
-                "med ms", "med deg", "med mm", "med", "med ms", "ms", "solves");
+  // overruns: cycles whose wall time exceeded sim.compute_budget_ms (compute_delay = "budget").
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s %9s\n", "", "", "", "",
+                "med ms", "med deg", "med mm", "med", "med ms", "ms", "solves", "cycles");
   os << line;
   for (size_t i = 0; i < t.size(); ++i) {
     const VariantTotals& v = t[i];
@@ -249,10 +256,10 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
     if (v.blockable)
       std::snprintf(of_blockable, sizeof of_blockable, "%d/%d %3.0f%%", v.blocked_blockable, v.blockable,
                     100.0 * v.blocked_blockable / v.blockable);
-    std::snprintf(line, sizeof line, "  %-22s %5d %14s %12s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d\n",
+    std::snprintf(line, sizeof line, "  %-22s %5d %14s %12s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d %9d\n",
                   spec.variants[i].name.c_str(), v.runs, rate, of_blockable, med(v.contact_ms), med(v.joints_err),
                   med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
-                  v.rhc_shifted + v.rhc_stopped);
+                  v.rhc_shifted + v.rhc_stopped, v.compute_overruns);
     os << line;
     if (v.failed_runs) os << "    " << v.failed_runs << " runs failed (see runs.csv)\n";
     if (v.est_with_data > 0) {

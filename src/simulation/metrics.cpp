@@ -52,6 +52,7 @@ RunMetrics compute_metrics(const RunResult& r) {
   m.frames_both_seen = r.frames_both_seen;
   m.frames_dropped = r.frames_dropped;
   m.limit_violations = r.limit_violations;
+  m.compute_overruns = r.compute_overruns;
   m.longest_blind_ms = r.longest_blind * 1e3;
   std::vector<double> iterations;
   for (const CycleRecord& c : r.cycles) {

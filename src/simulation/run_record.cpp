@@ -41,7 +41,8 @@ std::string record_to_json_line(const RunRecord& r) {
             {"estimator", {m.est_solved, m.est_predicted, m.est_failed, m.frames_rejected, m.est_diverged,
                            m.est_with_data, m.est_solved_with_data}},
             {"since_both_ms", m.since_both_samples_ms},
-            {"limit_violations", m.limit_violations}};
+            {"limit_violations", m.limit_violations},
+            {"compute_overruns", m.compute_overruns}};
   if (m.limit_computed)
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
@@ -93,6 +94,7 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.est_solved_with_data = es.size() > 6 ? es.at(6).get<int>() : 0;
     if (j.contains("since_both_ms")) m.since_both_samples_ms = j.at("since_both_ms").get<std::vector<double>>();
     m.limit_violations = j.at("limit_violations");
+    m.compute_overruns = j.value("compute_overruns", 0);  // added later: older lines read 0
     // Added later: lines written before them have no kind and no limit.
     r->attack_kind = j.value("attack_kind", std::string("file"));
     if (j.contains("limit")) {

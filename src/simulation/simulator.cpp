@@ -95,6 +95,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   const long frame_every = std::max(1L, to_steps(s.camera.frame_period, dt));
   const long cycle_every = std::max(1L, to_steps(s.defender.t_int, dt));
   const long latency = to_steps(s.camera.latency, dt);
+  // The budget rounded up to the step grid (a budget of a whole number of steps stays one).
+  const long budget_steps = static_cast<long>(std::ceil(s.sim.compute_budget / dt - 1e-9));
   const bool runs_estimator =
       s.defender.mode == DefenderMode::kRhc || s.defender.mode == DefenderMode::kBlind;
   const bool blind = s.defender.mode == DefenderMode::kBlind;
@@ -167,6 +169,12 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
       // on the simulation's step grid; until then the plan before it drives the arm.
       if (s.sim.compute_delay == ComputeDelay::kMeasured)
         defender.take_effect_at((k + std::ceil(wall / dt)) * dt);
+      // "budget": exactly the budget later, whatever the solve took, so the run depends on the
+      // seed alone (SPEC 6.5); a cycle that took longer is an overrun, counted, never hidden.
+      if (s.sim.compute_delay == ComputeDelay::kBudget) {
+        defender.take_effect_at((k + budget_steps) * dt);
+        r.compute_overruns += wall > s.sim.compute_budget;
+      }
     }
 
     // The arm follows what a real arm would be sent (Defender::command_at), held over the step.

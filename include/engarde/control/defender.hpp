@@ -57,7 +57,8 @@ class Defender {
   /// @brief The plan of the last step takes effect only at t_effective (s): the time its solve
   /// finished, on an arm the clock's time when step() returned. Until then command_at follows
   /// the plan before it (zero before the first). Without this call a plan takes effect at its
-  /// step's time. The simulator calls it with the measured solve time (sim.compute_delay).
+  /// step's time. The simulator calls it with the step's time plus the measured solve time or the
+  /// compute budget (sim.compute_delay).
   void take_effect_at(double t_effective);
   /// @brief The joint velocity command at time t (s), rad/s: the plan in effect at t, finite and
   /// clamped to the arm's speed limits (zero in static mode or before a plan).

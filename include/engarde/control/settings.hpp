@@ -30,20 +30,25 @@ struct ControllerSettings {
   /// (the paper's eq. hbp_cons has 0; docs/controller.md), m.
   double target_margin = 0.0;
   /// phi2 (the swords' distance to the blocking plane) at t_f only, as the paper (false), or
-  /// averaged over every node of the horizon (true; docs/controller.md).
-  bool phi2_running = false;
+  /// averaged over every node of the horizon (true, the default; docs/controller.md).
+  bool phi2_running = true;
   Phi3Kind phi3 = Phi3Kind::kBase;  ///< `controller.phi3`
   int max_iterations = 100;
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
-  RhcSolver solver = RhcSolver::kIpopt;  ///< `controller.solver`: "sqp" or "ipopt"
+  /// `controller.solver`: "sqp" (the default) or "ipopt" (the paper's, a reference).
+  /// The defaults are the real-time iteration (issue 19, docs/performance.md): the SQP, one
+  /// QP per cycle, no cold retry, phi2 running. The converged SQP is sqp_iterations = 20 with
+  /// sqp_retry = "cold"; the paper's controller is IPOPT with the terminal phi2.
+  RhcSolver solver = RhcSolver::kSqp;
   /// SQP iterations per SQP run (`controller.sqp_iterations`); 1 is one QP per run
   /// (docs/performance.md measures the trade-off).
-  int sqp_iterations = 20;
+  int sqp_iterations = 1;
   /// `controller.sqp_retry`: when the SQP's warm run ends infeasible, run it again from standing
-  /// still and keep the better plan ("cold", true), or keep the warm run's plan ("none", false).
-  /// With sqp_iterations = 1 and "none" every cycle solves exactly one QP: a real-time iteration.
-  bool sqp_cold_retry = true;
+  /// still and keep the better plan ("cold", true), or keep the warm run's plan ("none", false,
+  /// the default). With sqp_iterations = 1 and "none" every cycle solves exactly one QP: a
+  /// real-time iteration.
+  bool sqp_cold_retry = false;
   int steps() const { return static_cast<int>(t_con / t_disc + 0.5); }
 };
 

@@ -48,7 +48,9 @@ struct RheOptions {
   double time_unit = 1e-3;
   double frame_period = 5e-3;    ///< h, quadrature weight of one frame, s
   int min_frames = 3;            ///< fewer frames with both points seen in the window: predict
-  int max_iterations = 50;       ///< Ceres trust-region iterations per solve
+  int max_iterations = 50;       ///< trust-region iterations per solve (either solver)
+  /// @brief The own Levenberg-Marquardt (kLm) or Ceres' (kCeres), on the same cost functions.
+  RheSolver solver = RheSolver::kLm;
   double function_tolerance = 1e-10;   ///< Ceres: relative cost decrease to stop
   double gradient_tolerance = 1e-14;   ///< Ceres: projected gradient max-norm to stop
   double parameter_tolerance = 1e-10;  ///< Ceres: relative step size to stop

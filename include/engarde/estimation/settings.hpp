@@ -10,6 +10,10 @@ enum class EstimatorKind { kRhe, kEkf };
 /// @brief `estimator.formulation` (docs/estimator.md): the RHE that uses every frame, with an
 /// arrival cost and a robust loss (default), or the paper's eq. (rhe) exactly.
 enum class RheFormulation { kArrival, kPaper };
+/// @brief `estimator.solver` (docs/estimator.md): the RHE's own Levenberg-Marquardt ("lm",
+/// default: no allocation, microseconds per iteration) or Ceres ("ceres", the reference the
+/// paper's examples keep).
+enum class RheSolver { kLm, kCeres };
 /// @brief `estimator.loss`: the robust loss on each point's pixel error (arrival formulation).
 enum class RheLoss { kNone, kHuber, kCauchy };
 
@@ -27,6 +31,7 @@ struct EstimatorSettings {
   double ekf_pixel_noise = 0.0;
   int ekf_iterations = 1;  ///< relinearisations per frame: 1 textbook EKF, more the iterated EKF
   RheFormulation formulation = RheFormulation::kArrival;  ///< `estimator.formulation`
+  RheSolver solver = RheSolver::kLm;  ///< `estimator.solver`
   RheLoss loss = RheLoss::kHuber;  ///< `estimator.loss` (arrival formulation only)
   double loss_scale_px = 3.0;      ///< `estimator.loss_scale_px`: where the loss turns robust, px
   /// `estimator.arrival_accel_noise_rad_s2`: white joint acceleration by which the arrival

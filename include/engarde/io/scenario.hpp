@@ -30,7 +30,16 @@ struct AttackSegment {
   Vec6 qdot = Vec6::Zero();  ///< rad/s
 };
 
-enum class ComputeDelay { kNone, kMeasured };
+/// @brief `sim.compute_delay` (SPEC 6.5, docs/scenario.md): when a cycle's plan takes effect.
+/// kNone: at the cycle's time (free compute, a reference); kMeasured: after the solve's measured
+/// wall time (the machine's load reaches the result); kBudget: exactly `compute_budget` after the
+/// cycle's time, whatever the solve took (reproducible by seed), every cycle whose wall time
+/// exceeded the budget counted as an overrun (RunResult::compute_overruns).
+enum class ComputeDelay { kNone, kMeasured, kBudget };
+/// @brief "none", "measured", "budget": the key's values.
+inline const char* to_string(ComputeDelay d) {
+  return d == ComputeDelay::kMeasured ? "measured" : d == ComputeDelay::kBudget ? "budget" : "none";
+}
 
 /// @brief `sim.referee` (docs/referee.md): "physics" simulates both arms and blades in MuJoCo
 /// and the run goes on after the blades meet (blocked: the attacker's blade never reaches a
@@ -43,7 +52,10 @@ struct SimSettings {
   double dt = 1e-3;            ///< integration / contact-check step, s
   double blade_radius = 5e-3;  ///< m, both blades
   double hit_radius = 20e-3;   ///< m, attacker blade to a target point
-  ComputeDelay compute_delay = ComputeDelay::kNone;
+  ComputeDelay compute_delay = ComputeDelay::kBudget;  ///< `sim.compute_delay`
+  /// `sim.compute_budget_ms`: with compute_delay = kBudget every plan takes effect this long
+  /// after its cycle's time, rounded up to the dt grid, s
+  double compute_budget = 1.5e-3;
   Referee referee = Referee::kPhysics;  ///< `sim.referee`
   /// `sim.physics_dt_ms`: longest MuJoCo step; each sim.dt is split into
   /// ceil(dt / physics_dt) equal substeps (docs/referee.md), s

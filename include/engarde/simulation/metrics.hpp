@@ -60,6 +60,8 @@ struct RunMetrics {
   int frames_rejected = 0;
   int frames_non_finite = 0, frames_out_of_order = 0, frames_outside_image = 0;
   int limit_violations = 0;
+  /// sim.compute_delay = "budget": cycles whose wall time exceeded the budget (RunResult)
+  int compute_overruns = 0;
   /// The camera against the ideal projection (docs/camera.md), over every exposure, dropped
   /// ones included, both points: the error of each point both report, points the ideal camera
   /// sees that this one missed, and wrong reports (more than kWrongDetectionPx off, or a point

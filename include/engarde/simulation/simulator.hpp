@@ -62,6 +62,9 @@ struct RunResult {
   int frames_tip_seen = 0, frames_base_seen = 0;  ///< frames in which that point was seen
   double end_time = 0.0;
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
+  /// sim.compute_delay = "budget": cycles whose wall time exceeded sim.compute_budget_ms (the
+  /// plan still took effect at the budget: the run assumed compute this machine did not give)
+  int compute_overruns = 0;
   /// @brief Longest stretch, s, in which no frame with both tip and base seen reached the
   /// estimator (occlusion, dropped frames, latency at the start, a camera that sees nothing).
   double longest_blind = 0.0;
@@ -81,7 +84,8 @@ struct SimOptions {
 };
 
 /// @brief Run one scenario to its end. Deterministic for a given scenario (seeded), except the
-/// timing fields (and, with sim.compute_delay = "measured", what depends on them).
+/// timing fields (wall times and compute_overruns; with sim.compute_delay = "measured", also
+/// what depends on them).
 RunResult simulate(const Scenario& s, const SimOptions& options = {});
 
 /// @brief When the scripted attack hits a target if the defender never moves (nothing if it
