@@ -205,6 +205,36 @@ TEST(RheArrival, NoiselessSequenceRecoversTheAttack) {
   EXPECT_LT(sum.residual_rms_px, 1e-2);
 }
 
+// estimator.solver = "lm" (the default) against Ceres, the independent reference, on the same
+// cost functions: Example 1's arrival RHE with 1 px noise, every 15 ms to 105 ms (both ends,
+// then the base alone), each solve given 200 iterations so that both converge. They must find
+// the same minimum at every update: the same cost J to 1e-6 and the same estimate.
+TEST(RheArrival, OwnLevenbergMarquardtFindsCeresMinimum) {
+  const Scenario s = example(1);
+  const std::vector<Frame> frames = record(s, 0.0, 0.105, 1.0, 3);
+  RheOptions lm = options(s, RheFormulation::kArrival), ceres = lm;
+  lm.solver = RheSolver::kLm;
+  ceres.solver = RheSolver::kCeres;
+  lm.max_iterations = ceres.max_iterations = 200;
+  RheEstimator a(s.scene, lm), b(s.scene, ceres);
+  size_t i = 0;
+  int solved = 0;
+  for (int k = 1; 0.015 * k <= 0.105 + 1e-9; ++k) {
+    const double t = 0.015 * k;
+    for (; i < frames.size() && frames[i].time <= t + 1e-9; ++i) a.add_frame(frames[i]), b.add_frame(frames[i]);
+    EstimatorSummary sa, sb;
+    const AttackerEstimate ea = a.update(t, &sa), eb = b.update(t, &sb);
+    ASSERT_EQ(sa.status, sb.status) << "t = " << t << ": " << sa.BriefReport() << " / " << sb.BriefReport();
+    if (sa.status != EstimatorStatus::kSolved) continue;
+    ++solved;
+    EXPECT_NEAR(sa.final_cost, sb.final_cost, 1e-6 * sb.final_cost) << "t = " << t;
+    EXPECT_LT(max_err5(ea.q, eb.q), 1e-4) << "t = " << t;
+    EXPECT_LT((ea.tip - eb.tip).norm(), 1e-4) << "t = " << t;
+    EXPECT_NE(sa.message.find("lm: "), std::string::npos) << sa.message;
+  }
+  EXPECT_GE(solved, 5);
+}
+
 TEST(RheArrival, RobustLossLimitsTheEffectOfAnOutlierPixel) {
   // A noiseless window with one base pixel 60 px off (a wrong detection): with the Huber loss
   // the estimate moves a small fraction of what it moves with the squared loss.
@@ -232,6 +262,11 @@ TEST(RheArrival, ScenarioKeysRoundTripAndBadValuesAreRefused) {
   EXPECT_EQ(s.estimator.loss, RheLoss::kCauchy);
   EXPECT_EQ(s.estimator.loss_scale_px, 2.5);
   EXPECT_EQ(s.estimator.arrival_accel_noise, 20.0);
+  EXPECT_EQ(s.estimator.solver, RheSolver::kCeres);  // Example 1 pins the paper's solver
+  EXPECT_EQ(load_scenario_text(to_toml(load_scenario("examples/example1.toml", {{"estimator.solver", "\"lm\""}})),
+                               "roundtrip")
+                .estimator.solver,
+            RheSolver::kLm);
   const Scenario back = load_scenario_text(to_toml(s), "roundtrip");
   EXPECT_EQ(back.estimator.formulation, RheFormulation::kPaper);
   EXPECT_EQ(back.estimator.loss, RheLoss::kCauchy);

@@ -80,6 +80,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_EQ(s.sim.referee, Referee::kPhysics);
     EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
+    EXPECT_EQ(s.estimator.solver, RheSolver::kLm);
+    EXPECT_EQ(s.estimator.max_iterations, 10);
   }
   for (const char* paper : {"examples/example1.toml", "examples/example2.toml"}) {
     const Scenario s = load_scenario(paper);
@@ -87,6 +89,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_FALSE(s.controller.phi2_running) << paper;
     EXPECT_EQ(s.sim.compute_delay, ComputeDelay::kNone) << paper;
     EXPECT_EQ(s.sim.referee, Referee::kTouch) << paper;
+    EXPECT_EQ(s.estimator.solver, RheSolver::kCeres) << paper;
+    EXPECT_EQ(s.estimator.max_iterations, 50) << paper;
   }
 }
 

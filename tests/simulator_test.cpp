@@ -215,8 +215,9 @@ TEST(Simulator, BudgetOverrunsAreTheCyclesOverTheBudget) {
 
 // The default delay depends on no clock: the same scenario twice gives the same trajectories,
 // step for step (the RHE with 1 px noise and the default controller, under the physics referee).
+// On a 0.1 ms grid, where a delay taken from the wall time would differ from run to run.
 TEST(Simulator, BudgetedRunsRepeatExactly) {
-  const Scenario s = load_scenario("examples/guard.toml", {{"camera.noise_px", "1"}, {"sim.end_ms", "200"}});
+  const Scenario s = load_scenario("examples/guard.toml", {{"sim.dt_ms", "0.1"}, {"sim.end_ms", "200"}});
   ASSERT_EQ(s.sim.compute_delay, ComputeDelay::kBudget);
   const RunResult a = simulate(s, {true, false}), b = simulate(s, {true, false});
   ASSERT_EQ(a.trajectory.size(), b.trajectory.size());

@@ -48,7 +48,7 @@ struct RheOptions {
   double time_unit = 1e-3;
   double frame_period = 5e-3;    ///< h, quadrature weight of one frame, s
   int min_frames = 3;            ///< fewer frames with both points seen in the window: predict
-  int max_iterations = 50;       ///< trust-region iterations per solve (either solver)
+  int max_iterations = 10;       ///< trust-region iterations per solve (either solver; 50: converged)
   /// @brief The own Levenberg-Marquardt (kLm) or Ceres' (kCeres), on the same cost functions.
   RheSolver solver = RheSolver::kLm;
   double function_tolerance = 1e-10;   ///< Ceres: relative cost decrease to stop

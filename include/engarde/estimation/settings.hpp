@@ -24,7 +24,10 @@ struct EstimatorSettings {
   double alpha2 = 1e-2;   ///< forgetting rate (unit system: docs/estimator.md)
   Vec6 prior_q = Vec6::Zero();     ///< first solve's starting Theta_a, rad (default: Theta_0)
   Vec6 prior_qdot = Vec6::Zero();  ///< first solve's starting u_a, rad/s
-  int max_iterations = 50;
+  /// Iterations per RHE solve (`estimator.max_iterations`): 10, the real-time cap (issue 19,
+  /// docs/estimator.md: warm-started, the arrival RHE creeps along flat valleys for tens of
+  /// iterations); 50 is the converged reference Examples 1 and 2 keep.
+  int max_iterations = 10;
   int min_frames = 3;     ///< fewer frames with both points seen in the window: predict only
   double ekf_q_noise = 50.0;  ///< EKF process noise on u_a, rad/s^2 (white acceleration)
   /// EKF measurement noise assumed, px; 0 (default): camera.noise_px floored at 0.5 px.
