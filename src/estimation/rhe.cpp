@@ -140,9 +140,28 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     return finish();
   }
 
-  // One Ceres solve from (x0, v0); false when its result is unusable.
+  // One solve (Ceres, or the own Levenberg-Marquardt) from (x0, v0); false when its result is
+  // unusable.
   const bool warm = m.have_solution;
+  const std::string solver_name = m.opt.solver == RheSolver::kLm ? "lm: " : "ceres: ";
   auto solve = [&](const Vec6& x0, const Vec6& v0, Vec6* x, Vec6* v) {
+    Impl::SolveReport& last = m.last_solve;
+    if (m.opt.solver == RheSolver::kLm) {
+      Vector12 z;
+      z << x0, v0;
+      const rhe_detail::LmReport lm = rhe_detail::levenberg_marquardt(
+          [&](const Vector12& p, Matrix12* H, Vector12* g) { return m.normal_equations(p, H, g); }, &z,
+          m.lm_options);
+      *x = z.head<6>();
+      *v = z.tail<6>();
+      s.iterations += lm.iterations;
+      last.usable = lm.termination != rhe_detail::LmTermination::kFailure;
+      last.initial_cost = lm.initial_cost;
+      last.final_cost = lm.final_cost;
+      last.termination = rhe_detail::to_string(lm.termination);
+      last.message = last.termination;
+      return last.usable && x->allFinite() && v->allFinite() && std::isfinite(lm.final_cost);
+    }
     Vec6Map{m.xi} = x0;
     Vec6Map{m.u} = v0;
     ceres::Solve(m.solver_options, &m.problem, &m.solver_summary);
@@ -150,6 +169,12 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     *x = Vec6Map(m.xi);
     *v = Vec6Map(m.u);
     s.iterations += cs.num_successful_steps + cs.num_unsuccessful_steps;
+    // Ceres minimises 1/2 sum r^2; the summary reports eq. (rhe)'s J = sum r^2 (px^2 ms).
+    last.usable = cs.IsSolutionUsable();
+    last.initial_cost = 2.0 * cs.initial_cost;
+    last.final_cost = 2.0 * cs.final_cost;
+    last.termination = ceres::TerminationTypeToString(cs.termination_type);
+    last.message = cs.message;
     return cs.IsSolutionUsable() && x->allFinite() && v->allFinite() && std::isfinite(cs.final_cost);
   };
   // Divergence test: the squared reprojection errors (px^2 / pixel_noise^2; in the arrival
@@ -165,23 +190,22 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
                    estimation_detail::chi2_bound(std::max(1, 2 * points - 10), m.opt.divergence_z));
   };
   auto termination = [&] {
-    return std::string(ceres::TerminationTypeToString(m.solver_summary.termination_type));
+    return m.last_solve.termination;
   };
 
   Vec6 xi, u;
   const bool usable = solve(xi0, u0, &xi, &u);
-  // Ceres minimises 1/2 sum r^2; the summary reports eq. (rhe)'s J = sum r^2 (px^2 ms).
-  s.initial_cost = 2.0 * m.solver_summary.initial_cost;
-  s.final_cost = 2.0 * m.solver_summary.final_cost;
+  s.initial_cost = m.last_solve.initial_cost;
+  s.final_cost = m.last_solve.final_cost;
   if (!usable) {
     m.est = m.predict(t);
     s.status = EstimatorStatus::kFailed;
-    s.message = "ceres: " + m.solver_summary.message + "; predicted from the last estimate";
+    s.message = solver_name + m.last_solve.message + "; predicted from the last estimate";
     return finish();
   }
   double rms = 0.0;
   s.consistency = consistency(xi, u, &rms);
-  std::string how = "ceres: " + termination();
+  std::string how = solver_name + termination();
   Matrix12 info_used = m.arrival_info;
   if (warm && (!(s.consistency <= 1.0) || m.recovering)) {
     // The warm start may have led into a wrong basin (or starts from a diverged estimate): one
@@ -201,17 +225,17 @@ const AttackerEstimate& RheEstimator::update(double t, EstimatorSummary* summary
     bool better = solve(xp, up, &xi_c, &u_c);
     if (better) {
       consistency_c = consistency(xi_c, u_c, &rms_c);
-      better = paper ? 2.0 * m.solver_summary.final_cost < warm_final
+      better = paper ? m.last_solve.final_cost < warm_final
                      : consistency_c < s.consistency;
     }
     if (better) {
       xi = xi_c, u = u_c;
       s.consistency = consistency_c;
       rms = rms_c;
-      s.initial_cost = 2.0 * m.solver_summary.initial_cost;
-      s.final_cost = 2.0 * m.solver_summary.final_cost;
+      s.initial_cost = m.last_solve.initial_cost;
+      s.final_cost = m.last_solve.final_cost;
       info_used = m.arrival_info;
-      how = "ceres: " + termination() +
+      how = solver_name + termination() +
             (paper ? " (cold from the prior, below the warm start's cost)"
                    : " (cold from the prior, closer to the pixels than the warm start)");
     } else {

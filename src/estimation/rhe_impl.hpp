@@ -8,11 +8,13 @@
 #include <deque>
 #include <limits>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "engarde/estimation/rhe.hpp"
 #include "observation.hpp"
 #include "rhe_costs.hpp"
+#include "rhe_lm.hpp"
 
 namespace engarde {
 
@@ -50,6 +52,14 @@ struct RheEstimator::Impl {
   ceres::Problem problem;
   ceres::Solver::Options solver_options;
   ceres::Solver::Summary solver_summary;
+  rhe_detail::LmOptions lm_options;  // estimator.solver = "lm"
+  // The last solve, whichever solver ran it: usable, eq. (rhe)'s J before and after (px^2 ms),
+  // and how it ended.
+  struct SolveReport {
+    bool usable = false;
+    double initial_cost = 0.0, final_cost = 0.0;
+    std::string termination, message;
+  } last_solve;
 
   // Last solution (or warm start) and estimate.
   bool have_solution = false;
@@ -85,6 +95,9 @@ struct RheEstimator::Impl {
   double rms_px(const Vec6& x, const Vec6& v, int* points, double* robust = nullptr) const;
   template <typename F>
   void for_each_block(const RheEstimator::Vector12& x, bool want_jacobians, F&& f) const;
+  /// The loaded window's J = sum r^2 at x and its Gauss-Newton normal equations H = J^T J,
+  /// g = J^T r (estimator.solver = "lm"); +inf when a residual is not finite. Allocates nothing.
+  double normal_equations(const RheEstimator::Vector12& x, Matrix12* H, RheEstimator::Vector12* g) const;
 
   // Solve and bookkeeping (rhe.cpp).
   void reset_estimate();

@@ -6,6 +6,8 @@
 
 #include "rhe_impl.hpp"
 
+#include <type_traits>
+
 namespace engarde {
 namespace {
 
@@ -60,6 +62,11 @@ RheEstimator::Impl::Impl(const Scene& sc, const RheOptions& o)
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
+  lm_options.max_iterations = opt.max_iterations;
+  lm_options.function_tolerance = opt.function_tolerance;
+  lm_options.gradient_tolerance = opt.gradient_tolerance;
+  lm_options.parameter_tolerance = opt.parameter_tolerance;
+  lm_options.held = 5;  // xi_6, as the SubsetManifold holds it for Ceres
 
   reset_estimate();
 }
@@ -219,6 +226,51 @@ double RheEstimator::Impl::rms_px(const Vec6& x, const Vec6& v, int* points, dou
 // Every residual block with its full Jacobians (row-major, n x 6 per parameter block; xi_6
 // included), for window_cost and window_jacobian. f(kind, frame, n, r, J_xi, J_u) with kind
 // 0 = frame (frame null when the slot is inactive), 1 = bounds, 2 = velocity, 3 = arrival.
+// The normal equations block by block in fixed sizes, so nothing is allocated; inactive slots
+// contribute nothing.
+double RheEstimator::Impl::normal_equations(const RheEstimator::Vector12& x, Matrix12* H,
+                                            RheEstimator::Vector12* g) const {
+  double xv[6], uv[6];
+  Vec6Map{xv} = x.head<6>();
+  Vec6Map{uv} = x.tail<6>();
+  const double* params[2] = {xv, uv};
+  double r[18], j0[108], j1[108];
+  double* jac[2] = {j0, j1};
+  H->setZero();
+  g->setZero();
+  double cost = 0.0;
+  auto add = [&]<int N>(std::integral_constant<int, N>, bool with_xi) {
+    using JN = Eigen::Matrix<double, N, 6, Eigen::RowMajor>;
+    const Eigen::Map<const Eigen::Matrix<double, N, 1>> rv(r);
+    const Eigen::Map<const JN> Ju(j1);
+    cost += rv.squaredNorm();
+    H->template bottomRightCorner<6, 6>().noalias() += Ju.transpose() * Ju;
+    g->template tail<6>().noalias() += Ju.transpose() * rv;
+    if (!with_xi) return;
+    const Eigen::Map<const JN> Jx(j0);
+    H->template topLeftCorner<6, 6>().noalias() += Jx.transpose() * Jx;
+    H->template topRightCorner<6, 6>().noalias() += Jx.transpose() * Ju;
+    g->template head<6>().noalias() += Jx.transpose() * rv;
+  };
+  for (size_t i = 0; i < frame_costs.size(); ++i) {
+    if (!slots[i].active) continue;
+    frame_costs[i]->Evaluate(params, r, jac);
+    add(std::integral_constant<int, 6>{}, true);
+  }
+  bounds_cost->Evaluate(params, r, jac);
+  add(std::integral_constant<int, 18>{}, true);
+  const double* pu[1] = {uv};
+  double* ju[1] = {j1};
+  velocity_cost->Evaluate(pu, r, ju);
+  add(std::integral_constant<int, 6>{}, false);
+  if (arrival_cost) {
+    arrival_cost->Evaluate(params, r, jac);
+    add(std::integral_constant<int, 12>{}, true);
+  }
+  H->template bottomLeftCorner<6, 6>() = H->template topRightCorner<6, 6>().transpose();
+  return std::isfinite(cost) && g->allFinite() && H->allFinite() ? cost : std::numeric_limits<double>::infinity();
+}
+
 template <typename F>
 void RheEstimator::Impl::for_each_block(const RheEstimator::Vector12& x, bool want_jacobians, F&& f) const {
   double xv[6], uv[6];

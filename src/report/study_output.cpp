@@ -31,6 +31,7 @@ struct VariantTotals {
   int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
       limit_violations = 0, rhc_suboptimal = 0, est_diverged = 0, est_with_data = 0,
       est_solved_with_data = 0;
+  int cycles = 0, compute_overruns = 0;  ///< sim.compute_delay = "budget": cycles over the budget
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
   // The camera against the ideal projection (docs/camera.md), summed over the runs.
   int frames = 0, rendered_runs = 0, cam_rendered = 0, cam_blurred = 0, cam_in_view = 0, cam_detected = 0,
@@ -148,6 +149,8 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.cam_error.insert(v.cam_error.end(), m.camera_error_samples_px.begin(), m.camera_error_samples_px.end());
     v.cam_confidence.insert(v.cam_confidence.end(), m.camera_confidence_samples.begin(),
                             m.camera_confidence_samples.end());
+    v.cycles += m.cycles;
+    v.compute_overruns += m.compute_overruns;
   }
   for (VariantTotals& v : t) v.cam.camera_missed_by = v.cam_missed_by;
   return t;
@@ -172,7 +175,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
         "estimator_failed,estimator_diverged,camera_frames_rendered,camera_frames_blurred,"
         "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
-        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,error\n";
+        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   for (const RunRecord& r : records) {
     const RunMetrics& m = r.metrics;
@@ -192,7 +195,8 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.est_predicted << "," << m.est_failed << "," << m.est_diverged << "," << m.camera_rendered << ","
        << m.camera_blurred << "," << m.camera_points_in_view << "," << camera_detected_fraction(m) << ","
        << m.camera_error_px.median << "," << m.camera_error_px.p99 << "," << m.camera_missed << ","
-       << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << err << "\n";
+       << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << m.compute_overruns << ","
+       << err << "\n";
   }
   return os.str();
 }
@@ -242,7 +246,9 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"base_visible_fraction", spread(v.base_visible)},
         {"estimation_error", {{"per_joint_deg", joints}, {"joints_deg", spread(v.joints_err)},
                               {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
-        {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)}}},
+        // Overruns depend on the machine as the times do (sim.compute_delay = "budget").
+        {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)},
+                    {"cycles", v.cycles}, {"compute_overruns", v.compute_overruns}}},
         {"solves", {{"ok", v.rhc_ok}, {"suboptimal", v.rhc_suboptimal}, {"slack", v.rhc_slack},
                     {"shifted", v.rhc_shifted},
                     {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
@@ -276,12 +282,13 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
   std::ostringstream os;
   char line[512];
   os << spec.name << ": " << records.size() << " of " << total_runs << " runs\n";
-  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s\n", "variant",
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s %9s\n", "variant",
                 "runs", "blocked (95%)", "of blockable", "contact", "joint err", "tip err", "visible", "cycle",
-                "cycle p99", "fallback");
+                "cycle p99", "fallback", "overruns");
   os << line;
-  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s\n", "", "", "", "",
-                "med ms", "med deg", "med mm", "med", "med ms", "ms", "solves");
+  // overruns: cycles whose wall time exceeded sim.compute_budget_ms (compute_delay = "budget").
+  std::snprintf(line, sizeof line, "  %-22s %5s %14s %12s %10s %10s %10s %9s %9s %10s %8s %9s\n", "", "", "", "",
+                "med ms", "med deg", "med mm", "med", "med ms", "ms", "solves", "cycles");
   os << line;
   for (size_t i = 0; i < t.size(); ++i) {
     const VariantTotals& v = t[i];
@@ -295,10 +302,10 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
     if (v.blockable)
       std::snprintf(of_blockable, sizeof of_blockable, "%d/%d %3.0f%%", v.blocked_blockable, v.blockable,
                     100.0 * v.blocked_blockable / v.blockable);
-    std::snprintf(line, sizeof line, "  %-22s %5d %14s %12s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d\n",
+    std::snprintf(line, sizeof line, "  %-22s %5d %14s %12s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d %9d\n",
                   spec.variants[i].name.c_str(), v.runs, rate, of_blockable, med(v.contact_ms), med(v.joints_err),
                   med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
-                  v.rhc_shifted + v.rhc_stopped);
+                  v.rhc_shifted + v.rhc_stopped, v.compute_overruns);
     os << line;
     if (v.failed_runs) os << "    " << v.failed_runs << " runs failed (see runs.csv)\n";
     if (v.est_with_data > 0) {
