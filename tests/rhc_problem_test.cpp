@@ -3,6 +3,7 @@
 // seeded random states and plans. Seed: ENGARDE_TEST_SEED.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -288,6 +289,94 @@ TEST(RhcProblem, LagrangianHessianWithRunningPhi2MatchesFiniteDifferences) {
   ControllerSettings s = example1().controller;
   s.phi2_running = true;
   check_lagrangian_hessian(s);
+}
+
+// The guard formulation's meeting term (controller.formulation = "guard"): its gradient alone
+// (every other gamma 0), with the push off the line, and the Hessian with every term on.
+ControllerSettings guard(double gamma_meet, double push) {
+  ControllerSettings s = weights(0, 0, 0, 0);
+  s.formulation = RhcFormulation::kGuard;
+  s.gamma_meet = gamma_meet;
+  s.guard_push = push;
+  return s;
+}
+TEST(RhcProblem, GuardMeetingGradientMatchesFiniteDifferences) {
+  check_cost_gradient(guard(1e-2, 0.0), "meet", false);
+  check_cost_gradient(guard(1e-2, 0.1), "meet, pushed", false);
+  ControllerSettings orient = guard(0.0, 0.0);
+  orient.gamma_orient = 10.0;
+  check_cost_gradient(orient, "orient", false);
+}
+TEST(RhcProblem, LagrangianHessianOfTheGuardFormulationMatchesFiniteDifferences) {
+  ControllerSettings s = example1().controller;
+  s.formulation = RhcFormulation::kGuard;
+  s.guard_push = 0.1;
+  s.gamma_orient = 10.0;
+  check_lagrangian_hessian(s);
+}
+
+// The meeting term is the squared distance between the attacker's foible (predicted) and the
+// defender's forte, averaged over the nodes: computed here from the kinematics.
+TEST(RhcProblem, GuardMeetingTermIsTheForteToFoibleDistance) {
+  std::mt19937 rng(test_seed() + 3);
+  const ControllerSettings s = guard(1.0, 0.0);
+  RhcProblem p(example1().scene, s);
+  RandomCase c = random_case(p, rng, false);
+  double mean = 0.0;
+  for (int k = 1; k <= p.steps(); ++k) {
+    const Vec6 q = Eigen::Map<const Vec6>(c.x.data() + p.q_index(k, 0));
+    const SwordPoints sp = sword_points(example1().scene.defender, q);
+    const Vec3 forte = sp.base + s.guard_forte * (sp.tip - sp.base).normalized();
+    const SwordPoints at = sword_points(example1().scene.attacker,
+                                        c.in.q_attacker + (k * s.t_disc) * c.in.qdot_attacker);
+    const Vec3 foible = at.base + s.guard_foible * (at.tip - at.base);
+    mean += (1e3 * (forte - foible)).squaredNorm() / p.steps();
+  }
+  EXPECT_NEAR(p.terms(c.x.data()).meet, mean, 1e-9 * mean);
+  EXPECT_GT(mean, 0.0);
+  // The paper's formulation has no meeting term.
+  RhcProblem paper(example1().scene, weights(0, 0, 0, 0));
+  paper.set_state(c.in);
+  EXPECT_EQ(paper.terms(c.x.data()).meet, 0.0);
+}
+
+// The guard formulation's speed funnel: step k's speed rows lie within qddot_max (k + 1/2)
+// T_disc of the measured velocity (and within the speed limits); the paper's are the limits.
+TEST(RhcProblem, GuardSpeedRowsAreTheAccelerationFunnel) {
+  Scene scene = example1().scene;
+  scene.defender.model.qddot_max = Vec6::Constant(50.0);
+  ControllerSettings s = guard(1e-2, 0.0);
+  RhcProblem p(scene, s);
+  RhcInput in;
+  in.q_defender = example1().defender_q0;
+  in.q_attacker = example1().attacker_q0;
+  in.qdot_defender << 1.0, -2.0, 0.0, 0.5, 0.0, 100.0;  // joint 6 beyond its speed limit
+  p.set_state(in);
+  const int n = p.num_variables(), m = p.num_constraints();
+  std::vector<double> xl(n), xu(n), gl(m), gu(m);
+  p.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  const Vec6& umax = scene.defender.model.qdot_max;
+  for (int k = 0; k < p.steps(); ++k)
+    for (int j = 0; j < 6; ++j) {
+      const double v0 = std::clamp(in.qdot_defender[j], -umax[j], umax[j]);
+      const double reach = 50.0 * (k + 0.5) * s.t_disc;
+      EXPECT_NEAR(gl[6 * k + j], std::max(-umax[j], v0 - reach), 1e-12) << k << " " << j;
+      EXPECT_NEAR(gu[6 * k + j], std::min(umax[j], v0 + reach), 1e-12) << k << " " << j;
+      EXPECT_LE(gl[6 * k + j], gu[6 * k + j]);
+    }
+  // A start point from commands outside the funnel is clamped into it.
+  std::vector<double> x(n), g(m);
+  p.x_from_commands(std::vector<Vec6>(p.steps(), Vec6::Constant(-6.0)), x.data());
+  p.constraints(x.data(), g.data());
+  for (int r = 0; r < 6 * p.steps(); ++r) {
+    EXPECT_GE(g[r], gl[r] - 1e-9) << r;
+    EXPECT_LE(g[r], gu[r] + 1e-9) << r;
+  }
+  RhcProblem paper(scene, weights(0, 0, 0, 0));
+  paper.set_state(in);
+  paper.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  for (int k = 0; k < paper.steps(); ++k)
+    for (int j = 0; j < 6; ++j) EXPECT_EQ(gu[6 * k + j], umax[j]);
 }
 
 // controller.phi3 (rhc_phi3.cpp): the "ends" and "midpoint" terms' gradients and Hessians

@@ -34,6 +34,11 @@ Defender::~Defender() = default;
 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const Frame> frames,
                                    const AttackerEstimate* truth) {
+  return step(t, q_own, command_at(t), frames, truth);
+}
+
+const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot_own,
+                                   std::span<const Frame> frames, const AttackerEstimate* truth) {
   Impl& m = *impl_;
   DefenderStep& r = m.last;
   // The plan in effect until this step's takes effect (an empty plan before the first).
@@ -69,6 +74,7 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const 
   RhcInput in;
   in.time = t;
   in.q_defender = q_own;
+  in.qdot_defender = qdot_own.allFinite() ? qdot_own : Vec6::Zero();
   in.q_attacker = r.estimate.q;
   in.qdot_attacker = r.estimate.qdot;
   m.rhc.solve(in, &r.controller);

@@ -84,6 +84,8 @@ RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, R
   row_kind_[m_ - 2] = row_kind_[m_ - 1] = RhcRow::kEpigraph;
   att_base_.assign(N_ + 1, Vec3::Zero());
   att_tip_.assign(N_ + 1, Vec3::Zero());
+  att_foible_.assign(N_ + 1, Vec3::Zero());
+  att_heading_.assign(N_ + 1, Vec3::Zero());
   nodes_.resize(N_ + 1);
   x_cache_.assign(n_, 0.0);
   sg_.assign(m_, 0.0);
@@ -96,6 +98,7 @@ RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, R
 
 void RhcProblem::set_state(const RhcInput& in) {
   q0_ = in.q_defender;
+  v0_ = in.qdot_defender;
   // Attacker prediction with constant u_a over [t, t + T_con] (section V).
   ArmFrames af;
   for (int k = 0; k <= N_; ++k) {
@@ -104,6 +107,23 @@ void RhcProblem::set_state(const RhcInput& in) {
     const SwordPoints sp = sword_points(scene_.attacker, af);
     att_base_[k] = sp.base;
     att_tip_[k] = sp.tip;
+    att_foible_[k] = sp.base + settings_.guard_foible * (sp.tip - sp.base);
+    if (settings_.guard_push > 0.0 && !scene_.targets.empty()) {
+      // Aim beyond the foible, away from the nearest target across the attacker's blade: the
+      // defender's blade presses the attacker's off the line (docs/controller.md, "guard").
+      const Vec3 e = (sp.tip - sp.base).normalized();
+      const Vec3* nearest = &scene_.targets[0];
+      for (const Vec3& tg : scene_.targets)
+        if ((tg - att_foible_[k]).norm() < (*nearest - att_foible_[k]).norm()) nearest = &tg;
+      Vec3 n = att_foible_[k] - *nearest;
+      n -= n.dot(e) * e;
+      if (n.norm() > 1e-9) att_foible_[k] += settings_.guard_push * n.normalized();
+    }
+  }
+  // The unit direction of the predicted tip motion at each node (zero when the tip stands).
+  for (int k = 0; k <= N_; ++k) {
+    const Vec3 d = k < N_ ? att_tip_[k + 1] - att_tip_[k] : att_tip_[k] - att_tip_[k - 1];
+    att_heading_[k] = d.norm() > 1e-9 ? Vec3(d.normalized()) : Vec3::Zero();
   }
   forward_kinematics(scene_.defender, q0_, &nodes_[0].frames);
   cache_valid_ = false;
@@ -168,10 +188,19 @@ void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) cons
     x_u[i] = slack_ ? kInf : 0.0;  // fixed at zero outside slack mode
   }
   const double speed = units_.per_rad / units_.per_s;
+  const bool funnel = settings_.formulation == RhcFormulation::kGuard;
   for (int k = 0; k < N_; ++k)
     for (int j = 0; j < 6; ++j) {
-      g_l[6 * k + j] = -m.qdot_max[j] * speed;
-      g_u[6 * k + j] = m.qdot_max[j] * speed;
+      double lo = -m.qdot_max[j], hi = m.qdot_max[j];
+      if (funnel && std::isfinite(m.qddot_max[j])) {
+        // The guard formulation's speed funnel: step k's mean speed is within reach of the
+        // measured velocity at qddot_max, (k + 1/2) T_disc after node 0 (docs/controller.md).
+        const double v0 = std::clamp(v0_[j], lo, hi), reach = m.qddot_max[j] * (k + 0.5) * dt_;
+        lo = std::max(lo, v0 - reach);
+        hi = std::min(hi, v0 + reach);
+      }
+      g_l[6 * k + j] = lo * speed;
+      g_u[6 * k + j] = hi * speed;
     }
   const int nt = num_targets();
   const double L = units_.per_m;
@@ -233,7 +262,8 @@ bool RhcProblem::cost(const double* x, double* f) {
   if (!update(x)) return false;
   const RhcCostTerms t = terms(x, false);
   *f = settings_.gamma1 * t.epigraph + settings_.gamma2 * t.phi2 + settings_.gamma3 * t.phi3 +
-       settings_.gamma4 * t.effort + settings_.slack_weight * t.slack;
+       settings_.gamma4 * t.effort + settings_.gamma_meet * t.meet +
+       settings_.gamma_orient * t.orient + settings_.slack_weight * t.slack;
   return true;
 }
 
@@ -253,6 +283,10 @@ RhcCostTerms RhcProblem::terms(const double* x, bool phi3_always) {
     if (const double w = phi2_weight(k); w != 0.0)
       t.phi2 += w * (axis_row(nodes_[k].frames, 0, att_tip_[k], nullptr) +
                      axis_row(nodes_[k].frames, 0, att_base_[k], nullptr));
+  if (meets())
+    for (int k = 1; k <= N_; ++k) t.meet += meet_node(k, nullptr) / N_;
+  if (orients())
+    for (int k = 1; k <= N_; ++k) t.orient += orient_node(k, nullptr) / N_;
   const double dtu = dt_ * units_.per_s;
   if (std::isfinite(t.phi3)) {
     // Running cost, right Riemann sum over nodes 1..N (node 0 is fixed by the measurement).
@@ -307,6 +341,19 @@ bool RhcProblem::cost_gradient(const double* x, double* grad) {
     axis_row(nodes_[k].frames, 0, att_base_[k], &gb);
     Eigen::Map<Vec6>(grad + q_index(k, 0)) += s.gamma2 * w * (gt + gb);
   }
+  // gamma_meet times the node mean of the meeting distance (guard formulation).
+  if (meets())
+    for (int k = 1; k <= N_; ++k) {
+      Vec6 gm;
+      meet_node(k, &gm);
+      Eigen::Map<Vec6>(grad + q_index(k, 0)) += (s.gamma_meet / N_) * gm;
+    }
+  if (orients())
+    for (int k = 1; k <= N_; ++k) {
+      Vec6 go;
+      orient_node(k, &go);
+      Eigen::Map<Vec6>(grad + q_index(k, 0)) += (s.gamma_orient / N_) * go;
+    }
   // gamma1 phi1 through its epigraph variable.
   grad[s_index()] = s.gamma1;
   for (int i = first_slack(); i < n_; ++i) grad[i] = s.slack_weight;
@@ -403,11 +450,16 @@ double RhcProblem::max_violation(const double* x) {
 
 void RhcProblem::x_from_commands(const std::vector<Vec6>& u, double* x) {
   const ArmModel& m = scene_.defender.model;
+  std::vector<double>&g = sg_, &gl = sgl_, &gu = sgu_, &xl = sxl_, &xu = sxu_;
+  bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  // Each command clamped to its speed row (the speed limits, and the guard formulation's funnel).
+  const double speed = units_.per_rad / units_.per_s;
   Vec6 q = q0_;
   for (int k = 0; k < N_; ++k) {
     Vec6 uk = k < static_cast<int>(u.size()) ? u[k] : Vec6::Zero();
     for (int j = 0; j < 6; ++j) {
-      double v = std::isfinite(uk[j]) ? std::clamp(uk[j], -m.qdot_max[j], m.qdot_max[j]) : 0.0;
+      const double lo = gl[6 * k + j] / speed, hi = gu[6 * k + j] / speed;
+      double v = std::isfinite(uk[j]) ? std::clamp(uk[j], lo, hi) : std::clamp(0.0, lo, hi);
       const double next = std::clamp(q[j] + dt_ * v, -m.q_max[j], m.q_max[j]);
       q[j] = next;
     }
@@ -415,9 +467,7 @@ void RhcProblem::x_from_commands(const std::vector<Vec6>& u, double* x) {
   }
   std::fill(x + s_index(), x + n_, 0.0);
   // Evaluate rows with zero slacks and choose s and the slacks so that every row holds.
-  std::vector<double>&g = sg_, &gl = sgl_, &gu = sgu_, &xl = sxl_, &xu = sxu_;
   constraints(x, g.data());
-  bounds(xl.data(), xu.data(), gl.data(), gu.data());
   const double v = g[m_ - 1] - x[s_index()];  // g = s + v with s = 0
   x[s_index()] = std::abs(v) + 1.0;            // strictly inside the epigraph
   if (!slack_) return;
@@ -445,6 +495,41 @@ double RhcProblem::phi3_integrand(int k) const {
   const CameraPoint cp = to_camera(scene_, nodes_[k].frames, att_base_[k]);
   const SoftDepth sd = soft_depth(cp.p_cam.z(), depth_eps(scene_.camera), scene_.camera.focal_px());
   return soft_project(scene_.camera, cp.p_cam, sd, nullptr).squaredNorm() + sd.b;
+}
+
+double RhcProblem::meet_node(int k, Vec6* grad, double c, AxisHessianSum* rows,
+                             Eigen::Matrix<double, 6, 6>* gn) const {
+  // ||P - (o_d + z_f a_2)||^2 = h_0^2 + h_1^2 + (h_2 - z_f)^2 with h_c = a_c . (P - o_d) in the
+  // sword frame (orthonormal), P the attacker's foible, z_f the forte (mm). Each h_c is an axis
+  // row, so its derivatives are axis_row's and its curvature an axis Hessian.
+  const ArmFrames& f = nodes_[k].frames;
+  const Vec3& P = att_foible_[k];
+  const double zf = settings_.guard_forte * units_.per_m;
+  double v = 0.0;
+  if (grad) grad->setZero();
+  for (int a = 0; a < 3; ++a) {
+    Vec6 g;
+    const double r = axis_row(f, a, P, (grad || gn) ? &g : nullptr) - (a == 2 ? zf : 0.0);
+    v += r * r;
+    if (grad) *grad += 2.0 * r * g;
+    if (rows) rows->add(c * 2.0 * r, f.frames[kJoints].linear().col(a), P, true);
+    if (gn) *gn += c * 2.0 * g * g.transpose();
+  }
+  return v;
+}
+
+double RhcProblem::orient_node(int k, Vec6* grad, double c, AxisHessianSum* rows,
+                               Eigen::Matrix<double, 6, 6>* gn) const {
+  // r = z_d . v for a fixed direction v: d r / d theta_i = (z_i x z_d) . v = z_i . (z_d x v).
+  const ArmFrames& f = nodes_[k].frames;
+  const Vec3 a = f.frames[kJoints].linear().col(2), &v = att_heading_[k];
+  const double r = a.dot(v);
+  Vec6 g;
+  for (int i = 1; i <= kJoints; ++i) g[i - 1] = f.axis(i).dot(a.cross(v));
+  if (grad) *grad = 2.0 * r * g;
+  if (rows) rows->add(c * 2.0 * r, a, v, false);
+  if (gn) *gn += c * 2.0 * g * g.transpose();
+  return r * r;
 }
 
 Vec2 RhcProblem::base_pixels(const double* x, int k) {
@@ -564,6 +649,19 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
     if (const double w = phi2_weight(k); w != 0.0 && obj_factor != 0.0 && s.gamma2 != 0.0) {
       rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_tip_[k], true);
       rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_base_[k], true);
+    }
+    // The meeting term (guard formulation): its axis terms join the sum, in mm per m.
+    if (meets() && obj_factor != 0.0) {
+      Mat6 gn = Mat6::Zero();
+      meet_node(k, nullptr, obj_factor * s.gamma_meet / N_, &rows, &gn);
+      H += gn;
+    }
+    // The orientation term: a direction row, unitless, so its axis terms are divided by L
+    // before the sum is scaled by L.
+    if (orients() && obj_factor != 0.0) {
+      Mat6 gn = Mat6::Zero();
+      orient_node(k, nullptr, obj_factor * s.gamma_orient / N_ / L, &rows, &gn);
+      H += gn * L;
     }
     // Constraint rows at node k (eqs. hbp_cons, hbox_cons).
     const int r0 = 6 * N_ + (k - 1) * rows_per_node_;

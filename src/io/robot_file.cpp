@@ -35,6 +35,8 @@ ArmModel read_robot(Ctx& c, const toml::table& t, const std::string& prefix) {
   m.q_max = vec<6>(c, t, prefix, "q_max_deg", table1_q_max, kDegToRad, kPositive);
   m.qdot_max = vec<6>(c, t, prefix, "qdot_max_deg_s", table1_qdot_max, kDegToRad, kPositive);
   m.q0 = vec<6>(c, t, prefix, "q0_deg", table1_q0, kDegToRad);
+  // Not in Table I: absent means no acceleration limit (the paper's kinematic arm).
+  m.qddot_max = vec<6>(c, t, prefix, "qddot_max_deg_s2", m.qddot_max, kDegToRad, kPositive);
   // Rigid-body data for the physics referee; defaults: the LR Mate 200iC (docs/referee.md).
   ArmDynamics& dyn = m.dynamics;
   dyn.link_mass = vec<6>(c, t, prefix, "link_mass_kg", dyn.link_mass, 1.0, kPositive);

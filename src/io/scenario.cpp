@@ -186,6 +186,10 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   const toml::table* kt = subtable(c, root, "", "controller");
   const toml::table& ks = kt ? *kt : empty;
   ControllerSettings& k = s.controller;
+  k.formulation = choice(c, ks, "controller", "formulation", to_string(k.formulation),
+                         {"paper", "guard"}) == "guard"
+                      ? RhcFormulation::kGuard
+                      : RhcFormulation::kPaper;
   k.t_con = number(c, ks, "controller", "t_con_ms", k.t_con, 1e-3, kPositive);
   k.t_disc = number(c, ks, "controller", "t_disc_ms", k.t_disc, 1e-3, kPositive);
   k.gamma1 = number(c, ks, "controller", "gamma1", k.gamma1, 1.0, kNonNegative);
@@ -200,6 +204,11 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
   k.phi2_running = choice(c, ks, "controller", "phi2", k.phi2_running ? "running" : "terminal",
                           {"terminal", "running"}) == "running";
+  k.gamma_meet = number(c, ks, "controller", "gamma_meet", k.gamma_meet, 1.0, kNonNegative);
+  k.guard_foible = number(c, ks, "controller", "guard_foible", k.guard_foible, 1.0, kFraction);
+  k.guard_forte = number(c, ks, "controller", "guard_forte_mm", k.guard_forte, 1e-3, kNonNegative);
+  k.guard_push = number(c, ks, "controller", "guard_push_mm", k.guard_push, 1e-3, kNonNegative);
+  k.gamma_orient = number(c, ks, "controller", "gamma_orient", k.gamma_orient, 1.0, kNonNegative);
   k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
   {
     const std::string phi3 = choice(c, ks, "controller", "phi3", to_string(k.phi3), {"base", "ends", "midpoint"});

@@ -76,7 +76,7 @@ std::string describe(const Scenario& s) {
      << e.t_obs * 1e3 << " ms, alpha1 " << std::defaultfloat << e.alpha1 << ", alpha2 "
      << e.alpha2 << std::fixed << "\n";
   const ControllerSettings& k = s.controller;
-  os << "controller T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
+  os << "controller formulation " << to_string(k.formulation) << ", T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
      << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
      << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm\n";
@@ -164,6 +164,7 @@ std::string to_toml(const Scenario& s) {
   os << "q_max_deg = " << arr(m.q_max, kRadToDeg) << "\n";
   os << "qdot_max_deg_s = " << arr(m.qdot_max, kRadToDeg) << "\n";
   os << "q0_deg = " << arr(m.q0, kRadToDeg) << "\n";
+  if (m.qddot_max.allFinite()) os << "qddot_max_deg_s2 = " << arr(m.qddot_max, kRadToDeg) << "\n";
   os << "link_mass_kg = " << arr(m.dynamics.link_mass, 1.0) << "\n";
   os << "link_radius_mm = " << num(m.dynamics.link_radius * 1e3) << "\n";
   os << "torque_max_nm = " << arr(m.dynamics.torque_max, 1.0) << "\n";
@@ -208,13 +209,15 @@ std::string to_toml(const Scenario& s) {
      << "\"\nloss_scale_px = " << num(e.loss_scale_px)
      << "\narrival_accel_noise_rad_s2 = " << num(e.arrival_accel_noise) << "\n";
   const ControllerSettings& k = s.controller;
-  os << "\n[controller]\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
+  os << "\n[controller]\nformulation = \"" << to_string(k.formulation) << "\"\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
      << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)
      << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
      << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
      << "\ntarget_margin_mm = " << num(k.target_margin * 1e3)
      << "\nphi2 = \"" << (k.phi2_running ? "running" : "terminal") << "\""
      << "\nphi3 = \"" << to_string(k.phi3) << "\""
+     << "\ngamma_meet = " << num(k.gamma_meet) << "\nguard_foible = " << num(k.guard_foible)
+     << "\nguard_forte_mm = " << num(k.guard_forte * 1e3) << "\nguard_push_mm = " << num(k.guard_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""

@@ -84,6 +84,7 @@ inline const Range kAny{};
 inline const Range kPositive{0.0, INFINITY, true, false};
 inline const Range kNonNegative{0.0, INFINITY, false, false};
 inline const Range kProbability{0.0, 1.0, false, true};
+inline const Range kFraction{0.0, 1.0, false, false};
 
 inline double as_number(const Ctx& c, const std::string& key, const toml::node& n, const Range& r) {
   double v;

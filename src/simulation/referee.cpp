@@ -29,6 +29,7 @@ class TouchReferee final : public RefereeWorld {
   explicit TouchReferee(const Scenario& s) : s_(s), qd_(s.defender_q0) {}
   bool touch_ends_run() const override { return true; }
   Vec6 defender_q() const override { return qd_; }
+  Vec6 defender_qdot() const override { return ud_; }
   Vec6 attacker_q(double t) const override { return s_.attacker_q(t); }
   Vec6 attacker_qdot(double t) const override { return s_.attack_qdot(t); }
   int contacts() const override { return contacts_; }
@@ -65,12 +66,14 @@ class TouchReferee final : public RefereeWorld {
       e.contact.reset();
     }
     qd_ += ud * dt;
+    ud_ = ud;
     return e;
   }
 
  private:
   const Scenario& s_;
   Vec6 qd_;
+  Vec6 ud_ = Vec6::Zero();
   int contacts_ = 0;
 };
 
@@ -79,6 +82,7 @@ class PhysicsReferee final : public RefereeWorld {
   explicit PhysicsReferee(const Scenario& s) : world_(s) {}
   bool touch_ends_run() const override { return false; }
   Vec6 defender_q() const override { return world_.q(Side::kDefender); }
+  Vec6 defender_qdot() const override { return world_.qdot(Side::kDefender); }
   Vec6 attacker_q(double) const override { return world_.q(Side::kAttacker); }
   Vec6 attacker_qdot(double) const override { return world_.qdot(Side::kAttacker); }
   int contacts() const override { return world_.contacts(); }

@@ -144,8 +144,9 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     if (k % cycle_every == 0 && k < steps) {
       const AttackerEstimate truth = truth_at(s, *world, t);
       const auto start = Clock::now();
-      const DefenderStep& step = defender.step(
-          t, qd, delivered, s.defender.mode == DefenderMode::kOracle ? &truth : nullptr);
+      const DefenderStep& step =
+          defender.step(t, qd, world->defender_qdot(), delivered,
+                        s.defender.mode == DefenderMode::kOracle ? &truth : nullptr);
       const double wall = std::chrono::duration<double>(Clock::now() - start).count();
       delivered.clear();
       CycleRecord c;

@@ -54,6 +54,11 @@ class Defender {
   /// estimate (oracle mode). Never throws; the command is finite and within bounds.
   const DefenderStep& step(double t, const Vec6& q_own, std::span<const Frame> frames,
                            const AttackerEstimate* truth = nullptr);
+  /// @brief The same with the arm's measured joint velocities (rad/s), which the controller's
+  /// "guard" formulation plans from. Without them the command in effect at t stands in for
+  /// them (exact for an arm that follows its commands at once).
+  const DefenderStep& step(double t, const Vec6& q_own, const Vec6& qdot_own,
+                           std::span<const Frame> frames, const AttackerEstimate* truth = nullptr);
   /// @brief The plan of the last step takes effect only at t_effective (s): the time its solve
   /// finished, on an arm the clock's time when step() returned. Until then command_at follows
   /// the plan before it (zero before the first). Without this call a plan takes effect at its

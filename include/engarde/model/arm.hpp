@@ -10,6 +10,7 @@
 /// maps joint-6 (sword) coordinates to the world. The sword lies along z_6 from p_b = (0,0,0) to
 /// p_t = (0,0,l). See docs/kinematics.md for the table and how it uses the paper's lengths.
 #include <array>
+#include <limits>
 #include <string>
 
 #include "engarde/model/types.hpp"
@@ -45,6 +46,11 @@ struct ArmModel {
   std::array<DhRow, kJoints> dh{};
   Vec6 q_max = Vec6::Constant(kPi);     ///< joint angle limits Theta_max, rad
   Vec6 qdot_max = Vec6::Constant(1.0);  ///< joint speed limits u_max, rad/s
+  /// @brief Joint acceleration limits, rad/s^2 (robot file `qddot_max_deg_s2`): what each servo
+  /// can give one joint at the guard pose. Infinite (the default, and the paper's kinematic
+  /// model): a joint changes speed at once. The controller's formulation "guard" keeps its
+  /// plans within them (docs/controller.md), so that a torque-limited arm can follow.
+  Vec6 qddot_max = Vec6::Constant(std::numeric_limits<double>::infinity());
   Vec6 q0 = Vec6::Zero();               ///< guard pose Theta_0, rad
   double sword_length = 0.88;           ///< l, m
   ArmDynamics dynamics;                 ///< masses and torque limits (physics referee only)

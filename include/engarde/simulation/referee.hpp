@@ -28,6 +28,9 @@ class RefereeWorld {
   virtual bool touch_ends_run() const = 0;
   /// @brief Measured defender joint angles now, rad (what the defender's encoders read).
   virtual Vec6 defender_q() const = 0;
+  /// @brief Measured defender joint velocities now, rad/s (touch: the last step's command,
+  /// which the kinematic arm follows exactly; physics: MuJoCo's qvel).
+  virtual Vec6 defender_qdot() const = 0;
   /// @brief The attacker's true joint angles and velocities now, at time t (s) of the
   /// simulation grid (camera, oracle, estimation errors).
   virtual Vec6 attacker_q(double t) const = 0;
