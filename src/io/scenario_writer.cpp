@@ -74,7 +74,8 @@ std::string describe(const Scenario& s) {
   const EstimatorSettings& e = s.estimator;
   os << "estimator  " << (e.kind == EstimatorKind::kRhe ? "rhe" : "ekf") << ", T_obs "
      << e.t_obs * 1e3 << " ms, alpha1 " << std::defaultfloat << e.alpha1 << ", alpha2 "
-     << e.alpha2 << std::fixed << "\n";
+     << e.alpha2 << std::fixed << ", pixel weights "
+     << (e.weigh_confidence ? "by confidence" : "equal") << "\n";
   const ControllerSettings& k = s.controller;
   os << "controller formulation " << to_string(k.formulation) << ", T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
@@ -87,7 +88,9 @@ std::string describe(const Scenario& s) {
     os << "  from " << a.from * 1e3 << " ms  qdot_deg_s [" << (a.qdot * kRadToDeg).transpose()
        << "]\n";
   os << "sim        end " << s.sim.end * 1e3 << " ms, dt " << s.sim.dt * 1e3 << " ms, blade radius "
-     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm\n";
+     << s.sim.blade_radius * 1e3 << " mm, hit radius " << s.sim.hit_radius * 1e3 << " mm, reaction "
+     << s.reaction_time() * 1e3 << " ms" << (s.sim.reaction ? "" : " (one frame period + T_int)")
+     << " (no defender moves before it)\n";
   const ArmDynamics& dyn = m.dynamics;
   os << "referee    " << (s.sim.referee == Referee::kTouch ? "touch (first touch ends the run)"
                                                           : "physics (MuJoCo)")
@@ -207,7 +210,8 @@ std::string to_toml(const Scenario& s) {
      << "\"\nloss = \""
      << (e.loss == RheLoss::kNone ? "none" : e.loss == RheLoss::kCauchy ? "cauchy" : "huber")
      << "\"\nloss_scale_px = " << num(e.loss_scale_px)
-     << "\narrival_accel_noise_rad_s2 = " << num(e.arrival_accel_noise) << "\n";
+     << "\narrival_accel_noise_rad_s2 = " << num(e.arrival_accel_noise)
+     << "\npixel_weights = \"" << (e.weigh_confidence ? "confidence" : "equal") << "\"\n";
   const ControllerSettings& k = s.controller;
   os << "\n[controller]\nformulation = \"" << to_string(k.formulation) << "\"\nt_con_ms = " << num(k.t_con * 1e3) << "\nt_disc_ms = " << num(k.t_disc * 1e3)
      << "\ngamma1 = " << num(k.gamma1) << "\ngamma2 = " << num(k.gamma2)
@@ -233,6 +237,13 @@ std::string to_toml(const Scenario& s) {
      << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz)
      << "\nblade_friction = " << num(s.sim.blade_friction)
      << "\ncontact_time_ms = " << num(s.sim.contact_time * 1e3) << "\n";
+  // Unset, the reaction follows the frame period and T_int: written as a comment, so a resolved
+  // scenario read back with another frame period still gets its own default.
+  if (s.sim.reaction)
+    os << "reaction_ms = " << num(*s.sim.reaction * 1e3) << "\n";
+  else
+    os << "# reaction_ms = " << num(s.reaction_time() * 1e3)
+       << " (unset: one camera frame period plus one T_int)\n";
   for (const AttackSegment& a : s.attack)
     os << "\n[[attack]]\nfrom_ms = " << num(a.from * 1e3) << "\nqdot_deg_s = " << arr(a.qdot, kRadToDeg)
        << "\n";
