@@ -291,45 +291,45 @@ TEST(RhcProblem, LagrangianHessianWithRunningPhi2MatchesFiniteDifferences) {
   check_lagrangian_hessian(s);
 }
 
-// The guard formulation's meeting term (controller.formulation = "guard"): its gradient alone
+// The parry formulation's meeting term (controller.formulation = "parry"): its gradient alone
 // (every other gamma 0), with the push off the line, and the Hessian with every term on.
-ControllerSettings guard(double gamma_meet, double push) {
+ControllerSettings parry(double gamma_meet, double push) {
   ControllerSettings s = weights(0, 0, 0, 0);
-  s.formulation = RhcFormulation::kGuard;
+  s.formulation = RhcFormulation::kParry;
   s.gamma_meet = gamma_meet;
-  s.guard_push = push;
+  s.parry_push = push;
   return s;
 }
-TEST(RhcProblem, GuardMeetingGradientMatchesFiniteDifferences) {
-  check_cost_gradient(guard(1e-2, 0.0), "meet", false);
-  check_cost_gradient(guard(1e-2, 0.1), "meet, pushed", false);
-  ControllerSettings orient = guard(0.0, 0.0);
+TEST(RhcProblem, ParryMeetingGradientMatchesFiniteDifferences) {
+  check_cost_gradient(parry(1e-2, 0.0), "meet", false);
+  check_cost_gradient(parry(1e-2, 0.1), "meet, pushed", false);
+  ControllerSettings orient = parry(0.0, 0.0);
   orient.gamma_orient = 10.0;
   check_cost_gradient(orient, "orient", false);
 }
-TEST(RhcProblem, LagrangianHessianOfTheGuardFormulationMatchesFiniteDifferences) {
+TEST(RhcProblem, LagrangianHessianOfTheParryFormulationMatchesFiniteDifferences) {
   ControllerSettings s = example1().controller;
-  s.formulation = RhcFormulation::kGuard;
-  s.guard_push = 0.1;
+  s.formulation = RhcFormulation::kParry;
+  s.parry_push = 0.1;
   s.gamma_orient = 10.0;
   check_lagrangian_hessian(s);
 }
 
 // The meeting term is the squared distance between the attacker's foible (predicted) and the
 // defender's forte, averaged over the nodes: computed here from the kinematics.
-TEST(RhcProblem, GuardMeetingTermIsTheForteToFoibleDistance) {
+TEST(RhcProblem, ParryMeetingTermIsTheForteToFoibleDistance) {
   std::mt19937 rng(test_seed() + 3);
-  const ControllerSettings s = guard(1.0, 0.0);
+  const ControllerSettings s = parry(1.0, 0.0);
   RhcProblem p(example1().scene, s);
   RandomCase c = random_case(p, rng, false);
   double mean = 0.0;
   for (int k = 1; k <= p.steps(); ++k) {
     const Vec6 q = Eigen::Map<const Vec6>(c.x.data() + p.q_index(k, 0));
     const SwordPoints sp = sword_points(example1().scene.defender, q);
-    const Vec3 forte = sp.base + s.guard_forte * (sp.tip - sp.base).normalized();
+    const Vec3 forte = sp.base + s.parry_forte * (sp.tip - sp.base).normalized();
     const SwordPoints at = sword_points(example1().scene.attacker,
                                         c.in.q_attacker + (k * s.t_disc) * c.in.qdot_attacker);
-    const Vec3 foible = at.base + s.guard_foible * (at.tip - at.base);
+    const Vec3 foible = at.base + s.parry_foible * (at.tip - at.base);
     mean += (1e3 * (forte - foible)).squaredNorm() / p.steps();
   }
   EXPECT_NEAR(p.terms(c.x.data()).meet, mean, 1e-9 * mean);
@@ -340,12 +340,12 @@ TEST(RhcProblem, GuardMeetingTermIsTheForteToFoibleDistance) {
   EXPECT_EQ(paper.terms(c.x.data()).meet, 0.0);
 }
 
-// The guard formulation's speed funnel: step k's speed rows lie within qddot_max (k + 1/2)
+// The parry formulation's speed funnel: step k's speed rows lie within qddot_max (k + 1/2)
 // T_disc of the measured velocity (and within the speed limits); the paper's are the limits.
-TEST(RhcProblem, GuardSpeedRowsAreTheAccelerationFunnel) {
+TEST(RhcProblem, ParrySpeedRowsAreTheAccelerationFunnel) {
   Scene scene = example1().scene;
   scene.defender.model.qddot_max = Vec6::Constant(50.0);
-  ControllerSettings s = guard(1e-2, 0.0);
+  ControllerSettings s = parry(1e-2, 0.0);
   RhcProblem p(scene, s);
   RhcInput in;
   in.q_defender = example1().defender_q0;

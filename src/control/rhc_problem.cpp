@@ -107,17 +107,17 @@ void RhcProblem::set_state(const RhcInput& in) {
     const SwordPoints sp = sword_points(scene_.attacker, af);
     att_base_[k] = sp.base;
     att_tip_[k] = sp.tip;
-    att_foible_[k] = sp.base + settings_.guard_foible * (sp.tip - sp.base);
-    if (settings_.guard_push > 0.0 && !scene_.targets.empty()) {
+    att_foible_[k] = sp.base + settings_.parry_foible * (sp.tip - sp.base);
+    if (settings_.parry_push > 0.0 && !scene_.targets.empty()) {
       // Aim beyond the foible, away from the nearest target across the attacker's blade: the
-      // defender's blade presses the attacker's off the line (docs/controller.md, "guard").
+      // defender's blade presses the attacker's off the line (docs/controller.md, "parry").
       const Vec3 e = (sp.tip - sp.base).normalized();
       const Vec3* nearest = &scene_.targets[0];
       for (const Vec3& tg : scene_.targets)
         if ((tg - att_foible_[k]).norm() < (*nearest - att_foible_[k]).norm()) nearest = &tg;
       Vec3 n = att_foible_[k] - *nearest;
       n -= n.dot(e) * e;
-      if (n.norm() > 1e-9) att_foible_[k] += settings_.guard_push * n.normalized();
+      if (n.norm() > 1e-9) att_foible_[k] += settings_.parry_push * n.normalized();
     }
   }
   // The unit direction of the predicted tip motion at each node (zero when the tip stands).
@@ -188,12 +188,12 @@ void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) cons
     x_u[i] = slack_ ? kInf : 0.0;  // fixed at zero outside slack mode
   }
   const double speed = units_.per_rad / units_.per_s;
-  const bool funnel = settings_.formulation == RhcFormulation::kGuard;
+  const bool funnel = settings_.formulation == RhcFormulation::kParry;
   for (int k = 0; k < N_; ++k)
     for (int j = 0; j < 6; ++j) {
       double lo = -m.qdot_max[j], hi = m.qdot_max[j];
       if (funnel && std::isfinite(m.qddot_max[j])) {
-        // The guard formulation's speed funnel: step k's mean speed is within reach of the
+        // The parry formulation's speed funnel: step k's mean speed is within reach of the
         // measured velocity at qddot_max, (k + 1/2) T_disc after node 0 (docs/controller.md).
         const double v0 = std::clamp(v0_[j], lo, hi), reach = m.qddot_max[j] * (k + 0.5) * dt_;
         lo = std::max(lo, v0 - reach);
@@ -341,7 +341,7 @@ bool RhcProblem::cost_gradient(const double* x, double* grad) {
     axis_row(nodes_[k].frames, 0, att_base_[k], &gb);
     Eigen::Map<Vec6>(grad + q_index(k, 0)) += s.gamma2 * w * (gt + gb);
   }
-  // gamma_meet times the node mean of the meeting distance (guard formulation).
+  // gamma_meet times the node mean of the meeting distance (parry formulation).
   if (meets())
     for (int k = 1; k <= N_; ++k) {
       Vec6 gm;
@@ -452,7 +452,7 @@ void RhcProblem::x_from_commands(const std::vector<Vec6>& u, double* x) {
   const ArmModel& m = scene_.defender.model;
   std::vector<double>&g = sg_, &gl = sgl_, &gu = sgu_, &xl = sxl_, &xu = sxu_;
   bounds(xl.data(), xu.data(), gl.data(), gu.data());
-  // Each command clamped to its speed row (the speed limits, and the guard formulation's funnel).
+  // Each command clamped to its speed row (the speed limits, and the parry formulation's funnel).
   const double speed = units_.per_rad / units_.per_s;
   Vec6 q = q0_;
   for (int k = 0; k < N_; ++k) {
@@ -504,7 +504,7 @@ double RhcProblem::meet_node(int k, Vec6* grad, double c, AxisHessianSum* rows,
   // row, so its derivatives are axis_row's and its curvature an axis Hessian.
   const ArmFrames& f = nodes_[k].frames;
   const Vec3& P = att_foible_[k];
-  const double zf = settings_.guard_forte * units_.per_m;
+  const double zf = settings_.parry_forte * units_.per_m;
   double v = 0.0;
   if (grad) grad->setZero();
   for (int a = 0; a < 3; ++a) {
@@ -650,7 +650,7 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
       rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_tip_[k], true);
       rows.add(obj_factor * s.gamma2 * w, Rd.col(0), att_base_[k], true);
     }
-    // The meeting term (guard formulation): its axis terms join the sum, in mm per m.
+    // The meeting term (parry formulation): its axis terms join the sum, in mm per m.
     if (meets() && obj_factor != 0.0) {
       Mat6 gn = Mat6::Zero();
       meet_node(k, nullptr, obj_factor * s.gamma_meet / N_, &rows, &gn);

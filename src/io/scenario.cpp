@@ -193,8 +193,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   const toml::table& ks = kt ? *kt : empty;
   ControllerSettings& k = s.controller;
   k.formulation = choice(c, ks, "controller", "formulation", to_string(k.formulation),
-                         {"paper", "guard"}) == "guard"
-                      ? RhcFormulation::kGuard
+                         {"paper", "parry"}) == "parry"
+                      ? RhcFormulation::kParry
                       : RhcFormulation::kPaper;
   k.t_con = number(c, ks, "controller", "t_con_ms", k.t_con, 1e-3, kPositive);
   k.t_disc = number(c, ks, "controller", "t_disc_ms", k.t_disc, 1e-3, kPositive);
@@ -211,9 +211,9 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.phi2_running = choice(c, ks, "controller", "phi2", k.phi2_running ? "running" : "terminal",
                           {"terminal", "running"}) == "running";
   k.gamma_meet = number(c, ks, "controller", "gamma_meet", k.gamma_meet, 1.0, kNonNegative);
-  k.guard_foible = number(c, ks, "controller", "guard_foible", k.guard_foible, 1.0, kFraction);
-  k.guard_forte = number(c, ks, "controller", "guard_forte_mm", k.guard_forte, 1e-3, kNonNegative);
-  k.guard_push = number(c, ks, "controller", "guard_push_mm", k.guard_push, 1e-3, kNonNegative);
+  k.parry_foible = number(c, ks, "controller", "parry_foible", k.parry_foible, 1.0, kFraction);
+  k.parry_forte = number(c, ks, "controller", "parry_forte_mm", k.parry_forte, 1e-3, kNonNegative);
+  k.parry_push = number(c, ks, "controller", "parry_push_mm", k.parry_push, 1e-3, kNonNegative);
   k.gamma_orient = number(c, ks, "controller", "gamma_orient", k.gamma_orient, 1.0, kNonNegative);
   k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
   {

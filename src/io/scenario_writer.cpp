@@ -220,8 +220,8 @@ std::string to_toml(const Scenario& s) {
      << "\ntarget_margin_mm = " << num(k.target_margin * 1e3)
      << "\nphi2 = \"" << (k.phi2_running ? "running" : "terminal") << "\""
      << "\nphi3 = \"" << to_string(k.phi3) << "\""
-     << "\ngamma_meet = " << num(k.gamma_meet) << "\nguard_foible = " << num(k.guard_foible)
-     << "\nguard_forte_mm = " << num(k.guard_forte * 1e3) << "\nguard_push_mm = " << num(k.guard_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient)
+     << "\ngamma_meet = " << num(k.gamma_meet) << "\nparry_foible = " << num(k.parry_foible)
+     << "\nparry_forte_mm = " << num(k.parry_forte * 1e3) << "\nparry_push_mm = " << num(k.parry_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""

@@ -68,7 +68,7 @@ struct RhcOptions {
 struct RhcInput {
   double time = 0.0;
   Vec6 q_defender = Vec6::Zero();     ///< Theta_d(t), rad
-  /// Measured joint velocity of the defender, rad/s: where the formulation "guard" starts the
+  /// Measured joint velocity of the defender, rad/s: where the formulation "parry" starts the
   /// plan's speed funnel (ArmModel::qddot_max); unused by the paper's formulation.
   Vec6 qdot_defender = Vec6::Zero();
   Vec6 q_attacker = Vec6::Zero();     ///< estimated Theta_a(t), rad
@@ -113,7 +113,7 @@ struct RhcSummary {
   int qp_refused = 0;
   double cost = 0.0;
   double phi1 = 0.0, phi2 = 0.0, phi3 = 0.0, effort = 0.0;  ///< unweighted terms
-  double meet = 0.0;  ///< the guard formulation's meeting term, unweighted, mm^2
+  double meet = 0.0;  ///< the parry formulation's meeting term, unweighted, mm^2
   /// @brief Total L1 slack of the slack rung, mm: IPOPT's slack variables summed at its
   /// solution, or the SQP's summed elastic violation; 0 unless status is kSlack.
   double slack = 0.0;

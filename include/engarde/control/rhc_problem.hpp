@@ -34,10 +34,10 @@ struct RhcCostTerms {
   double effort = 0.0;  ///< int ||u_d||^2 dtau, (rad/s)^2 s
   double slack = 0.0;   ///< sum of slacks (0 unless the slack problem), mm
   double epigraph = 0.0;  ///< the epigraph variable s >= phi1, mm
-  /// The guard formulation's meeting term: the node mean of the squared distance between the
+  /// The parry formulation's meeting term: the node mean of the squared distance between the
   /// attacker's foible and the defender's forte, mm^2 (0 in the paper's formulation)
   double meet = 0.0;
-  /// The guard formulation's orientation term: the node mean of (z_d . v)^2, v the unit
+  /// The parry formulation's orientation term: the node mean of (z_d . v)^2, v the unit
   /// direction of the attacker's predicted tip motion (0 in the paper's formulation)
   double orient = 0.0;
 };
@@ -117,11 +117,11 @@ class RhcProblem {
   /// @brief The predicted attacker sword base / tip at node k, world, m.
   const Vec3& attacker_base(int k) const { return att_base_[k]; }
   const Vec3& attacker_tip(int k) const { return att_tip_[k]; }
-  /// @brief The predicted attacker's blade point the guard formulation meets at node k, m.
+  /// @brief The predicted attacker's blade point the parry formulation meets at node k, m.
   const Vec3& attacker_foible(int k) const { return att_foible_[k]; }
-  /// @brief Whether the guard formulation's meeting term is in the cost.
+  /// @brief Whether the parry formulation's meeting term is in the cost.
   bool meets() const {
-    return settings_.formulation == RhcFormulation::kGuard && settings_.gamma_meet != 0.0;
+    return settings_.formulation == RhcFormulation::kParry && settings_.gamma_meet != 0.0;
   }
   const Vec6& q0() const { return q0_; }
   const Scene& scene() const { return scene_; }
@@ -144,7 +144,7 @@ class RhcProblem {
   double phi3_integrand(int k) const;
   // Weight of node k (1..N) in phi2: 1 at N only (eq. phi2), or 1/N at every node.
   double phi2_weight(int k) const {
-    const bool running = settings_.phi2_running || settings_.formulation == RhcFormulation::kGuard;
+    const bool running = settings_.phi2_running || settings_.formulation == RhcFormulation::kParry;
     return running ? 1.0 / N_ : (k == N_ ? 1.0 : 0.0);
   }
   Vec6 q_at(const double* x, int k) const;
@@ -180,7 +180,7 @@ class RhcProblem {
   double dt_ = 0.0;
   bool slack_ = false;
   Vec6 q0_ = Vec6::Zero();
-  Vec6 v0_ = Vec6::Zero();  // measured joint velocity at node 0 (the guard formulation's funnel)
+  Vec6 v0_ = Vec6::Zero();  // measured joint velocity at node 0 (the parry formulation's funnel)
   // The meeting term at node k (1..N), unweighted (mm^2), with its gradient wrt Theta_d[k]
   // (mm^2/rad) when asked; `rows` and `gn` (when given) get its Hessian: the axis terms
   // scaled by `c` and the Gauss-Newton part c 2 sum g g^T.
@@ -190,7 +190,7 @@ class RhcProblem {
   double orient_node(int k, Vec6* grad, double c = 0.0, AxisHessianSum* rows = nullptr,
                      Eigen::Matrix<double, 6, 6>* gn = nullptr) const;
   bool orients() const {
-    return settings_.formulation == RhcFormulation::kGuard && settings_.gamma_orient != 0.0;
+    return settings_.formulation == RhcFormulation::kParry && settings_.gamma_orient != 0.0;
   }
   std::vector<Vec3> att_base_, att_tip_, att_foible_, att_heading_;  // nodes 0..N
   std::vector<Node> nodes_;               // nodes 0..N

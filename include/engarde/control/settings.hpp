@@ -22,12 +22,12 @@ inline const char* to_string(Phi3Kind k) {
 
 /// @brief `controller.formulation` (docs/controller.md): the paper's eq. (rhc) exactly
 /// ("paper"), or the formulation made for the receding horizon and a torque-limited arm
-/// ("guard", beyond the paper): the plan's speeds stay within what the arm can reach from its
+/// ("parry", beyond the paper): the plan's speeds stay within what the arm can reach from its
 /// measured velocity (ArmModel::qddot_max), phi2 runs over the horizon and the attacker's tip
-/// is met on the defender's blade (controller.guard_*).
-enum class RhcFormulation { kPaper, kGuard };
-/// @brief "paper", "guard": the key's values.
-inline const char* to_string(RhcFormulation f) { return f == RhcFormulation::kGuard ? "guard" : "paper"; }
+/// is met on the defender's blade (controller.parry_*).
+enum class RhcFormulation { kPaper, kParry };
+/// @brief "paper", "parry": the key's values.
+inline const char* to_string(RhcFormulation f) { return f == RhcFormulation::kParry ? "parry" : "paper"; }
 
 struct ControllerSettings {
   RhcFormulation formulation = RhcFormulation::kPaper;  ///< `controller.formulation`
@@ -43,20 +43,20 @@ struct ControllerSettings {
   /// averaged over every node of the horizon (true; docs/controller.md).
   bool phi2_running = false;
   Phi3Kind phi3 = Phi3Kind::kBase;  ///< `controller.phi3`
-  /// The guard formulation's meeting term (docs/controller.md): gamma_meet times the mean over
+  /// The parry formulation's meeting term (docs/controller.md): gamma_meet times the mean over
   /// the horizon's nodes of the squared distance (mm^2) between the attacker's blade point
-  /// `guard_foible` of the way from its base to its tip and the defender's blade point
-  /// `guard_forte` from its guard: the defender's strong part of the blade meets the
+  /// `parry_foible` of the way from its base to its tip and the defender's blade point
+  /// `parry_forte` from its guard: the defender's strong part of the blade meets the
   /// attacker's weak part. Unused by the paper's formulation.
   double gamma_meet = 1e-2;
-  double guard_foible = 0.8;  ///< `controller.guard_foible`, fraction of the attacker's blade from its base
-  double guard_forte = 0.2;   ///< `controller.guard_forte_mm`, m along the defender's blade from its guard
-  /// `controller.guard_push_mm`: the point met lies this far beyond the foible, away from the
+  double parry_foible = 0.8;  ///< `controller.parry_foible`, fraction of the attacker's blade from its base
+  double parry_forte = 0.2;   ///< `controller.parry_forte_mm`, m along the defender's blade from its guard
+  /// `controller.parry_push_mm`: the point met lies this far beyond the foible, away from the
   /// nearest target across the attacker's blade, so the defender's blade presses it off the line, m
-  double guard_push = 0.1;
+  double parry_push = 0.1;
   /// `controller.gamma_orient`: weight of the node mean of (z_d . v)^2, v the unit direction of
   /// the attacker's predicted tip motion: the defender's blade turns across the tip's path, so
-  /// that the tip runs into it instead of sliding along it (guard formulation only)
+  /// that the tip runs into it instead of sliding along it (parry formulation only)
   double gamma_orient = 10.0;
   int max_iterations = 100;
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)

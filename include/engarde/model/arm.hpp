@@ -48,7 +48,7 @@ struct ArmModel {
   Vec6 qdot_max = Vec6::Constant(1.0);  ///< joint speed limits u_max, rad/s
   /// @brief Joint acceleration limits, rad/s^2 (robot file `qddot_max_deg_s2`): what each servo
   /// can give one joint at the guard pose. Infinite (the default, and the paper's kinematic
-  /// model): a joint changes speed at once. The controller's formulation "guard" keeps its
+  /// model): a joint changes speed at once. The controller's formulation "parry" keeps its
   /// plans within them (docs/controller.md), so that a torque-limited arm can follow.
   Vec6 qddot_max = Vec6::Constant(std::numeric_limits<double>::infinity());
   Vec6 q0 = Vec6::Zero();               ///< guard pose Theta_0, rad
