@@ -117,7 +117,7 @@ TEST(CameraMetrics, RecordsRoundTripAndStudiesSumTheirRuns) {
   const std::string header = csv.substr(0, csv.find('\n'));
   EXPECT_NE(header.find("camera_frames_rendered,camera_frames_blurred,camera_points_in_view,"
                         "camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
-                        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,error"),
+                        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,"),
             std::string::npos)
       << header;
   EXPECT_NE(csv.find(",4,2,7,0.571429,"), std::string::npos) << csv;

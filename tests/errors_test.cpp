@@ -84,7 +84,7 @@ const BadInput kCases[] = {
      "frame_period_ms = 0.001", "frame_period_ms",
      "camera.frame_period_ms: T_obs / frame period = 50 ms / 0.001 ms = 50000 camera frames in a "
      "window, expected at most 1000"},
-    {"too large", "TooManyControllerSteps", false, "[sim]", "[controller]\nt_disc_ms = 0.05\n\n[sim]",
+    {"too large", "TooManyControllerSteps", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nt_disc_ms = 0.05",
      "t_disc_ms", "controller.t_disc_ms: T_con / T_disc = 2000 steps, expected at most 1000"},
     {"too large", "TooManySimulationSteps", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 1e-5",
      "dt_ms", "sim.dt_ms: sim.end / sim.dt = 400 ms / 1e-05 ms = 4e+07 simulation steps, expected at "
@@ -105,9 +105,9 @@ const BadInput kCases[] = {
      "targets_m = [[0.4067, -0.2057, -0.3499], [0.2959, -0.1644, -0.0971], [0.3513, -0.1851, -0.2235]]",
      "targets_m = [[0.5, 0.9, 0.3]]", "targets_m",
      "scene.targets_m: target 0 is on the attacker's side of the blocking plane at the start"},
-    {"contradictory", "BoxBoundsCrossed", false, "[sim]", "[controller]\nb_min_mm = [-500.0, 700.0]\n\n[sim]",
+    {"contradictory", "BoxBoundsCrossed", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nb_min_mm = [-500.0, 700.0]",
      "b_min_mm", "controller.b_min_mm: b_min must be below b_max"},
-    {"contradictory", "TconNotMultipleOfTdisc", false, "[sim]", "[controller]\nt_disc_ms = 7.0\n\n[sim]",
+    {"contradictory", "TconNotMultipleOfTdisc", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nt_disc_ms = 7.0",
      "t_disc_ms", "controller.t_disc_ms: T_con must be a whole multiple of T_disc"},
     {"contradictory", "SimStepDoesNotDivide", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 3.0",
      "dt_ms", "sim.dt_ms: the simulation step must divide camera.frame_period_ms (5 ms) and "
