@@ -6,7 +6,10 @@
 #include <string>
 #include <vector>
 
+#include <gtest/gtest.h>
+
 #include "engarde/estimation/estimator.hpp"
+#include "engarde/estimation/rhe.hpp"
 #include "engarde/io/scenario.hpp"
 
 namespace engarde::testing_support {
@@ -51,5 +54,30 @@ inline AttackerEstimate truth(const Scenario& s, double t) {
 
 /// Largest error over joints 1-5 (joint 6 turns the sword about its axis: unobservable).
 inline double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
+
+// The RHE's window gradient (RheEstimator::window_cost) against central differences at `trials`
+// random points around its solution (angles +-0.05 rad, speeds +-0.5 rad/s), to 1e-6 relative.
+inline void expect_window_gradient_matches_differences(const RheEstimator& est, std::mt19937& rng,
+                                                       int trials) {
+  using Vector12 = RheEstimator::Vector12;
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  const Vector12 x0 = est.solution();
+  for (int trial = 0; trial < trials; ++trial) {
+    Vector12 x = x0;
+    for (int i = 0; i < 6; ++i) x[i] += 0.05 * U(rng);
+    for (int i = 6; i < 12; ++i) x[i] += 0.5 * U(rng);
+    Vector12 g, fd;
+    est.window_cost(x, &g);
+    for (int i = 0; i < 12; ++i) {
+      const double h = 1e-6 * (i < 6 ? 1.0 : 10.0);
+      Vector12 xp = x, xm = x;
+      xp[i] += h;
+      xm[i] -= h;
+      fd[i] = (est.window_cost(xp) - est.window_cost(xm)) / (2.0 * h);
+    }
+    EXPECT_LT((g - fd).norm() / g.norm(), 1e-6) << "trial " << trial << "\ng  " << g.transpose()
+                                                << "\nfd " << fd.transpose();
+  }
+}
 
 }  // namespace engarde::testing_support

@@ -97,24 +97,7 @@ void check_window_gradient(RheLoss loss) {
   run(&est, frames, 0.045);  // solves at 15, 30, 45 ms: the next arrival folds frames
   est.load_window(0.075);
   std::mt19937 rng(20240611);
-  std::uniform_real_distribution<double> U(-1.0, 1.0);
-  const Vector12 x0 = est.solution();
-  for (int trial = 0; trial < 15; ++trial) {
-    Vector12 x = x0;
-    for (int i = 0; i < 6; ++i) x[i] += 0.05 * U(rng);
-    for (int i = 6; i < 12; ++i) x[i] += 0.5 * U(rng);
-    Vector12 g, fd;
-    est.window_cost(x, &g);
-    for (int i = 0; i < 12; ++i) {
-      const double h = 1e-6 * (i < 6 ? 1.0 : 10.0);
-      Vector12 xp = x, xm = x;
-      xp[i] += h;
-      xm[i] -= h;
-      fd[i] = (est.window_cost(xp) - est.window_cost(xm)) / (2.0 * h);
-    }
-    EXPECT_LT((g - fd).norm() / g.norm(), 1e-6) << "trial " << trial << "\ng  " << g.transpose()
-                                                << "\nfd " << fd.transpose();
-  }
+  expect_window_gradient_matches_differences(est, rng, 15);
 }
 
 TEST(RheArrival, WindowGradientWithHuberMatchesCentralDifferences) { check_window_gradient(RheLoss::kHuber); }
