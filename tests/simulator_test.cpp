@@ -196,7 +196,11 @@ TEST(Simulator, BudgetOverrunsAreTheCyclesOverTheBudget) {
   for (const CycleRecord& c : mid.cycles) over += c.cycle_time > sm.sim.compute_budget;
   EXPECT_EQ(mid.compute_overruns, over);
   EXPECT_GT(over, 0);
-  EXPECT_LT(over, static_cast<int>(mid.cycles.size()));
+  // Some cycles under the median budget, unless the cap bound it (a sanitizer build's cycles
+  // take longer than 10 ms, and then every cycle may be over).
+  if (median_ms < 10.0) {
+    EXPECT_LT(over, static_cast<int>(mid.cycles.size()));
+  }
   EXPECT_EQ(compute_metrics(mid).compute_overruns, over);
   for (const char* other : {"\"none\"", "\"measured\""})
     EXPECT_EQ(simulate(with({{"sim.compute_budget_ms", "0.000001"}, {"sim.compute_delay", other}}), {false, false})
