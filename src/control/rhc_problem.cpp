@@ -108,7 +108,7 @@ void RhcProblem::set_state(const RhcInput& in) {
     att_base_[k] = sp.base;
     att_tip_[k] = sp.tip;
     att_foible_[k] = sp.base + settings_.parry_foible * (sp.tip - sp.base);
-    if (settings_.parry_push > 0.0 && !scene_.targets.empty()) {
+    if (meets() && settings_.parry_push > 0.0 && !scene_.targets.empty()) {
       // Aim beyond the foible, away from the nearest target across the attacker's blade: the
       // defender's blade presses the attacker's off the line (docs/controller.md, "parry").
       const Vec3 e = (sp.tip - sp.base).normalized();
@@ -120,8 +120,9 @@ void RhcProblem::set_state(const RhcInput& in) {
       if (n.norm() > 1e-9) att_foible_[k] += settings_.parry_push * n.normalized();
     }
   }
-  // The unit direction of the predicted tip motion at each node (zero when the tip stands).
-  for (int k = 0; k <= N_; ++k) {
+  // The unit direction of the predicted tip motion at each node (zero when the tip stands), for
+  // the parry formulation's orientation term only.
+  for (int k = 0; orients() && k <= N_; ++k) {
     const Vec3 d = k < N_ ? att_tip_[k + 1] - att_tip_[k] : att_tip_[k] - att_tip_[k - 1];
     att_heading_[k] = d.norm() > 1e-9 ? Vec3(d.normalized()) : Vec3::Zero();
   }
