@@ -24,8 +24,9 @@ AttackGeneratorOptions only(AttackKind k, int count, unsigned seed) {
   return o;
 }
 
-Scenario with_attack(const std::vector<AttackSegment>& a) {
+Scenario with_attack(const std::vector<AttackSegment>& a, const Vec6* q0 = nullptr) {
   Scenario s = test::example1();
+  if (q0) s.attacker_q0 = *q0;
   s.attack = a;
   s.sim.end = 0.35;
   return s;
@@ -33,8 +34,9 @@ Scenario with_attack(const std::vector<AttackSegment>& a) {
 
 // What every generated attack must be: a hit on the still defender within the window, every
 // speed within speed_fraction of its limit, every joint within its limits up to the hit.
-void expect_valid(const std::vector<AttackSegment>& a, const AttackGeneratorOptions& o, double* hit_out) {
-  const Scenario s = with_attack(a);
+void expect_valid(const std::vector<AttackSegment>& a, const AttackGeneratorOptions& o, double* hit_out,
+                  const Vec6* q0 = nullptr) {
+  const Scenario s = with_attack(a, q0);
   const ArmModel& m = s.scene.attacker.model;
   const auto hit = undefended_hit_time(s);
   ASSERT_TRUE(hit.has_value());
@@ -57,7 +59,7 @@ std::vector<ValidAttack> valid_attacks(const AttackGeneratorOptions& o) {
   std::vector<ValidAttack> out;
   for (const GeneratedAttack& a : generate_attack_set(test::example1(), o)) {
     out.push_back({a});
-    expect_valid(a.segments, o, &out.back().hit);
+    expect_valid(a.segments, o, &out.back().hit, &a.q0);
   }
   return out;
 }
@@ -164,6 +166,57 @@ TEST(AttackGenerator, SameSeedSameAttacksOfEveryKind) {
   }
 }
 
+TEST(AttackGenerator, EveryAttackStartsFromItsOwnGuardWithinTheSpread) {
+  AttackGeneratorOptions o;
+  o.count = 8;
+  o.seed = 41;
+  o.mix = {0.25, 0.25, 0.25, 0.25};
+  o.guard_spread = 10 * kDegToRad;
+  const Scenario& base = test::example1();
+  const Pose Gd = sword_frame(base.scene.defender, base.defender_q0);
+  const auto attacks = valid_attacks(o);  // each hits from its own guard
+  ASSERT_EQ(attacks.size(), 8u);
+  for (size_t k = 0; k < attacks.size(); ++k) {
+    const Vec6& q0 = attacks[k].attack.q0;
+    const Vec6 d = q0 - base.attacker_q0;
+    EXPECT_GT(d.head<5>().cwiseAbs().maxCoeff(), 0.1 * o.guard_spread) << k;
+    EXPECT_LE(d.head<5>().cwiseAbs().maxCoeff(), o.guard_spread + 1e-12) << k;
+    EXPECT_EQ(d[5], 0.0);  // joint 6 only spins the blade
+    if (k > 0) {
+      EXPECT_NE(q0, attacks[k - 1].attack.q0);
+    }
+    // Fair to judge from: seen at the start, on its side of the blocking plane, not engaged.
+    const SwordPixels px = observe_attacker(base.scene, base.defender_q0, q0);
+    EXPECT_TRUE(px.base_seen && px.tip_seen) << k;
+    const SwordPoints a = sword_points(base.scene.attacker, q0);
+    EXPECT_GE(Gd.linear().col(0).dot(a.tip - Gd.translation()), 0.0);
+    EXPECT_GE(Gd.linear().col(0).dot(a.base - Gd.translation()), 0.0);
+  }
+  // The same seed, the same guards; no spread, the scene's guard.
+  const auto again = generate_attack_set(base, o);
+  for (size_t k = 0; k < attacks.size(); ++k) EXPECT_EQ(again[k].q0, attacks[k].attack.q0);
+  o.guard_spread = 0;
+  for (const GeneratedAttack& a : generate_attack_set(base, o)) EXPECT_EQ(a.q0, base.attacker_q0);
+}
+
+TEST(AttackGenerator, NoAttackComesNearerTheStillGuardThanTheLineClearance) {
+  AttackGeneratorOptions o;
+  o.count = 8;
+  o.seed = 43;
+  o.mix = {0.25, 0.25, 0.25, 0.25};
+  o.guard_spread = 10 * kDegToRad;  // from the scene's guard alone few accelerating thrusts keep clear
+  auto nearest_clear = [&](const AttackGeneratorOptions& opt, double clearance) {
+    int clear = 0;
+    for (const auto& [a, hit] : valid_attacks(opt)) clear += clears_guard(with_attack(a.segments, &a.q0), hit, clearance);
+    return clear;
+  };
+  // Without the clearance some attacks of this seed pass within 70 mm of the still guard (they
+  // go into the closed line); with it none does.
+  EXPECT_LT(nearest_clear(o, 0.07), o.count);
+  o.line_clearance = 0.07;
+  EXPECT_EQ(nearest_clear(o, 0.07), o.count);
+}
+
 std::string study_file(const std::string& attacks) {
   const std::string example = std::filesystem::absolute("examples/example1.toml").string();
   const std::string path = (std::filesystem::temp_directory_path() /
@@ -186,6 +239,21 @@ TEST(AttackGenerator, StudyFilesReadTheMixAndRecordTheKindPerRun) {
   }
   EXPECT_EQ(disengage, 2);
   std::filesystem::remove(p);
+  // Each run starts from its attack's guard; the defender's prior stays the scene's guard.
+  const std::string q = study_file("guard_spread_deg = 8\nline_clearance_mm = 60\n");
+  const StudySpec spread = load_study(q);
+  EXPECT_DOUBLE_EQ(spread.generator.guard_spread, 8 * kDegToRad);
+  EXPECT_DOUBLE_EQ(spread.generator.line_clearance, 0.060);
+  const Scenario base = load_scenario(spread.scenario);
+  const auto generated = generate_attack_set(base, spread.generator);
+  const auto spread_runs = expand_study(spread);
+  ASSERT_EQ(spread_runs.size(), generated.size());
+  for (size_t k = 0; k < spread_runs.size(); ++k) {
+    EXPECT_EQ(spread_runs[k].scenario.attacker_q0, generated[k].q0);
+    EXPECT_NE(spread_runs[k].scenario.attacker_q0, base.attacker_q0);
+    EXPECT_EQ(spread_runs[k].scenario.estimator.prior_q, base.estimator.prior_q);
+  }
+  std::filesystem::remove(q);
 }
 
 TEST(AttackGenerator, BadMixesNameTheKey) {
@@ -204,6 +272,8 @@ TEST(AttackGenerator, BadMixesNameTheKey) {
   EXPECT_NE(message("mix = { direct = 0.5, lunge = 0.5 }\n").find("attacks.mix.lunge: unknown key"), std::string::npos);
   EXPECT_NE(message("mix = { direct = -0.5, feint = 1.5 }\n").find("attacks.mix.direct"), std::string::npos);
   EXPECT_NE(message("guard_clearance_mm = -1\n").find("attacks.guard_clearance_mm"), std::string::npos);
+  EXPECT_NE(message("line_clearance_mm = -5\n").find("attacks.line_clearance_mm"), std::string::npos);
+  EXPECT_NE(message("guard_spread_deg = 90\n").find("attacks.guard_spread_deg"), std::string::npos);
 }
 
 }  // namespace

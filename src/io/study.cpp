@@ -111,6 +111,10 @@ StudySpec load_study(const std::string& path, const std::vector<Override>& cli) 
     }
     g.guard_clearance = number(c, *at, "attacks", "guard_clearance_mm", g.guard_clearance, 1e-3,
                                Range{0.0, 1000.0});
+    g.line_clearance = number(c, *at, "attacks", "line_clearance_mm", g.line_clearance, 1e-3,
+                              Range{0.0, 1000.0});
+    g.guard_spread = number(c, *at, "attacks", "guard_spread_deg", g.guard_spread, kDegToRad,
+                            Range{0.0, 45.0});
   } else {
     const toml::node* n = take(c, *at, "attacks", "files");
     auto arr = n ? n->as_array() : nullptr;

@@ -271,7 +271,9 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                                    m[to_string(static_cast<AttackKind>(k))] = spec.generator.mix[k];
                                                  return m;
                                                }()},
-                                              {"guard_clearance_mm", 1e3 * spec.generator.guard_clearance}}
+                                              {"guard_clearance_mm", 1e3 * spec.generator.guard_clearance},
+                                              {"line_clearance_mm", 1e3 * spec.generator.line_clearance},
+                                              {"guard_spread_deg", kRadToDeg * spec.generator.guard_spread}}
                                        : json{{"kind", "scenarios"}, {"files", spec.attack_scenarios}}},
             {"variants", variants}};
   return j.dump(2) + "\n";

@@ -79,9 +79,16 @@ class Generator {
   Generator(const Scenario& base, const AttackGeneratorOptions& o)
       : base_(base), o_(o), rng_(o.seed), uni_(-1.0, 1.0), time_(o.hit_min, o.hit_max),
         pick_(0, base.scene.targets.size() - 1),
-        umax_(o.speed_fraction * base.scene.attacker.model.qdot_max) {}
+        umax_(o.speed_fraction * base.scene.attacker.model.qdot_max), q0_(base.attacker_q0),
+        guard_rng_(o.seed ^ 0x5851f42d4c957f2dULL) {}
+
+  /// The start of the next attempt: the scene's guard, or with guard_spread > 0 a guard drawn
+  /// around it (its own stream, so the attacks' draws do not depend on how many guards were
+  /// refused).
+  const Vec6& q0() const { return q0_; }
 
   std::optional<Segments> attempt(AttackKind k) {
+    if (o_.guard_spread > 0.0 && !draw_guard()) return std::nullopt;
     switch (k) {
       case AttackKind::kDirect: return direct();
       case AttackKind::kFeint: return feint();
@@ -105,10 +112,12 @@ class Generator {
   // The undefended hit of `seg`, when it comes within the window (the still blade not touched).
   std::optional<double> hit_of(const Segments& seg, Scenario* s) const {
     *s = base_;
+    s->attacker_q0 = q0_;
     s->attack = seg;
     s->sim.end = std::max(s->sim.end, o_.hit_max + 0.01);
     const auto hit = undefended_hit_time(*s);
     if (!hit || *hit < o_.hit_min || *hit > o_.hit_max) return std::nullopt;
+    if (o_.line_clearance > 0.0 && !clears_guard(*s, *hit, o_.line_clearance)) return std::nullopt;
     return hit;
   }
 
@@ -117,10 +126,10 @@ class Generator {
     const Vec3 target = base_.scene.targets[pick_(rng_)];
     const double T = time_(rng_);
     Vec6 u = random_u();
-    if (!reach(arm(), base_.attacker_q0, target, T, umax_, &u)) return std::nullopt;
+    if (!reach(arm(), q0_, target, T, umax_, &u)) return std::nullopt;
     bool in_limits = true;
     for (double t = 0; t <= T; t += 0.01)
-      in_limits = in_limits && within_joint_limits(base_.scene.attacker.model, base_.attacker_q0 + u * t);
+      in_limits = in_limits && within_joint_limits(base_.scene.attacker.model, q0_ + u * t);
     if (!in_limits) return std::nullopt;
     Scenario s;
     if (!hit_of({AttackSegment{0.0, u}}, &s)) return std::nullopt;
@@ -135,8 +144,8 @@ class Generator {
     const Vec3 decoy = target + (0.225 + 0.075 * uni_(rng_)) * random_unit();
     const double t_turn = T * (0.5 + 0.15 * uni_(rng_));
     Vec6 u1 = random_u();
-    if (!reach(arm(), base_.attacker_q0, decoy, T, umax_, &u1)) return std::nullopt;
-    const Vec6 q1 = base_.attacker_q0 + u1 * t_turn;
+    if (!reach(arm(), q0_, decoy, T, umax_, &u1)) return std::nullopt;
+    const Vec6 q1 = q0_ + u1 * t_turn;
     Vec6 u2 = u1;
     if (!reach(arm(), q1, target, T - t_turn, umax_, &u2)) return std::nullopt;
     const SwordPoints p = sword_points(arm(), q1);
@@ -161,7 +170,7 @@ class Generator {
     for (int k = 0; k < n; ++k) sum += scale[k] = std::pow(ratio, k - (n - 1));
     // q(T) = q0 + d (T / n) sum_k scale_k: one constant velocity over an effective time.
     Vec6 d = random_u();
-    if (!reach(arm(), base_.attacker_q0, target, T / n * sum, umax_, &d)) return std::nullopt;
+    if (!reach(arm(), q0_, target, T / n * sum, umax_, &d)) return std::nullopt;
     Segments seg;
     for (int k = 0; k < n; ++k) seg.push_back({k * T / n, scale[k] * d});
     Scenario s;
@@ -177,7 +186,7 @@ class Generator {
   std::optional<Segments> disengage() {
     const Vec3 target = base_.scene.targets[pick_(rng_)];
     const double T = time_(rng_);
-    const Vec3 tip0 = sword_points(arm(), base_.attacker_q0).tip;
+    const Vec3 tip0 = sword_points(arm(), q0_).tip;
     const SwordPoints g = sword_points(base_.scene.defender, base_.defender_q0);
     const BladeSegment guard{g.base, g.tip};
     auto gap_along = [&](const Vec6& q, const Vec6& u, double duration) {
@@ -198,11 +207,11 @@ class Generator {
       const Vec3 away = (mid - (guard.base + along * axis)).normalized();
       const Vec3 via = mid + (0.175 + 0.125 * uni_(rng_)) * (away + 0.8 * random_unit()).normalized();
       Vec6 u1 = random_u();
-      if (!reach(arm(), base_.attacker_q0, via, t_via, umax_, &u1)) continue;
-      const Vec6 q1 = base_.attacker_q0 + u1 * t_via;
+      if (!reach(arm(), q0_, via, t_via, umax_, &u1)) continue;
+      const Vec6 q1 = q0_ + u1 * t_via;
       Vec6 u2 = random_u();
       if (!reach(arm(), q1, target, T - t_via, umax_, &u2)) continue;
-      const double gap = std::min(gap_along(base_.attacker_q0, u1, t_via), gap_along(q1, u2, T - t_via));
+      const double gap = std::min(gap_along(q0_, u1, t_via), gap_along(q1, u2, T - t_via));
       if (gap > best_gap) best_gap = gap, best = {AttackSegment{0.0, u1}, AttackSegment{t_via, u2}};
     }
     if (best_gap < o_.guard_clearance) return std::nullopt;
@@ -212,6 +221,32 @@ class Generator {
     return s.attack;
   }
 
+  // A start guard: joints 1-5 moved by uniform draws in +-guard_spread. Kept when the attack can
+  // be judged fairly from it: every joint within its limits, the attacker's sword seen by the
+  // camera with the defender at Theta_0 (a seeing defender has something to see), on its side of
+  // the blocking plane (the controller's start is feasible, as scenario validation asks of the
+  // scene's guard) and clear of the still guard blade by guard_clearance (the attack does not
+  // start engaged).
+  bool draw_guard() {
+    const Pose Gd = sword_frame(base_.scene.defender, base_.defender_q0);
+    const Vec3 xd = Gd.linear().col(0);
+    const SwordPoints g = sword_points(base_.scene.defender, base_.defender_q0);
+    for (int k = 0; k < kGuardTries; ++k) {
+      Vec6 q = base_.attacker_q0;
+      for (int i = 0; i < 5; ++i) q[i] += o_.guard_spread * guard_uni_(guard_rng_);
+      if (!within_joint_limits(arm().model, q)) continue;
+      const SwordPoints a = sword_points(arm(), q);
+      if (xd.dot(a.tip - Gd.translation()) < 0.0 || xd.dot(a.base - Gd.translation()) < 0.0) continue;
+      const SwordPixels px = observe_attacker(base_.scene, base_.defender_q0, q);
+      if (!px.base_seen || !px.tip_seen) continue;
+      if (segment_distance({a.base, a.tip}, {g.base, g.tip}) < o_.guard_clearance) continue;
+      q0_ = q;
+      return true;
+    }
+    return false;
+  }
+
+  static constexpr int kGuardTries = 100;
   static constexpr int kDisengageTries = 24;
   static constexpr double kFeintMinTurnDeg = 20.0;
   const Scenario& base_;
@@ -220,6 +255,9 @@ class Generator {
   std::uniform_real_distribution<double> uni_, time_;
   std::uniform_int_distribution<size_t> pick_;
   Vec6 umax_;
+  Vec6 q0_;
+  std::mt19937_64 guard_rng_;
+  std::uniform_real_distribution<double> guard_uni_{-1.0, 1.0};
 };
 
 }  // namespace
@@ -238,13 +276,14 @@ std::vector<GeneratedAttack> generate_attack_set(const Scenario& base, const Att
   const int max_tries = 200 * o.count + 1000;
   for (int attempt = 0; attempt < max_tries && out.size() < order.size(); ++attempt) {
     const AttackKind k = order[out.size()];
-    if (auto seg = gen.attempt(k)) out.push_back({k, std::move(*seg)});
+    if (auto seg = gen.attempt(k)) out.push_back({k, std::move(*seg), gen.q0()});
   }
   if (out.size() < order.size())
     throw ScenarioError("attacks: found only " + std::to_string(out.size()) + " of " +
                         std::to_string(o.count) + " attacks that reach a target undefended (stuck on a " +
                         to_string(order[out.size()]) +
-                        " attack); check scene.targets_m, attacks.mix and attacks.guard_clearance_mm");
+                        " attack); check scene.targets_m, attacks.mix, attacks.guard_clearance_mm, "
+                        "attacks.line_clearance_mm and attacks.guard_spread_deg");
   return out;
 }
 

@@ -34,6 +34,9 @@ StudyHasher::StudyHasher(const StudySpec& spec, size_t runs) {
     add(spec.generator.hit_min);
     add(spec.generator.hit_max);
     add(spec.generator.speed_fraction);
+    // Keys added later enter only when set, so older studies keep their hash.
+    if (spec.generator.guard_spread > 0.0) add(spec.generator.guard_spread);
+    if (spec.generator.line_clearance > 0.0) add(spec.generator.line_clearance);
   } else {
     add(static_cast<double>(spec.attack_scenarios.size()));  // their contents are in the runs
   }

@@ -36,6 +36,8 @@ std::vector<StudyRun> expand_study(const StudySpec& spec, const std::function<bo
       r.scenario = spec.generated ? variant_base[v] : load_scenario(spec.attack_scenarios[a], overrides_of(v));
       if (spec.generated) {
         r.scenario.attack = generated[a].segments;
+        // Its own guard; the estimator's prior (read with the scenario) stays the scene's.
+        if (spec.generator.guard_spread > 0.0) r.scenario.attacker_q0 = generated[a].q0;
         r.attack_kind = to_string(generated[a].kind);
         r.scenario.sim.end = std::max(r.scenario.sim.end, spec.generator.hit_max + 0.02);
       }

@@ -36,6 +36,15 @@ struct AttackGeneratorOptions {
   std::array<double, kAttackKinds> mix = {1.0, 0.0, 0.0, 0.0};
   /// m: a disengage never brings its blade nearer the still guard blade than this (axes).
   double guard_clearance = 0.08;
+  /// m: no attack of any kind brings its blade nearer the still guard blade than this (axes;
+  /// 0: only the touch is ruled out). An attack that grazes the still guard goes into a closed
+  /// line: any motion of the guard parries it, so a defender that does not see would earn it.
+  double line_clearance = 0.0;
+  /// rad: each attack starts from its own guard, the scene's attacker Theta_0 with joints 1-5
+  /// each moved by a uniform draw in +-guard_spread (0: every attack from the scene's guard).
+  /// The defender's prior stays the scene's guard (estimator.prior_q_deg): a fencer knows
+  /// roughly, not exactly, where the opponent's blade waits.
+  double guard_spread = 0.0;
 };
 
 struct StudyVariant {

@@ -15,6 +15,7 @@ namespace engarde {
 struct GeneratedAttack {
   AttackKind kind = AttackKind::kDirect;
   std::vector<AttackSegment> segments;
+  Vec6 q0 = Vec6::Zero();  ///< rad: the attacker's start (its guard; the scene's when guard_spread = 0)
 };
 
 /// @brief How many attacks of each kind `count` and `mix` give (largest remainders; the counts
@@ -28,7 +29,10 @@ std::array<int, kAttackKinds> kind_counts(int count, const std::array<double, kA
 /// touching the still blade, every joint stays within its limits and every speed within
 /// speed_fraction of its limit, and the kind's own property holds (docs/studies.md).
 /// Deterministic in `seed`; with the default mix the attacks are those of the direct-only
-/// generator. Throws ScenarioError when it cannot find enough attacks of a kind.
+/// generator. With `guard_spread` > 0 each attack first draws its own start guard (kept only when
+/// the attacker's sword is seen by the camera at Theta_0, on its side of the blocking plane and
+/// clear of the still guard blade by guard_clearance); with 0 the draws are those of before.
+/// Throws ScenarioError when it cannot find enough attacks of a kind.
 std::vector<GeneratedAttack> generate_attack_set(const Scenario& base, const AttackGeneratorOptions& o);
 /// @brief The same attacks, their segments only.
 std::vector<std::vector<AttackSegment>> generate_attacks(const Scenario& base,
