@@ -85,6 +85,7 @@ bool is_png(const std::string& path) {
 // the camera sees what it would see, and the "estimate" is the truth offset by 10 mm.
 RunResult synthetic_run(const Scenario& s, double contact_s) {
   RunResult r;
+  r.referee = s.sim.referee;
   r.outcome = Outcome::kBlocked;
   r.contact_time = contact_s;
   for (int k = 0; k * 1e-3 <= contact_s + 1e-9; ++k) {
@@ -169,6 +170,23 @@ TEST(SnapshotTimes, FiveInstantsFromStartToContact) {
   EXPECT_DOUBLE_EQ(t.front(), 0.0);
   EXPECT_NEAR(t.back(), 0.145, 1e-9);
   for (int i = 1; i < 5; ++i) EXPECT_NEAR(t[i] - t[i - 1], 0.145 / 4, 0.0011);
+}
+
+// Under physics the run goes on after the blades meet, and what decides it comes after the
+// meeting: the snapshots run to the hit, or to the run's end when it was blocked.
+TEST(SnapshotTimes, UnderPhysicsTheyRunPastTheMeetingToTheHitOrTheEnd) {
+  Scenario s = load_scenario(example("example1.toml"));
+  s.sim.referee = Referee::kPhysics;
+  RunResult r = synthetic_run(s, 0.300);  // a trajectory to 300 ms
+  r.contact_time = 0.145;
+  EXPECT_NEAR(snapshot_times(r).back(), 0.300, 1e-9);  // blocked: to the end
+  r.outcome = Outcome::kHit;
+  r.hit_time = 0.250;
+  EXPECT_NEAR(snapshot_times(r).back(), 0.250, 1e-9);  // hit after the meeting: to the hit
+  r.referee = Referee::kTouch;
+  r.hit_time.reset();
+  r.outcome = Outcome::kBlocked;
+  EXPECT_NEAR(snapshot_times(r).back(), 0.145, 1e-9);  // touch: the meeting ended the attack
 }
 
 TEST(SceneSvg, OnePanelPerSnapshotAndView) {

@@ -20,14 +20,18 @@ namespace engarde {
 namespace run_figures_detail {
 
 double attack_end(const RunResult& r) {
-  if (r.contact_time) return *r.contact_time;
+  // Under physics the run goes on after the blades meet: what follows the meeting (the slide,
+  // the push off the line) is what decided the run, so the pictures run to the hit or the end.
   if (r.hit_time) return *r.hit_time;
+  if (r.contact_time && r.referee == Referee::kTouch) return *r.contact_time;
   return r.trajectory.empty() ? r.end_time : r.trajectory.back().t;
 }
 
 std::string outcome_text(const RunResult& r) {
   switch (r.outcome) {
     case Outcome::kBlocked:
+      if (r.referee == Referee::kPhysics)
+        return "blocked (the blades met at " + ms_text(r.contact_time.value_or(r.end_time)) + ")";
       return "blocked at " + ms_text(r.contact_time.value_or(r.end_time));
     case Outcome::kHit:
       return "hit at " + ms_text(r.hit_time.value_or(r.end_time));

@@ -16,7 +16,7 @@ using plot::quote;
 
 inline std::string ms_text(double t_s) { return number(std::round(t_s * 1e4) / 10.0, 6) + " ms"; }
 
-/// When the attack ended: the blades' first contact, else the hit, else the last step, s.
+/// When the attack ended: the hit, else (touch) the blades' first contact, else the last step, s.
 double attack_end(const RunResult& r);
 /// The outcome in words: "blocked at 191.4 ms", "hit at ...", "no contact by ...".
 std::string outcome_text(const RunResult& r);
