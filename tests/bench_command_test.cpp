@@ -25,12 +25,12 @@ int count_lines_starting(const std::string& text, const std::string& prefix) {
   return n;
 }
 
-// The converged SQP on two attacks: the table's rows, and as many miss lines as the summary
+// The converged SQP on three attacks: the table's rows, and as many miss lines as the summary
 // counts misses (when written, none: 8 of 8 within; the next test has misses).
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "2", "--solver", "sqp", "--ipopt-every",
+      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
        "4", "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=20", "--set",
        "controller.sqp_retry=\"cold\""},
       dir.path());

@@ -28,6 +28,7 @@ RandomCase random_case(RhcProblem& p, std::mt19937& rng, bool slack) {
     c.in.q_defender[j] = sc.defender_q0[j] + 0.2 * n(rng);
     c.in.q_attacker[j] = sc.attacker_q0[j] + 0.2 * n(rng);
     c.in.qdot_attacker[j] = 3.0 * n(rng);
+    c.in.u_applied[j] = 2.0 * n(rng);  // the command being executed (controller.gamma_rate)
   }
   p.set_state(c.in);
   p.set_slack(slack);
@@ -203,6 +204,11 @@ TEST(RhcProblem, Phi3GradientMatchesFiniteDifferences) {
 TEST(RhcProblem, EffortGradientMatchesFiniteDifferences) {
   check_cost_gradient(weights(0, 0, 0, 1), "effort", false);
 }
+TEST(RhcProblem, CommandRateGradientMatchesFiniteDifferences) {
+  ControllerSettings s = weights(0, 0, 0, 0);
+  s.gamma_rate = 1.0;
+  check_cost_gradient(s, "command rate", false);
+}
 TEST(RhcProblem, SlackCostGradientMatchesFiniteDifferences) {
   check_cost_gradient(weights(1e-2, 1, 1e-4, 1e-4), "all terms + slack penalty", true);
 }
@@ -289,6 +295,43 @@ TEST(RhcProblem, LagrangianHessianWithRunningPhi2MatchesFiniteDifferences) {
   ControllerSettings s = example1().controller;
   s.phi2_running = true;
   check_lagrangian_hessian(s);
+}
+
+TEST(RhcProblem, LagrangianHessianWithTheCommandRateMatchesFiniteDifferences) {
+  ControllerSettings s = example1().controller;
+  s.gamma_rate = 300.0;
+  check_lagrangian_hessian(s);
+}
+
+// controller.gamma_rate prices T_disc ||u_0 - u_applied||^2 in the effort's units: exactly the
+// effort of a plan whose first command is u_0 - u_applied and whose other commands are zero.
+TEST(RhcProblem, CommandRateIsTheFirstCommandsChangeFromTheExecutedOne) {
+  ControllerSettings s = example1().controller;
+  s.gamma_rate = 1.0;
+  RhcProblem p(example1().scene, s);
+  RhcInput in;
+  in.q_defender = example1().defender_q0;
+  in.q_attacker = example1().attacker_q0;
+  in.u_applied << 1.0, -2.0, 0.0, 0.5, 0.0, 3.0;
+  p.set_state(in);
+  std::vector<Vec6> u(p.steps(), Vec6::Constant(0.7));
+  u[0] << 0.5, -1.0, 1.0, 0.0, -0.5, 0.0;
+  std::vector<double> x(p.num_variables());
+  p.x_from_commands(u, x.data());
+  const double rate = p.terms(x.data()).rate;
+  std::vector<Vec6> change(p.steps(), Vec6::Zero());
+  change[0] = u[0] - in.u_applied;
+  in.u_applied.setZero();
+  p.set_state(in);
+  p.x_from_commands(change, x.data());
+  const RhcCostTerms only_change = p.terms(x.data());
+  EXPECT_GT(rate, 0.0);
+  EXPECT_NEAR(rate, only_change.effort, 1e-9 * only_change.effort);
+  // A plan that keeps the command being executed pays nothing.
+  in.u_applied = u[0];
+  p.set_state(in);
+  p.x_from_commands(u, x.data());
+  EXPECT_NEAR(p.terms(x.data()).rate, 0.0, 1e-12);
 }
 
 // The parry formulation's meeting term (controller.formulation = "parry"): its gradient alone

@@ -484,6 +484,31 @@ TEST(Rhc, Gamma3KeepsTheSwordCloserToTheImageCentre) {
   }
 }
 
+// controller.gamma_rate keeps the plan's first command near the one being executed: with a
+// large weight the first command stays within a small fraction of the distance the unweighted
+// plan puts between them, and with none it is free.
+TEST(Rhc, CommandRateKeepsTheFirstCommandNearTheExecutedOne) {
+  const Scenario& sc = example1();
+  // Example 1 at 15 ms, where the plane and box rows do not yet pull the first step anywhere.
+  RhcInput in = oracle_input(sc, 0.015, example1_states()[1]);
+  in.u_applied << 1.0, -1.0, 0.5, 0.0, 0.5, 0.0;
+  auto first = [&](double gamma_rate) {
+    ControllerSettings c = generous(sc.controller);
+    c.gamma_rate = gamma_rate;
+    Rhc rhc(sc.scene, c, converged());
+    RhcSummary s;
+    const Plan plan = rhc.solve_cold(in, &s);
+    EXPECT_NE(s.status, RhcStatus::kStopped) << s.BriefReport();
+    return Vec6(plan.u.front());
+  };
+  const double free_change = (first(0.0) - in.u_applied).norm();
+  const double kept_change = (first(1e6) - in.u_applied).norm();
+  std::printf("first command's change from the executed one: %.3f rad/s free, %.3f rad/s at gamma_rate 1e6\n",
+              free_change, kept_change);
+  EXPECT_GT(free_change, 0.5);
+  EXPECT_LT(kept_change, 0.1 * free_change);
+}
+
 // In the documented unit system (mm, s, rad, px) each weighted term moves the optimum: along
 // Example 1 there are states where setting its gamma to zero makes that term clearly worse at
 // the new optimum and changes the plan.

@@ -350,7 +350,7 @@ struct Rhc::Impl {
       s.effort = t.effort;
       s.cost = settings.gamma1 * t.phi1 + settings.gamma2 * t.phi2 + settings.gamma3 * t.phi3 +
                settings.gamma4 * t.effort + settings.gamma_meet * t.meet +
-               settings.gamma_orient * t.orient;
+               settings.gamma_orient * t.orient + settings.gamma_rate * t.rate;
       s.meet = t.meet;
       s.max_violation = problem.max_violation(xf.data());
       s.solver_message = message;

@@ -99,6 +99,7 @@ RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, R
 void RhcProblem::set_state(const RhcInput& in) {
   q0_ = in.q_defender;
   v0_ = in.qdot_defender;
+  u_applied_ = in.u_applied.allFinite() ? in.u_applied : Vec6::Zero();
   // Attacker prediction with constant u_a over [t, t + T_con] (section V).
   ArmFrames af;
   for (int k = 0; k <= N_; ++k) {
@@ -264,7 +265,8 @@ bool RhcProblem::cost(const double* x, double* f) {
   const RhcCostTerms t = terms(x, false);
   *f = settings_.gamma1 * t.epigraph + settings_.gamma2 * t.phi2 + settings_.gamma3 * t.phi3 +
        settings_.gamma4 * t.effort + settings_.gamma_meet * t.meet +
-       settings_.gamma_orient * t.orient + settings_.slack_weight * t.slack;
+       settings_.gamma_orient * t.orient + settings_.gamma_rate * t.rate +
+       settings_.slack_weight * t.slack;
   return true;
 }
 
@@ -304,6 +306,8 @@ RhcCostTerms RhcProblem::terms(const double* x, bool phi3_always) {
   // Effort: int ||u_d||^2 is exact for piecewise-constant u_d.
   const double c = units_.per_rad / (dt_ * units_.per_s);
   for (int k = 0; k < N_; ++k) t.effort += dtu * (c * (q_at(x, k + 1) - q_at(x, k))).squaredNorm();
+  // The command rate: the first step's speed (q[1] - q[0]) / T_disc against the one executed.
+  t.rate = dtu * (c * (q_at(x, 1) - q0_ - dt_ * u_applied_)).squaredNorm();
   for (int i = first_slack(); i < n_; ++i) t.slack += x[i];
   return t;
 }
@@ -319,6 +323,8 @@ bool RhcProblem::cost_gradient(const double* x, double* grad) {
     Vec6 g = 2.0 * dtu * c * c * (q_at(x, k) - q_at(x, k - 1));
     if (k < N_) g -= 2.0 * dtu * c * c * (q_at(x, k + 1) - q_at(x, k));
     g *= s.gamma4;
+    // gamma_rate T_disc ||u_0 - u_applied||^2 curves q[1] only (q[0] is the measurement).
+    if (k == 1) g += s.gamma_rate * 2.0 * dtu * c * c * (q_at(x, 1) - q0_ - dt_ * u_applied_);
     // gamma3 phi3 at node k: dtu * 2 pix^T dpix.
     // (+ the barrier's gradient below the depth eps).
     if (s.phi3 != Phi3Kind::kBase) {  // controller.phi3 beyond the paper (rhc_phi3.cpp)
@@ -610,6 +616,7 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
     Mat6 H = Mat6::Zero();
     // Effort: ||q[k]-q[k-1]||^2 and ||q[k+1]-q[k]||^2 both curve q[k].
     H.diagonal().setConstant(k < N_ ? 2.0 * e2 : e2);
+    if (k == 1) H.diagonal().array() += obj_factor * s.gamma_rate * 2.0 * dtu * c * c;  // the command rate
     if (s.phi3 != Phi3Kind::kBase && s.gamma3 != 0.0 && obj_factor != 0.0) {
       // controller.phi3 beyond the paper (rhc_phi3.cpp).
       Mat6 Hphi3;

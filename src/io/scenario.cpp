@@ -219,6 +219,7 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.parry_forte = number(c, ks, "controller", "parry_forte_mm", k.parry_forte, 1e-3, kNonNegative);
   k.parry_push = number(c, ks, "controller", "parry_push_mm", k.parry_push, 1e-3, kNonNegative);
   k.gamma_orient = number(c, ks, "controller", "gamma_orient", k.gamma_orient, 1.0, kNonNegative);
+  k.gamma_rate = number(c, ks, "controller", "gamma_rate", k.gamma_rate, 1.0, kNonNegative);
   k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
   {
     const std::string phi3 = choice(c, ks, "controller", "phi3", to_string(k.phi3), {"base", "ends", "midpoint"});

@@ -85,7 +85,8 @@ std::string describe(const Scenario& s) {
   os << "controller formulation " << to_string(k.formulation) << ", T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
      << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
-     << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm\n";
+     << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm, command rate "
+     << std::defaultfloat << k.gamma_rate << std::fixed << "\n";
   os << "defender   mode " << to_string(s.defender.mode) << ", T_int "
      << s.defender.t_int * 1e3 << " ms, seed " << s.defender.seed << "\n";
   os << "attack     " << s.attack.size() << " segment(s)\n";
@@ -230,7 +231,7 @@ std::string to_toml(const Scenario& s) {
      << "\nphi2 = \"" << (k.phi2_running ? "running" : "terminal") << "\""
      << "\nphi3 = \"" << to_string(k.phi3) << "\""
      << "\ngamma_meet = " << num(k.gamma_meet) << "\nparry_foible = " << num(k.parry_foible)
-     << "\nparry_forte_mm = " << num(k.parry_forte * 1e3) << "\nparry_push_mm = " << num(k.parry_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient)
+     << "\nparry_forte_mm = " << num(k.parry_forte * 1e3) << "\nparry_push_mm = " << num(k.parry_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient) << "\ngamma_rate = " << num(k.gamma_rate)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""

@@ -71,6 +71,9 @@ struct RhcInput {
   /// Measured joint velocity of the defender, rad/s: where the formulation "parry" starts the
   /// plan's speed funnel (ArmModel::qddot_max); unused by the paper's formulation.
   Vec6 qdot_defender = Vec6::Zero();
+  /// The command the arm is executing now, rad/s (the last one sent; Defender::command_at(t)):
+  /// what controller.gamma_rate keeps the plan's first command near. Zero for an arm at rest.
+  Vec6 u_applied = Vec6::Zero();
   Vec6 q_attacker = Vec6::Zero();     ///< estimated Theta_a(t), rad
   Vec6 qdot_attacker = Vec6::Zero();  ///< estimated u_a, held constant over T_con, rad/s
 };

@@ -40,6 +40,9 @@ struct RhcCostTerms {
   /// The parry formulation's orientation term: the node mean of (z_d . v)^2, v the unit
   /// direction of the attacker's predicted tip motion (0 in the paper's formulation)
   double orient = 0.0;
+  /// T_disc ||u_0 - u_applied||^2 in the effort's units: the first command's change from the
+  /// command being executed (controller.gamma_rate)
+  double rate = 0.0;
 };
 
 /// @brief Meaning of each constraint row, for reports and tests.
@@ -180,6 +183,7 @@ class RhcProblem {
   double dt_ = 0.0;
   bool slack_ = false;
   Vec6 q0_ = Vec6::Zero();
+  Vec6 u_applied_ = Vec6::Zero();  // the command being executed at node 0 (gamma_rate), rad/s
   Vec6 v0_ = Vec6::Zero();  // measured joint velocity at node 0 (the parry formulation's funnel)
   // The meeting term at node k (1..N), unweighted (mm^2), with its gradient wrt Theta_d[k]
   // (mm^2/rad) when asked; `rows` and `gn` (when given) get its Hessian: the axis terms

@@ -58,6 +58,13 @@ struct ControllerSettings {
   /// the attacker's predicted tip motion: the defender's blade turns across the tip's path, so
   /// that the tip runs into it instead of sliding along it (parry formulation only)
   double gamma_orient = 10.0;
+  /// `controller.gamma_rate` (beyond the paper; docs/controller.md, "The command rate"): weight
+  /// of T_disc ||u_0 - u_applied||^2, the change of the plan's first command from the command
+  /// the arm is executing (RhcInput::u_applied), in the effort's units. Without it the real-time
+  /// iteration's plans flip between opposite speed limits from cycle to cycle, and a
+  /// torque-limited arm, which needs about 100 ms to reach speed, follows none of them. 0 is the
+  /// paper's eq. (rhc) (Examples 1 and 2 pin it).
+  double gamma_rate = 300.0;
   int max_iterations = 100;
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
