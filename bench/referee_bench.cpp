@@ -71,6 +71,9 @@ void BM_Paired(benchmark::State& state) {
   o.reuse_attack_facts = false;
   o.physical_limit = state.range(1) == 1;
   double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
+  // Where the time goes, per run: SQP and QP iterations, the estimator's and the controller's
+  // wall time, MuJoCo steps.
+  double sqp[2] = {0, 0}, qp[2] = {0, 0}, est[2] = {0, 0}, rhc[2] = {0, 0}, steps[2] = {0, 0};
   for (auto _ : state) {
     for (size_t a = 0; a < touch.size(); ++a) {
       for (int k = 0; k < 2; ++k) {
@@ -82,6 +85,13 @@ void BM_Paired(benchmark::State& state) {
         simulated[k] += r.end_time;
         cycles[k] += static_cast<double>(r.cycles.size());
         world[k] += r.world_time;
+        steps[k] += static_cast<double>(r.physics_steps);
+        for (const engarde::CycleRecord& c : r.cycles) {
+          sqp[k] += c.step.controller.iterations;
+          qp[k] += c.step.controller.qp_iterations;
+          est[k] += c.step.estimator.wall_time;
+          rhc[k] += c.step.controller.wall_time;
+        }
         if (k == 0 && r.limit) limit += r.limit->wall_time;
         benchmark::DoNotOptimize(r.outcome);
       }
@@ -102,6 +112,14 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_wall_ms"] = wall[1] / n * 1e3;
   state.counters["touch_world_ms"] = world[0] / n * 1e3;
   state.counters["physics_world_ms"] = world[1] / n * 1e3;
+  for (int k = 0; k < 2; ++k) {
+    const std::string who = k == 0 ? "touch_" : "physics_";
+    state.counters[who + "sqp_iters"] = sqp[k] / n;
+    state.counters[who + "qp_iters"] = qp[k] / n;
+    state.counters[who + "est_ms"] = est[k] / n * 1e3;
+    state.counters[who + "rhc_ms"] = rhc[k] / n * 1e3;
+  }
+  state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
     ->ArgsProduct({{150, 0}, {1, 0}})

@@ -240,6 +240,37 @@ TEST(PhysicsWorld, AdaptiveSteppingSeesWhatTheFineStepsSee) {
   }
 }
 
+// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
+// finds no contact there anyway, so the state must be the same to the last bit as with it on,
+// through a parry that stops the thrust, a graze and a moving defender.
+TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+  Vec6 moving;
+  moving << 0.5, -0.8, 0.6, 0.0, 1.0, 0.0;  // rad/s
+  const std::pair<Scenario, Vec6> cases[] = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
+                                             {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
+                                             {example1(), moving}};
+  int contacts = 0;
+  for (const auto& [s, ud] : cases) {
+    PhysicsWorld skip(s), full(s);
+    full.set_contact_skip(false);
+    const double dt = s.sim.dt;
+    for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
+      const PhysicsStep a = skip.advance(ud, dt), b = full.advance(ud, dt);
+      ASSERT_EQ(a.contact, b.contact) << k;
+      ASSERT_EQ(a.hit, b.hit) << k;
+      ASSERT_EQ(a.max_contact_force, b.max_contact_force) << k;
+      for (Side side : {Side::kDefender, Side::kAttacker}) {
+        ASSERT_EQ(skip.q(side), full.q(side)) << k;
+        ASSERT_EQ(skip.qdot(side), full.qdot(side)) << k;
+      }
+      if (a.hit) break;
+    }
+    contacts += skip.contacts();
+    EXPECT_EQ(skip.coarse_steps(), full.coarse_steps());
+  }
+  EXPECT_GE(contacts, 2) << "the cases must include contacts";
+}
+
 TEST(Baselines, BlindDefenderGetsNoFrames) {
   const Scenario s = example1({{"defender.mode", "\"blind\""}, {"controller.solver", "\"sqp\""},
                                {"sim.end_ms", "100"}});

@@ -14,6 +14,8 @@
 namespace engarde {
 namespace {
 
+BladeSegment segment_of(const SwordPoints& p) { return {p.base, p.tip}; }
+
 constexpr const char* kPrefix[2] = {"d", "a"};
 constexpr double kSeparation = 1e-3;  // s apart before a touch counts as a new contact
 // w h of a coarse MuJoCo step. Stability asks w h <= 0.2; accuracy asks less: semi-implicit
@@ -205,6 +207,13 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
     tip_site_[side] = mj_name2id(m_, mjOBJ_SITE, (p + "_blade_tip").c_str());
     base_site_[side] = mj_name2id(m_, mjOBJ_SITE, (p + "_blade_base").c_str());
   }
+  // Contacts can be skipped while the blades are apart only when the blades are the model's
+  // only colliding geoms (stage1).
+  int colliding = 0;
+  for (int g = 0; g < m_->ngeom; ++g) colliding += (m_->geom_contype[g] | m_->geom_conaffinity[g]) != 0;
+  contact_skip_ok_ = colliding == 2 && blade_geom_[0] >= 0 && blade_geom_[1] >= 0;
+  contact_skip_ = contact_skip_ok_;
+  if (contact_skip_) blade_radii_ = m_->geom_size[3 * blade_geom_[0]] + m_->geom_size[3 * blade_geom_[1]];
   set_pose(s.defender_q0, s.attacker_q0);
 }
 
@@ -222,6 +231,11 @@ void PhysicsWorld::set_pose(const Vec6& qd, const Vec6& qa) {
   for (int i = 0; i < m_->nv; ++i) d_->qvel[i] = 0.0;
   mj_kinematics(m_, d_);
   stage1_done_ = false;
+}
+
+void PhysicsWorld::set_contact_skip(bool on) {
+  contact_skip_ = on && contact_skip_ok_;
+  if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
 }
 
 double PhysicsWorld::time() const { return d_->time; }
@@ -354,6 +368,24 @@ PhysicsWorld::Clearance PhysicsWorld::clearance() const {
   return c;
 }
 
+// MuJoCo's position and velocity stages (mj_step1) for the state at d->time. Only the blades
+// can collide and MuJoCo makes a contact only when two geoms overlap (margin 0), so when the
+// blade capsules are apart at this state collision detection cannot find anything: it is
+// switched off for the stage (mjDSBL_CONTACT), which gives the same state as running it (no
+// contact either way) without its broad and narrow phases, a third of a step's cost. The gap is
+// the DH model's blades at MuJoCo's qpos (the frames agree to 1e-9 m) minus both capsules' radii,
+// with 1 um to spare. Off when the model has other colliding geoms (contact_skip_).
+void PhysicsWorld::stage1() {
+  if (contact_skip_) {
+    const BladeSegment d = segment_of(sword_points(s_.scene.defender, q(Side::kDefender)));
+    const BladeSegment a = segment_of(sword_points(s_.scene.attacker, q(Side::kAttacker)));
+    const bool apart = segment_distance(a, d) > blade_radii_ + 1e-6;
+    if (apart) m_->opt.disableflags |= mjDSBL_CONTACT;
+    else m_->opt.disableflags &= ~mjDSBL_CONTACT;
+  }
+  mj_step1(m_, d_);
+}
+
 // One MuJoCo step of h from the state mj_step1 has just computed: servos, then integration.
 void PhysicsWorld::integrate(double h) {
   m_->opt.timestep = h;
@@ -388,10 +420,10 @@ bool PhysicsWorld::try_coarse(double dt) {
   p[nq + 3 * nv + nu] = d_->time;
   const Vec6 ref = qd_ref_;
   for (int k = 0; k < n; ++k) {
-    if (k > 0) mj_step1(m_, d_);
+    if (k > 0) stage1();
     integrate(dt / n);
   }
-  mj_step1(m_, d_);  // the end state's positions and velocities (the next step's first stage)
+  stage1();  // the end state's positions and velocities (the next step's first stage)
   const Clearance c1 = clearance();
   const double va = 1.5 * std::max(c0.v_attacker, c1.v_attacker) + 1e-3;
   const double vd = 1.5 * std::max(c0.v_defender, c1.v_defender) + 1e-3;
@@ -409,7 +441,7 @@ bool PhysicsWorld::try_coarse(double dt) {
   std::memcpy(d_->ctrl, p + nq + 3 * nv, sizeof(mjtNum) * nu);
   d_->time = p[nq + 3 * nv + nu];
   qd_ref_ = ref;
-  mj_step1(m_, d_);
+  stage1();
   return false;
 }
 
@@ -418,13 +450,13 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
   ud_ = ud;
   // Position and velocity stages (kinematics, collisions, mass matrix, bias forces) for the
   // state at d->time, unless a coarse step has just computed them for this state.
-  if (!stage1_done_) mj_step1(m_, d_);
+  if (!stage1_done_) stage1();
   stage1_done_ = false;
   if (stepping_ == Stepping::kAdaptive && try_coarse(dt)) return e;  // state after mj_step1
   const int n = substeps(dt);
   for (int k = 0; k < n; ++k) {
     // The judge's checks on the state at d->time, then the servos, then the integration.
-    if (k > 0) mj_step1(m_, d_);
+    if (k > 0) stage1();
     const double t = d_->time;
     const bool touch = blades_touch();
     // Separate contacts: a touch after the blades were apart for at least 1 ms (shorter gaps are

@@ -87,6 +87,7 @@ class PhysicsReferee final : public RefereeWorld {
   Vec6 attacker_qdot(double) const override { return world_.qdot(Side::kAttacker); }
   int contacts() const override { return world_.contacts(); }
   double max_contact_force() const override { return world_.max_contact_force(); }
+  long physics_steps() const override { return world_.coarse_steps() + world_.fine_steps(); }
 
   RefereeStep advance(const Vec6& ud, double /*t*/, double dt) override {
     const PhysicsStep p = world_.advance(ud, dt);

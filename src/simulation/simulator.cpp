@@ -311,6 +311,7 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   if (!world->touch_ends_run() && r.outcome == Outcome::kTimeout && world->contacts() > 0)
     r.outcome = Outcome::kBlocked;
   r.contacts = world->contacts();
+  r.physics_steps = world->physics_steps();
   r.max_contact_force = world->max_contact_force();
   return r;
 }

@@ -57,6 +57,11 @@ class PhysicsWorld {
   /// (mj_kinematics); for tests and for starting a run.
   void set_pose(const Vec6& q_defender, const Vec6& q_attacker);
 
+  /// @brief Whether MuJoCo's collision detection is skipped while the blades are apart (on by
+  /// default when the blades are the model's only colliding geoms; it changes no state, which
+  /// tests/physics_world_test.cpp checks by turning it off).
+  void set_contact_skip(bool on);
+
   double time() const;
   Vec6 q(Side side) const;     ///< joint angles, rad (MuJoCo qpos)
   Vec6 qdot(Side side) const;  ///< joint velocities, rad/s (MuJoCo qvel)
@@ -82,6 +87,7 @@ class PhysicsWorld {
   };
   double blade_speed(Side side) const;
   Clearance clearance() const;
+  void stage1();
   void integrate(double h);
   bool try_coarse(double dt);
   void servo_torques();
@@ -102,7 +108,10 @@ class PhysicsWorld {
   double max_force_ = 0.0;
   double fine_h_ = 0.0;            // s: the MuJoCo step of the fine sub-steps
   bool stage1_done_ = false;       // mj_step1 already computed for the current state
-  long coarse_steps_ = 0, fine_steps_ = 0;
+  bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
+  bool contact_skip_ = false;      // ... and are
+  double blade_radii_ = 0.0;       // m: the two blade capsules' radii
+  long coarse_steps_ = 0, fine_steps_ = 0 = 0;
   std::vector<double> saved_;      // the state before a coarse step, to go back to
 };
 

@@ -40,6 +40,8 @@ class RefereeWorld {
   // Totals since the start (the touch referee's first touch ends the run: 0 or 1 contact).
   virtual int contacts() const = 0;
   virtual double max_contact_force() const = 0;  ///< N (0 under touch: no forces)
+  /// MuJoCo steps taken (coarse and fine) since the start; 0 under touch (no MuJoCo).
+  virtual long physics_steps() const { return 0; }
 };
 
 /// @brief The referee `s.sim.referee` names, with both arms at Theta_0 at time 0.

@@ -68,6 +68,7 @@ struct RunResult {
   /// Wall time spent in the judged world, s: building it, every step of the run, and the
   /// undefended replay when this run made it (the referee's own cost; bench/referee_bench).
   double world_time = 0.0;
+  long physics_steps = 0;  ///< MuJoCo steps of the run's judged world (0 under touch)
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
   /// sim.compute_delay = "budget": cycles whose wall time exceeded sim.compute_budget_ms (the
   /// plan still took effect at the budget: the run assumed compute this machine did not give)
