@@ -111,7 +111,7 @@ class PhysicsWorld {
   bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
   bool contact_skip_ = false;      // ... and are
   double blade_radii_ = 0.0;       // m: the two blade capsules' radii
-  long coarse_steps_ = 0, fine_steps_ = 0 = 0;
+  long coarse_steps_ = 0, fine_steps_ = 0;
   std::vector<double> saved_;      // the state before a coarse step, to go back to
 };
 
