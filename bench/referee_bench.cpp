@@ -8,7 +8,8 @@
 //    default 20 ms reaction), each run once under touch and then under physics, in thread CPU
 //    time; the counters are per run, and `ratio` is physics over touch. end_ms 150 cuts every run at 150 ms, before
 //    most attacks land under either referee, so both simulate about the same stretch; 0 is the
-//    whole run (touch ends at the first touch, physics goes on to the hit or sim.end). limit 0
+//    whole run (touch ends at the first touch, physics goes on to the hit or sim.end); -1 cuts
+//    each physics run where its touch run ended (the same stretch, the same cycles). limit 0
 //    leaves the physical limit out (it is the same kinematic computation under both referees,
 //    and a study computes it once per attack, not once per run).
 //  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
@@ -18,11 +19,14 @@
 
 #include <time.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <string>
 #include <vector>
 
 #include "engarde/io/study.hpp"
+#include "engarde/simulation/physical_limit.hpp"
 #include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/study.hpp"
 #include "engarde/simulation/simulator.hpp"
@@ -38,10 +42,10 @@ engarde::Scenario scenario(bool physics, double end_ms) {
 }
 
 // The first ten runs of referee.toml's "rhe" variant, under the given referee.
-std::vector<engarde::Scenario> attacks(bool physics, double end_ms) {
+std::vector<engarde::Scenario> attacks(bool physics, double end_ms, int count = 10) {
   const engarde::StudySpec spec = engarde::load_study(std::string(ENGARDE_SOURCE_DIR) + "/examples/referee.toml");
   engarde::StudySpec small = spec;
-  small.generator.count = 10;
+  small.generator.count = count;
   small.variants.clear();
   for (const engarde::StudyVariant& v : spec.variants)
     if (v.name == "rhe") small.variants.push_back(v);
@@ -65,7 +69,8 @@ double thread_cpu_seconds() {
 // two halves does not bias the ratio.
 void BM_Paired(benchmark::State& state) {
   const double end_ms = static_cast<double>(state.range(0));
-  const std::vector<engarde::Scenario> touch = attacks(false, end_ms), physics = attacks(true, end_ms);
+  const std::vector<engarde::Scenario> touch = attacks(false, std::max(0.0, end_ms));
+  std::vector<engarde::Scenario> physics = attacks(true, std::max(0.0, end_ms));
   engarde::SimOptions o;
   o.record_trajectory = false;
   o.reuse_attack_facts = false;
@@ -80,6 +85,9 @@ void BM_Paired(benchmark::State& state) {
         const double t0 = thread_cpu_seconds();
         const auto w0 = std::chrono::steady_clock::now();
         const engarde::RunResult r = engarde::simulate(k == 0 ? touch[a] : physics[a], o);
+        // end_ms -1: the physics run is cut where the touch run ended (its first touch or hit),
+        // so both simulate the same stretch and run the same cycles.
+        if (k == 0 && end_ms < 0) physics[a].sim.end = r.end_time;
         cpu[k] += thread_cpu_seconds() - t0;
         wall[k] += std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
         simulated[k] += r.end_time;
@@ -122,11 +130,52 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
-    ->ArgsProduct({{150, 0}, {1, 0}})
+    ->ArgsProduct({{150, 0, -1}, {1, 0}})
     ->ArgNames({"end_ms", "limit"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();
+
+// The physical limit alone (docs/limit.md) of the first N attacks of referee.toml under its
+// referee (physics), without running any defender: how many are blockable, the median earliest
+// block, and the acceleration bound it assumed (the first attack's). range(1) = 0
+// assumes the velocity limits only, as before the acceleration bound.
+void BM_LimitOfStudy(benchmark::State& state) {
+  const std::vector<engarde::Scenario> runs = attacks(true, 0, static_cast<int>(state.range(0)));
+  engarde::PhysicalLimitOptions o;
+  o.acceleration = state.range(1) == 1;
+  int blockable = 0;
+  std::vector<double> earliest;
+  engarde::AccelerationBound accel;
+  for (auto _ : state) {
+    blockable = 0;
+    earliest.clear();
+    for (const engarde::Scenario& s : runs) {
+      o.reaction = engarde::default_reaction_time(s);
+      const engarde::PhysicalLimit lim = engarde::physical_limit(s, engarde::undefended_hit_time(s), o);
+      blockable += lim.blockable;
+      if (lim.earliest_block) earliest.push_back(*lim.earliest_block);
+      if (&s == &runs.front()) accel = lim.acceleration;
+    }
+  }
+  std::sort(earliest.begin(), earliest.end());
+  state.counters["attacks"] = static_cast<double>(runs.size());
+  state.counters["blockable"] = blockable;
+  state.counters["median_earliest_ms"] = earliest.empty() ? -1 : earliest[earliest.size() / 2] * 1e3;
+  state.counters["servo_rate"] = accel.servo_rate;
+  state.counters["lead_ms"] = accel.lead * 1e3;
+  state.counters["bias_share"] = accel.bias_share;
+  state.counters["servo_until_ms"] = accel.servo_until * 1e3;
+  // The first attack's bound, rad/s^2: over the first stretch (5 ms of moving) and the last.
+  for (size_t k : {size_t{0}, accel.qddot.size() - 1})
+    for (int i = 0; i < 6 && k < accel.qddot.size(); ++i)
+      state.counters[(k == 0 ? "first_qddot_" : "last_qddot_") + std::to_string(i + 1)] = accel.qddot[k][i];
+}
+BENCHMARK(BM_LimitOfStudy)
+    ->ArgsProduct({{10, 200}, {0, 1}})
+    ->ArgNames({"attacks", "acceleration"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));

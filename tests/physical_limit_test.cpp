@@ -7,8 +7,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include "engarde/simulation/attack_generator.hpp"
+#include "engarde/simulation/physics_world.hpp"
 #include "engarde/simulation/simulator.hpp"
 #include "engarde/simulation/study.hpp"
 #include "test_support.hpp"
@@ -143,6 +145,106 @@ TEST(PhysicalLimit, EarliestBlockAgreesWithBruteForceOverTimeAndPoses) {
               1e3 * *lim.earliest_block, lim.evaluations, lim.local_solves, 1e3 * lim.wall_time, 1e3 * t_brute);
   EXPECT_GE(t_brute, *lim.earliest_block - 1e-9);
   EXPECT_LE(t_brute - *lim.earliest_block, 2e-3);
+}
+
+// The same small case with an acceleration limit (the touch referee's arm and the robot file's
+// qddot_max_deg_s2): brute force over the box limit_acceleration gives, every 0.25 ms, must not
+// block before the solver's bound; the bound comes later than with the velocity limits alone.
+TEST(PhysicalLimit, EarliestBlockWithAnAccelerationLimitAgreesWithBruteForce) {
+  Scenario s = three_joint_case();
+  s.scene.defender.model.qddot_max = Vec6::Constant(150.0);  // rad/s^2: 40 ms to full speed
+  const Arm& def = s.scene.defender;
+  const double r = 0.020, thr = 2 * s.sim.blade_radius;
+  const auto hit = undefended_hit_time(s);
+  ASSERT_TRUE(hit.has_value());
+  PhysicalLimitOptions o;
+  o.reaction = r;
+  const PhysicalLimit lim = physical_limit(s, hit, o);
+  ASSERT_EQ(lim.acceleration.qddot.size(), 1u);
+  o.acceleration = false;
+  const PhysicalLimit fast = physical_limit(s, hit, o);
+  ASSERT_TRUE(lim.blockable && fast.blockable);
+  EXPECT_GT(*lim.earliest_block, *fast.earliest_block + 1e-3);
+  Vec6 lo, hi;
+  reachable_box(def.model, s.defender_q0, lim.witness_time, r, &lo, &hi, &lim.acceleration);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_GE(lim.witness_q[i], lo[i] - 1e-12);
+    EXPECT_LE(lim.witness_q[i], hi[i] + 1e-12);
+  }
+  double t_brute = NAN;
+  for (double t = r; t <= *hit; t += 0.25e-3) {
+    reachable_box(def.model, s.defender_q0, t, r, &lo, &hi, &lim.acceleration);
+    if (grid_min(def, lo, hi, blade(s.scene.attacker, s.attacker_q(t)), 25) <= thr) {
+      t_brute = t;
+      break;
+    }
+  }
+  ASSERT_FALSE(std::isnan(t_brute)) << "brute force finds no block";
+  std::printf("with 150 rad/s^2: solver %.3f ms (velocity limits only %.3f ms), brute force %.2f ms\n",
+              1e3 * *lim.earliest_block, 1e3 * *fast.earliest_block, 1e3 * t_brute);
+  EXPECT_GE(t_brute, *lim.earliest_block - 1e-9);
+  EXPECT_LE(t_brute - *lim.earliest_block, 2e-3);
+}
+
+// The tabulated reach against the closed form of an arm at constant acceleration A up to speed V
+// (from rest, the table led by dt / 2): at least it (a bound), and within 0.1 % plus a grid step.
+TEST(PhysicalLimit, ReachUnderAnAccelerationLimitIsTheClosedForm) {
+  Scenario s = test::example1();
+  const ArmModel& m = s.scene.defender.model;
+  s.scene.defender.model.qddot_max = Vec6::Constant(40.0);
+  PhysicalLimitOptions o;
+  const AccelerationBound b = limit_acceleration(s, 0.5, o);
+  ASSERT_FALSE(b.reach.empty());
+  for (double tau : {0.001, 0.02, 0.1, 0.2, 0.4}) {
+    for (int i = 0; i < 5; ++i) {
+      const double V = m.qdot_max[i], A = 40.0, t = tau + b.lead;
+      const double exact = t <= V / A ? 0.5 * A * t * t : V * t - V * V / (2 * A);
+      EXPECT_GE(b.displacement(i, tau, m), exact - 1e-12) << tau;
+      EXPECT_LE(b.displacement(i, tau, m), exact * 1.001 + V * 2 * b.step) << tau;
+    }
+  }
+  o.acceleration = false;
+  EXPECT_TRUE(limit_acceleration(s, 0.5, o).reach.empty());
+}
+
+// Under the physics referee: an arm driven by the hardest commands a defender can send (full
+// speed from the reaction on, either way, and seeded random speeds switched every 10 ms) never
+// leaves the box the limit assumes, joint by joint, over 300 ms; and the box is not the
+// velocity limits' (it is smaller early on, as a real arm's).
+TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
+  Scenario s = test::example1();
+  s.sim.referee = Referee::kPhysics;
+  const ArmModel& m = s.scene.defender.model;
+  const double r = 0.020, end = 0.300, dt = s.sim.dt;
+  PhysicalLimitOptions o;
+  o.reaction = r;
+  const AccelerationBound b = limit_acceleration(s, end, o);
+  ASSERT_FALSE(b.reach.empty());
+  EXPECT_GT(b.servo_rate, 0.0);
+  EXPECT_LT(b.displacement(0, 0.010, m), 0.75 * m.qdot_max[0] * 0.010);
+  std::mt19937 rng(test::test_seed());
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double tightest = 0.0;  // the largest share of the bound a joint used
+  for (int pattern = 0; pattern < 6; ++pattern) {
+    PhysicsWorld w(s);
+    Vec6 cmd = Vec6::Zero();
+    for (long k = 0; k * dt < end; ++k) {
+      const double t = k * dt;
+      if (pattern < 2) cmd = (pattern == 0 ? 1.0 : -1.0) * m.qdot_max;
+      else if (k % 10 == 0)
+        for (int i = 0; i < 6; ++i) cmd[i] = (u(rng) > 0 ? 1.0 : -1.0) * m.qdot_max[i];
+      w.advance(t + 1e-9 < r ? Vec6::Zero() : cmd, dt);
+      if (w.first_contact()) break;
+      const Vec6 q = w.q(Side::kDefender);
+      for (int i = 0; i < 5; ++i) {
+        const double moved = std::abs(q[i] - s.defender_q0[i]);
+        const double bound = b.displacement(i, t + dt - r, m);
+        ASSERT_LE(moved, bound + 1e-9) << "joint " << i + 1 << " at " << 1e3 * (t + dt) << " ms, pattern " << pattern;
+        if (bound > 1e-3) tightest = std::max(tightest, moved / bound);
+      }
+    }
+  }
+  std::printf("the arms used at most %.1f %% of the reach the limit allows\n", 100 * tightest);
 }
 
 TEST(PhysicalLimit, NotBlockableWhenTheReactionComesAfterTheHit) {

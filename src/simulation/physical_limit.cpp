@@ -2,6 +2,8 @@
 
 #include <ceres/ceres.h>
 
+#include "engarde/simulation/physics_world.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -146,11 +148,119 @@ class ReachSolver {
 
 double default_reaction_time(const Scenario& s) { return s.reaction_time(); }
 
-void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction, Vec6* lo, Vec6* hi) {
+void AccelerationBound::tabulate(const ArmModel& m, double horizon) {
+  reach.clear();
+  if (qddot.empty() && servo_rate <= 0) return;
+  const long n = static_cast<long>(std::ceil((horizon + lead) / step)) + 2;
+  reach.reserve(static_cast<size_t>(n));
+  Vec6 psi = Vec6::Zero(), d = Vec6::Zero();
+  size_t stretch = 0;
+  reach.push_back(d);
+  for (long k = 0; k < n; ++k) {
+    const double tau = k * step - lead;  // moving time at the start of this grid step
+    while (stretch + 1 < until.size() && tau >= until[stretch]) ++stretch;
+    for (int i = 0; i < kJoints; ++i) {
+      const double V = m.qdot_max[i];
+      double rate = INFINITY;
+      if (!qddot.empty()) rate = qddot[stretch][i];
+      if (servo_rate > 0 && tau < servo_until) rate = std::min(rate, servo_rate * (V - psi[i]));
+      psi[i] = std::isfinite(rate) ? std::min(V, psi[i] + step * rate) : V;
+      d[i] += step * psi[i];
+    }
+    reach.push_back(d);
+  }
+}
+
+double AccelerationBound::displacement(int i, double tau, const ArmModel& m) const {
+  if (tau <= 0) return 0.0;
+  const double V = m.qdot_max[i];
+  if (reach.empty()) return V * tau;
+  const double x = (tau + lead) / step;
+  const size_t k = static_cast<size_t>(std::ceil(x));  // the table is increasing: round up
+  if (k < reach.size()) return reach[k][i];
+  return reach.back()[i] + V * (tau + lead - (reach.size() - 1) * step);
+}
+
+void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction, Vec6* lo, Vec6* hi,
+                   const AccelerationBound* acc) {
   const double moving = std::max(0.0, t - reaction);
-  *lo = (q0 - m.qdot_max * moving).cwiseMax(-m.q_max);
-  *hi = (q0 + m.qdot_max * moving).cwiseMin(m.q_max);
+  for (int i = 0; i < kJoints; ++i) {
+    const double reach = acc ? acc->displacement(i, moving, m) : m.qdot_max[i] * moving;
+    (*lo)[i] = std::max(q0[i] - reach, -m.q_max[i]);
+    (*hi)[i] = std::min(q0[i] + reach, m.q_max[i]);
+  }
   (*lo)[5] = (*hi)[5] = q0[5];
+}
+
+// The stretches of moving time over which the physics bound holds one acceleration (s): short
+// ones first, where the box is small and the bound tight (the earliest blocks come 10-30 ms
+// after the reaction), then doubling up to the horizon.
+constexpr double kFirstStretch = 0.005;
+
+AccelerationBound limit_acceleration(const Scenario& s, double horizon, const PhysicalLimitOptions& o) {
+  const ArmModel& m = s.scene.defender.model;
+  AccelerationBound out;
+  if (!o.acceleration) return out;
+  if (s.sim.referee == Referee::kTouch) {
+    if (m.qddot_max.allFinite()) {
+      out.until = {INFINITY}, out.qddot = {m.qddot_max};
+      out.lead = 0.5 * s.sim.dt;
+      out.tabulate(m, horizon - o.reaction);
+    }
+    return out;
+  }
+  PhysicsWorld world(s, PhysicsWorld::Stepping::kFine);
+  std::mt19937_64 rng(o.seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const Vec6& tmax = m.dynamics.torque_max;
+  const double last = std::max(horizon - o.reaction, kFirstStretch);
+  // The servo's velocity loop, for MuJoCo's longest step h (semi-implicit Euler: the speed
+  // after k steps is V (1 - (1 - w h)^k), as fast as the continuous loop at -ln(1 - w h) / h,
+  // and each step moves at its end speed: the table is led by h).
+  const double h = world.longest_step(s.sim.dt);
+  const double w = 2.0 * kPi * s.sim.servo_hz;
+  const bool servo = w * h < 1.0;
+  if (servo) out.servo_rate = -std::log(1.0 - w * h) / h, out.lead = h;
+  bool servo_holds = servo;
+  Vec6 bound = Vec6::Zero();
+  Eigen::Matrix<double, 6, 6> M;
+  Vec6 bias;
+  double start = 0.0;
+  for (double until = kFirstStretch;; until = std::min(2 * until, last)) {
+    // Every pose the defender can have by then lies in the velocity-limited box (joint 6 too:
+    // it turns the wrist's inertia when the blade is not symmetric about its axis), and while
+    // the servo loop holds its speeds are within V (1 - exp(-w (until + h))).
+    const Vec6 lo = (s.defender_q0 - m.qdot_max * until).cwiseMax(-m.q_max);
+    const Vec6 hi = (s.defender_q0 + m.qdot_max * until).cwiseMin(m.q_max);
+    const double share = servo_holds ? 1.0 - std::exp(-out.servo_rate * (until + h)) : 1.0;
+    double bias_share = 0.0;  // the largest |bias_j| / torque_max_j in this stretch
+    for (int k = 0; k <= o.acceleration_samples; ++k) {
+      Vec6 q = s.defender_q0, qdot = Vec6::Zero();  // the first sample: the guard, at rest
+      if (k > 0)
+        for (int i = 0; i < kJoints; ++i) {
+          q[i] = lo[i] + u(rng) * (hi[i] - lo[i]);
+          qdot[i] = (2 * u(rng) - 1) * share * m.qdot_max[i];
+        }
+      world.dynamics(Side::kDefender, q, qdot, &M, &bias);
+      const Eigen::Matrix<double, 6, 6> Minv = M.inverse();
+      bound = bound.cwiseMax(o.acceleration_margin * (Minv.cwiseAbs() * tmax + (Minv * bias).cwiseAbs()));
+      bias_share = std::max(bias_share, bias.cwiseAbs().cwiseQuotient(tmax).maxCoeff());
+    }
+    // The servo asks s w (v - qdot) with s in [0, 1] only while the bias forces alone are within
+    // the torque limits (else a torque clips and the arm goes where the clipped torque sends it).
+    if (servo_holds && bias_share * o.acceleration_margin >= 1.0) {
+      servo_holds = false;
+      out.servo_until = start;
+    }
+    out.bias_share = std::max(out.bias_share, bias_share);
+    out.until.push_back(until);
+    out.qddot.push_back(bound);
+    start = until;
+    if (until >= last) break;
+  }
+  if (servo_holds) out.servo_until = INFINITY;
+  out.tabulate(m, horizon - o.reaction);
+  return out;
 }
 
 double blade_speed_bound(const ArmModel& m, const Vec6& u_abs) {
@@ -183,6 +293,7 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
   const Arm& att = s.scene.attacker;
   const double threshold = 2.0 * s.sim.blade_radius;
   out.horizon = hit_time ? *hit_time : s.sim.end;
+  out.acceleration = limit_acceleration(s, out.horizon, o);
   // Lipschitz constant of f(t): the attacker's blade (fastest joint speeds of its script) plus
   // the fastest any defender's blade can move within the speed limits.
   Vec6 ua = Vec6::Zero();
@@ -195,7 +306,7 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
   double t = std::max(0.0, o.reaction);
   double clear = t;  // f > threshold is proven on [reaction, clear)
   while (out.evaluations < 200000) {  // a finite L ends it long before; never loop forever
-    reachable_box(def.model, s.defender_q0, t, o.reaction, &lo, &hi);
+    reachable_box(def.model, s.defender_q0, t, o.reaction, &lo, &hi, &out.acceleration);
     const ClosestReach c =
         solver.solve(lo, hi, blade_of(att, s.attacker_q(t)), &warm, o.random_starts, rng, threshold);
     ++out.evaluations;

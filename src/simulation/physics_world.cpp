@@ -238,6 +238,30 @@ void PhysicsWorld::set_contact_skip(bool on) {
   if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
 }
 
+void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::Matrix<double, 6, 6>* M,
+                            Vec6* bias) {
+  const int o = static_cast<int>(side) * kJoints;
+  for (int i = 0; i < kJoints; ++i) d_->qpos[o + i] = q[i], d_->qvel[o + i] = qdot[i];
+  mj_kinematics(m_, d_);
+  mj_comPos(m_, d_);
+  mj_crb(m_, d_);     // the joint-space inertia qM
+  mj_comVel(m_, d_);
+  std::vector<mjtNum> full(static_cast<size_t>(m_->nv * m_->nv)), b(static_cast<size_t>(m_->nv));
+  mj_rne(m_, d_, 0, b.data());  // M qddot + bias with qddot = 0: the bias forces
+  mj_fullM(m_, full.data(), d_->qM);
+  for (int i = 0; i < kJoints; ++i) {
+    (*bias)[i] = b[static_cast<size_t>(o + i)];
+    for (int j = 0; j < kJoints; ++j) (*M)(i, j) = full[static_cast<size_t>((o + i) * m_->nv + o + j)];
+  }
+  stage1_done_ = false;
+}
+
+double PhysicsWorld::longest_step(double dt) const {
+  const double w = 2.0 * kPi * s_.sim.servo_hz;
+  const int n = std::max(1, static_cast<int>(std::ceil(w * dt / kCoarseWh - 1e-9)));
+  return stepping_ == Stepping::kAdaptive ? std::max(fine_h_, dt / n) : fine_h_;
+}
+
 double PhysicsWorld::time() const { return d_->time; }
 
 Vec6 PhysicsWorld::q(Side side) const {

@@ -35,8 +35,14 @@ class TouchReferee final : public RefereeWorld {
   int contacts() const override { return contacts_; }
   double max_contact_force() const override { return 0.0; }
 
-  RefereeStep advance(const Vec6& ud, double t, double dt) override {
+  RefereeStep advance(const Vec6& commanded, double t, double dt) override {
     const Scene& sc = s_.scene;
+    // A robot file with qddot_max_deg_s2: the arm's speed changes by at most qddot_max dt a
+    // step (the physical limit assumes it, docs/limit.md); without, it follows at once.
+    Vec6 ud = commanded;
+    const Vec6& amax = sc.defender.model.qddot_max;
+    for (int i = 0; i < kJoints; ++i)
+      if (std::isfinite(amax[i])) ud[i] = ud_[i] + std::clamp(ud[i] - ud_[i], -amax[i] * dt, amax[i] * dt);
     const Vec6 qd = qd_;
     auto def = [&](double tau) { return blade(sc.defender, qd + ud * (tau - t)); };
     auto att = [&](double tau) { return blade(sc.attacker, s_.attacker_q(tau)); };

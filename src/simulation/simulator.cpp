@@ -89,7 +89,11 @@ std::string attack_key(const Scenario& s, const PhysicalLimitOptions* lo) {
   const SimSettings& m = s.sim;
   add(m.end), add(m.dt), add(m.blade_radius), add(m.hit_radius), add(static_cast<double>(m.referee));
   add(m.physics_dt), add(m.servo_hz), add(m.blade_friction), add(m.contact_time);
-  if (lo) k += "limit;", add(lo->reaction), add(lo->random_starts), add(lo->tolerance), add(lo->seed);
+  if (lo) {
+    k += "limit;", add(lo->reaction), add(lo->random_starts), add(lo->tolerance), add(lo->seed);
+    add(lo->acceleration), add(lo->acceleration_samples), add(lo->acceleration_margin);
+    vec(s.scene.defender.model.qddot_max);
+  }
   return k;
 }
 

@@ -6,10 +6,13 @@
 /// blade before the attacker's blade reaches a target.
 ///
 /// Model. The defender stands still at Theta_0 until the reaction time t_r, then moves each joint
-/// at up to qdot_max_i, independently (no acceleration limit, no torque limit). At time t it can
-/// therefore be at any pose of the box
-///   B(t) = [q0 - qdot_max (t - t_r), q0 + qdot_max (t - t_r)]  intersected with  [-q_max, q_max]
-/// (and only there). A block is possible at t when
+/// independently at up to qdot_max_i, changing its speed at up to an acceleration A_i
+/// (limit_acceleration: under the physics referee a bound from the torque limits and the arm's
+/// masses; under touch the robot file's qddot_max_deg_s2, none if unset). From rest, joint i can
+/// have moved by at most D_i(tau) = A tau^2 / 2 for tau = t - t_r <= V / A, V tau - V^2 / (2 A)
+/// after, so at time t the defender can be at any pose of the box
+///   B(t) = [q0 - D(t - t_r), q0 + D(t - t_r)]  intersected with  [-q_max, q_max]
+/// (and only there; D = qdot_max tau without an acceleration limit). A block is possible at t when
 ///   f(t) = min_{q in B(t)} dist(blade_d(q), blade_a(t)) <= 2 * blade radius.
 /// The earliest such t is found by conservative advancement: |f'| is bounded by the attacker's
 /// blade speed plus the fastest any defender blade point can move, so after evaluating f(t) the
@@ -17,17 +20,45 @@
 /// least-squares problem (5 joint angles and the two closest-point parameters on the blades),
 /// solved by Ceres from several starts (warm start, the guard, seeded random poses of the box).
 #include <optional>
+#include <vector>
 
 #include "engarde/io/scenario.hpp"
 #include "engarde/simulation/contact.hpp"
 
 namespace engarde {
 
+/// @brief How far each joint of the defender can have moved from Theta_0 a moving time tau
+/// after its reaction (docs/limit.md, "What it assumes"): the joint's speed bound psi(tau) starts
+/// at rest and grows at psi' = min(qddot(tau), w (V - psi)) up to V = qdot_max: qddot is the
+/// torque bound (piecewise constant in tau, stretches ending at until[k]), w the servo's velocity
+/// loop rate (0: none). Tabulated on a grid of `step` by explicit Euler, which overestimates
+/// both psi and the displacement (psi' decreases in psi; each step moves at its end speed).
+/// No stretch and no servo: V tau (the velocity limits alone).
+struct AccelerationBound {
+  std::vector<double> until;   ///< s of moving time: the end of each stretch of the torque bound
+  std::vector<Vec6> qddot;     ///< rad/s^2 per joint over each stretch (nondecreasing)
+  double servo_rate = 0.0;     ///< 1/s: w of the servo's velocity loop (0: not assumed)
+  double servo_until = 0.0;    ///< s of moving time: the servo term holds before this
+  double bias_share = 0.0;     ///< physics: the largest |bias_j| / torque_max_j at the samples
+  double lead = 0.0;           ///< s: the table starts this much before the reaction
+  double step = 1e-4;          ///< s: the table's grid
+  std::vector<Vec6> reach;     ///< rad: reach[k] bounds the displacement after k * step - lead
+  /// @brief How far joint i can have moved after moving time `tau` (s), rad.
+  double displacement(int i, double tau, const ArmModel& m) const;
+  /// @brief Fill `reach` up to moving time `horizon` (s) for the arm's speed limits.
+  void tabulate(const ArmModel& m, double horizon);
+};
+
 struct PhysicalLimitOptions {
   double reaction = 0.0;   ///< s: the defender cannot move before this
   int random_starts = 6;   ///< seeded random poses of the box per evaluation, besides warm and guard
   double tolerance = 1e-5; ///< s: earliest_block is proven clear up to this close to a witness
   unsigned seed = 1;       ///< of the random starts (the result is deterministic)
+  /// Assume the arm's acceleration limits under the scenario's referee (limit_acceleration).
+  /// Off: velocity limits only (an arm that changes speed at once).
+  bool acceleration = true;
+  int acceleration_samples = 200;  ///< poses per stretch at which the physics bound samples the dynamics
+  double acceleration_margin = 1.25;  ///< the sampled bound times this (poses between samples)
 };
 
 /// @brief The reaction time of a scenario: `sim.reaction_ms`, unset one camera frame period
@@ -48,6 +79,7 @@ struct PhysicalLimit {
   double witness_time = 0.0;   ///< s, within `tolerance` after earliest_block
   Vec6 witness_q = Vec6::Zero();
   double witness_distance = 0.0;  ///< between the blade axes at the witness, m (<= 2 r)
+  AccelerationBound acceleration;  ///< what the box assumed (limit_acceleration)
   int evaluations = 0;   ///< times at which f(t) was solved
   int local_solves = 0;  ///< Ceres solves over all starts
   double wall_time = 0.0;  ///< s
@@ -59,8 +91,29 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
                              const PhysicalLimitOptions& o);
 
 /// @brief The joint box a defender starting still at q0 can reach at time `t` after moving from
-/// `reaction` on (joint limits applied). Joint 6 is held: it only spins the blade on its axis.
-void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction, Vec6* lo, Vec6* hi);
+/// `reaction` on (joint limits applied), at up to qdot_max and, when given, changing its speed
+/// within `acc` (limit_acceleration). Joint 6 is held: it only spins the blade on its axis.
+void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction, Vec6* lo, Vec6* hi,
+                   const AccelerationBound* acc = nullptr);
+
+/// @brief limit_acceleration(s, horizon, o): how the limit assumes the defender of `s` can change
+/// its speed from its reaction up to `horizon` (s), docs/limit.md, tabulated.
+///  - Physics referee: before the blades meet no contact force acts, so M(q) qddot + bias(q, qdot)
+///    = tau with every |tau_j| <= torque_max_j, hence |qddot_i| <= sum_j |M^-1_ij| tau_max_j +
+///    |(M^-1 bias)_i|. Piecewise in time: for the k-th stretch of `kAccelerationStretches`
+///    (moving time up to until[k]) the largest of that bound over `o.acceleration_samples` seeded
+///    poses of the box the velocity limits allow by then, and speeds within them (the guard at
+///    rest among them), times `o.acceleration_margin` (for the poses between samples). A later
+///    stretch never assumes less than an earlier one.
+///    The servo's velocity loop (docs/referee.md) asks qddot = s w (v - qdot) with |v| <= V and
+///    s in [0, 1] whenever the bias forces alone stay within the torque limits (checked at the
+///    samples; otherwise the servo term is not assumed), so psi' <= w (V - psi) too; w is
+///    raised to -ln(1 - w h) / h and the table led by h for MuJoCo's steps h (semi-implicit
+///    Euler moves each step at its end speed).
+///  - Touch referee: the robot file's qddot_max (one stretch, led by sim.dt / 2: the kinematic
+///    arm's speed changes in steps held over sim.dt); none when unset.
+/// None (velocity limits only) when o.acceleration is off.
+AccelerationBound limit_acceleration(const Scenario& s, double horizon, const PhysicalLimitOptions& o);
 
 /// @brief The closest the defender's blade can come to `attacker` with q in [lo, hi]: a
 /// multi-start bound-constrained solve (what f(t) evaluates). `warm` (optional) is tried first.

@@ -62,6 +62,16 @@ class PhysicsWorld {
   /// tests/physics_world_test.cpp checks by turning it off).
   void set_contact_skip(bool on);
 
+  /// @brief One arm's joint-space dynamics at (q, qdot) from MuJoCo's model: the mass matrix
+  /// M (6 x 6) and the bias forces (Coriolis and gravity, N m: MuJoCo's qfrc_bias), so that
+  /// M qddot + bias = the joint torques before any contact. Moves that arm there: for a world
+  /// built to ask this (the physical limit's acceleration bound), not one being run.
+  void dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::Matrix<double, 6, 6>* M, Vec6* bias);
+
+  /// @brief The longest MuJoCo step this world takes for a simulation step of `dt` (s): a
+  /// coarse step's part, or the fine step when that is longer.
+  double longest_step(double dt) const;
+
   double time() const;
   Vec6 q(Side side) const;     ///< joint angles, rad (MuJoCo qpos)
   Vec6 qdot(Side side) const;  ///< joint velocities, rad/s (MuJoCo qvel)
