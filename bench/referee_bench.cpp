@@ -27,6 +27,7 @@
 
 #include "engarde/io/study.hpp"
 #include "engarde/simulation/physical_limit.hpp"
+#include "engarde/simulation/physics_world.hpp"
 #include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/study.hpp"
 #include "engarde/simulation/simulator.hpp"
@@ -145,6 +146,7 @@ void BM_LimitOfStudy(benchmark::State& state) {
   engarde::PhysicalLimitOptions o;
   o.acceleration = state.range(1) == 1;
   int blockable = 0;
+  double evaluations = 0, solves = 0, accel_cpu = 0;
   std::vector<double> earliest;
   engarde::AccelerationBound accel;
   for (auto _ : state) {
@@ -154,12 +156,21 @@ void BM_LimitOfStudy(benchmark::State& state) {
       o.reaction = engarde::default_reaction_time(s);
       const engarde::PhysicalLimit lim = engarde::physical_limit(s, engarde::undefended_hit_time(s), o);
       blockable += lim.blockable;
+      evaluations += lim.evaluations;
+      solves += lim.local_solves;
+      const double t0 = thread_cpu_seconds();
+      benchmark::DoNotOptimize(engarde::limit_acceleration(s, lim.horizon, o));
+      accel_cpu += thread_cpu_seconds() - t0;
       if (lim.earliest_block) earliest.push_back(*lim.earliest_block);
       if (&s == &runs.front()) accel = lim.acceleration;
     }
   }
   std::sort(earliest.begin(), earliest.end());
   state.counters["attacks"] = static_cast<double>(runs.size());
+  state.counters["evaluations"] = evaluations / static_cast<double>(runs.size());
+  state.counters["solves"] = solves / static_cast<double>(runs.size());
+  // CPU of limit_acceleration alone (once more after the limit: the per-scene part is cached)
+  state.counters["acceleration_cpu_ms"] = accel_cpu / static_cast<double>(runs.size()) * 1e3;
   state.counters["blockable"] = blockable;
   state.counters["median_earliest_ms"] = earliest.empty() ? -1 : earliest[earliest.size() / 2] * 1e3;
   state.counters["servo_rate"] = accel.servo_rate;
@@ -176,6 +187,29 @@ BENCHMARK(BM_LimitOfStudy)
     ->ArgNames({"attacks", "acceleration"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
+
+// The judged world alone, with MuJoCo's collision detection skipped while the blades are apart
+// (skip 1, the default) or run at every MuJoCo step (skip 0, as before): each of the ten attacks
+// against a still defender up to its hit or sim.end (the undefended replay), in thread CPU time.
+void BM_World(benchmark::State& state) {
+  const std::vector<engarde::Scenario> runs = attacks(true, 0);
+  double cpu = 0, steps = 0;
+  for (auto _ : state) {
+    for (const engarde::Scenario& s : runs) {
+      const double t0 = thread_cpu_seconds();
+      engarde::PhysicsWorld w(s);
+      w.set_contact_skip(state.range(0) == 1);
+      for (long k = 0; k * s.sim.dt < s.sim.end; ++k)
+        if (w.advance(engarde::Vec6::Zero(), s.sim.dt).hit) break;
+      cpu += thread_cpu_seconds() - t0;
+      steps += static_cast<double>(w.fine_steps() + w.coarse_steps());
+    }
+  }
+  const double n = static_cast<double>(runs.size() * state.iterations());
+  state.counters["cpu_ms_per_run"] = cpu / n * 1e3;
+  state.counters["steps_per_run"] = steps / n;
+}
+BENCHMARK(BM_World)->Arg(0)->Arg(1)->ArgName("skip")->Unit(benchmark::kMillisecond)->Iterations(3);
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));

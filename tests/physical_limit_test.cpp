@@ -244,7 +244,12 @@ TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
       }
     }
   }
-  std::printf("the arms used at most %.1f %% of the reach the limit allows\n", 100 * tightest);
+  std::printf("the arms used at most %.1f %% of the reach the limit allows; J1's reach against the "
+              "velocity limits' after 5 / 10 / 20 / 40 ms of moving: %.2f / %.2f / %.2f / %.2f\n",
+              100 * tightest, b.displacement(0, 0.005, m) / (m.qdot_max[0] * 0.005),
+              b.displacement(0, 0.010, m) / (m.qdot_max[0] * 0.010),
+              b.displacement(0, 0.020, m) / (m.qdot_max[0] * 0.020),
+              b.displacement(0, 0.040, m) / (m.qdot_max[0] * 0.040));
 }
 
 TEST(PhysicalLimit, NotBlockableWhenTheReactionComesAfterTheHit) {

@@ -7,7 +7,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <map>
+#include <mutex>
 #include <random>
+#include <string>
 
 namespace engarde {
 namespace {
@@ -194,7 +198,7 @@ void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction,
 
 // The stretches of moving time over which the physics bound holds one acceleration (s): short
 // ones first, where the box is small and the bound tight (the earliest blocks come 10-30 ms
-// after the reaction), then doubling up to the horizon.
+// after the reaction), then doubling up to sim.end.
 constexpr double kFirstStretch = 0.005;
 
 AccelerationBound limit_acceleration(const Scenario& s, double horizon, const PhysicalLimitOptions& o) {
@@ -209,11 +213,34 @@ AccelerationBound limit_acceleration(const Scenario& s, double horizon, const Ph
     }
     return out;
   }
+  // The bound depends on the world, Theta_0, the servo, sim.end and the reaction, not on the
+  // attack: it is computed once per process for them (a study's attacks share it) and only
+  // the table is made per run, up to its horizon.
+  char num[64];
+  std::string key = PhysicsWorld::mjcf(s);
+  for (double v : {s.sim.end, s.sim.dt, s.sim.servo_hz, o.reaction, o.acceleration_margin,
+                   static_cast<double>(o.acceleration_samples), static_cast<double>(o.seed)}) {
+    std::snprintf(num, sizeof num, "%.17g,", v);
+    key += num;
+  }
+  for (int i = 0; i < kJoints; ++i) std::snprintf(num, sizeof num, "%.17g,", s.defender_q0[i]), key += num;
+  static std::mutex mutex;
+  static std::map<std::string, AccelerationBound> known;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = known.find(key);
+    if (it != known.end()) {
+      out = it->second;
+      out.tabulate(m, horizon - o.reaction);
+      return out;
+    }
+  }
   PhysicsWorld world(s, PhysicsWorld::Stepping::kFine);
   std::mt19937_64 rng(o.seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const Vec6& tmax = m.dynamics.torque_max;
-  const double last = std::max(horizon - o.reaction, kFirstStretch);
+  // Stretches up to sim.end, which no horizon passes.
+  const double last = std::max(s.sim.end - o.reaction, kFirstStretch);
   // The servo's velocity loop, for MuJoCo's longest step h (semi-implicit Euler: the speed
   // after k steps is V (1 - (1 - w h)^k), as fast as the continuous loop at -ln(1 - w h) / h,
   // and each step moves at its end speed: the table is led by h).
@@ -259,6 +286,11 @@ AccelerationBound limit_acceleration(const Scenario& s, double horizon, const Ph
     if (until >= last) break;
   }
   if (servo_holds) out.servo_until = INFINITY;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    if (known.size() >= 16) known.clear();
+    known.emplace(key, out);
+  }
   out.tabulate(m, horizon - o.reaction);
   return out;
 }
