@@ -10,8 +10,9 @@
 //    most attacks land under either referee, so both simulate about the same stretch; 0 is the
 //    whole run (touch ends at the first touch, physics goes on to the hit or sim.end); -1 cuts
 //    each physics run where its touch run ended (the same stretch, the same cycles). limit 0
-//    leaves the physical limit out (it is the same kinematic computation under both referees,
-//    and a study computes it once per attack, not once per run).
+//    leaves the physical limit out (a study computes it once per attack, not once per run), 2
+//    the undefended replay too: the closed loop only, what the other variants of a study's
+//    attack pay.
 //  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
 //  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone, arms apart.
 // Run: build/referee_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
@@ -76,6 +77,7 @@ void BM_Paired(benchmark::State& state) {
   o.record_trajectory = false;
   o.reuse_attack_facts = false;
   o.physical_limit = state.range(1) == 1;
+  o.replay_undefended = state.range(1) != 2;  // 2: the closed loop only
   double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
   // Where the time goes, per run: SQP and QP iterations, the estimator's and the controller's
   // wall time, MuJoCo steps.
@@ -131,7 +133,7 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
-    ->ArgsProduct({{150, 0, -1}, {1, 0}})
+    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}})
     ->ArgNames({"end_ms", "limit"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)

@@ -11,6 +11,7 @@
 
 #include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/physics_world.hpp"
+#include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/simulator.hpp"
 #include "engarde/simulation/study.hpp"
 #include "test_support.hpp"
@@ -250,6 +251,42 @@ TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
               b.displacement(0, 0.010, m) / (m.qdot_max[0] * 0.010),
               b.displacement(0, 0.020, m) / (m.qdot_max[0] * 0.020),
               b.displacement(0, 0.040, m) / (m.qdot_max[0] * 0.040));
+}
+
+// The touch referee's kinematic arm with a robot file's qddot_max: its speed changes by at most
+// qddot_max dt a step, so full-speed commands either way and switched every step keep it inside
+// the box the limit assumes (led by dt / 2); the last step uses all of it.
+TEST(PhysicalLimit, TouchArmWithAnAccelerationLimitStaysWithinTheBox) {
+  Scenario s = test::example1();
+  s.scene.defender.model.qddot_max = Vec6::Constant(150.0);
+  const ArmModel& m = s.scene.defender.model;
+  const double r = 0.020, dt = s.sim.dt;
+  PhysicalLimitOptions o;
+  o.reaction = r;
+  const AccelerationBound b = limit_acceleration(s, 0.2, o);
+  ASSERT_FALSE(b.reach.empty());
+  for (int pattern = 0; pattern < 3; ++pattern) {
+    const auto world = make_referee(s);
+    Vec6 prev = Vec6::Zero();
+    double used = 0.0;
+    for (long k = 0; k * dt < 0.2; ++k) {
+      const double t = k * dt;
+      Vec6 cmd = m.qdot_max * (pattern == 1 ? -1.0 : 1.0);
+      if (pattern == 2 && k % 2) cmd = -cmd;
+      world->advance(t + 1e-9 < r ? Vec6::Zero() : cmd, t, dt);
+      const Vec6 q = world->defender_q(), v = world->defender_qdot();
+      for (int i = 0; i < 5; ++i) {
+        ASSERT_LE(std::abs(v[i] - prev[i]), 150.0 * dt + 1e-9) << "joint " << i + 1 << " step " << k;
+        const double bound = b.displacement(i, t + dt - r, m);
+        ASSERT_LE(std::abs(q[i] - s.defender_q0[i]), bound + 1e-12) << "joint " << i + 1 << " step " << k;
+        if (bound > 1e-3) used = std::max(used, std::abs(q[i] - s.defender_q0[i]) / bound);
+      }
+      prev = v;
+    }
+    if (pattern < 2) {
+      EXPECT_GT(used, 0.99);  // full speed one way: the bound is tight
+    }
+  }
 }
 
 TEST(PhysicalLimit, NotBlockableWhenTheReactionComesAfterTheHit) {

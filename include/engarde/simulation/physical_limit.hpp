@@ -1,7 +1,8 @@
 #pragma once
 /// @file physical_limit.hpp
 /// @brief The physical limit of a defence (SPEC 6.4, docs/limit.md): the earliest time at which
-/// ANY defender with the arm's joint-position and speed limits, starting from Theta_0 after a
+/// ANY defender with the arm's joint-position, speed and acceleration limits (the referee's arm),
+/// starting from Theta_0 after a
 /// reaction time and knowing the whole attack in advance, could put its blade on the attacker's
 /// blade before the attacker's blade reaches a target.
 ///
