@@ -2,9 +2,8 @@
 /// @file physical_limit.hpp
 /// @brief The physical limit of a defence (SPEC 6.4, docs/limit.md): the earliest time at which
 /// ANY defender with the arm's joint-position, speed and acceleration limits (the referee's arm),
-/// starting from Theta_0 after a
-/// reaction time and knowing the whole attack in advance, could put its blade on the attacker's
-/// blade before the attacker's blade reaches a target.
+/// starting from Theta_0 after a reaction time and knowing the whole attack in advance, could put
+/// its blade on the attacker's blade before the attacker's blade reaches a target.
 ///
 /// Model. The defender stands still at Theta_0 until the reaction time t_r, then moves each joint
 /// independently at up to qdot_max_i, changing its speed at up to an acceleration A_i
