@@ -8,6 +8,7 @@
 #include <random>
 
 #include "engarde/io/defender_config.hpp"
+#include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/simulator.hpp"
 
@@ -242,13 +243,24 @@ TEST(PhysicsWorld, AdaptiveSteppingSeesWhatTheFineStepsSee) {
 
 // Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
 // finds no contact there anyway, so the state must be the same to the last bit as with it on,
-// through a parry that stops the thrust, a graze and a moving defender.
+// through a parry that stops the thrust, a graze, a moving defender and one generated attack of
+// each kind.
 TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
   Vec6 moving;
   moving << 0.5, -0.8, 0.6, 0.0, 1.0, 0.0;  // rad/s
-  const std::pair<Scenario, Vec6> cases[] = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
-                                             {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
-                                             {example1(), moving}};
+  std::vector<std::pair<Scenario, Vec6>> cases = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
+                                                  {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
+                                                  {example1(), moving}};
+  // ... and one generated attack of each kind against the defender sweeping its blade.
+  AttackGeneratorOptions g;
+  g.count = 4;
+  g.seed = 7;
+  g.mix = {0.25, 0.25, 0.25, 0.25};
+  for (const GeneratedAttack& a : generate_attack_set(example1(), g)) {
+    Scenario s = example1();
+    s.attack = a.segments;
+    cases.emplace_back(s, moving);
+  }
   int contacts = 0;
   for (const auto& [s, ud] : cases) {
     PhysicsWorld skip(s), full(s);
