@@ -8,9 +8,11 @@
 //    default 20 ms reaction), each run once under touch and then under physics, in thread CPU
 //    time; the counters are per run, and `ratio` is physics over touch. end_ms 150 cuts every run at 150 ms, before
 //    most attacks land under either referee, so both simulate about the same stretch; 0 is the
-//    whole run (touch ends at the first touch, physics goes on to the hit or sim.end). limit 0
-//    leaves the physical limit out (it is the same kinematic computation under both referees,
-//    and a study computes it once per attack, not once per run).
+//    whole run (touch ends at the first touch, physics goes on to the hit or sim.end); -1 cuts
+//    each physics run where its touch run ended (the same stretch, the same cycles). limit 0
+//    leaves the physical limit out (a study computes it once per attack, not once per run), 2
+//    the undefended replay too: the closed loop only, what the other variants of a study's
+//    attack pay.
 //  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
 //  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone, arms apart.
 // Run: build/referee_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
@@ -18,11 +20,15 @@
 
 #include <time.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <string>
 #include <vector>
 
 #include "engarde/io/study.hpp"
+#include "engarde/simulation/physical_limit.hpp"
+#include "engarde/simulation/physics_world.hpp"
 #include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/study.hpp"
 #include "engarde/simulation/simulator.hpp"
@@ -38,10 +44,10 @@ engarde::Scenario scenario(bool physics, double end_ms) {
 }
 
 // The first ten runs of referee.toml's "rhe" variant, under the given referee.
-std::vector<engarde::Scenario> attacks(bool physics, double end_ms) {
+std::vector<engarde::Scenario> attacks(bool physics, double end_ms, int count = 10) {
   const engarde::StudySpec spec = engarde::load_study(std::string(ENGARDE_SOURCE_DIR) + "/examples/referee.toml");
   engarde::StudySpec small = spec;
-  small.generator.count = 10;
+  small.generator.count = count;
   small.variants.clear();
   for (const engarde::StudyVariant& v : spec.variants)
     if (v.name == "rhe") small.variants.push_back(v);
@@ -65,23 +71,38 @@ double thread_cpu_seconds() {
 // two halves does not bias the ratio.
 void BM_Paired(benchmark::State& state) {
   const double end_ms = static_cast<double>(state.range(0));
-  const std::vector<engarde::Scenario> touch = attacks(false, end_ms), physics = attacks(true, end_ms);
+  const std::vector<engarde::Scenario> touch = attacks(false, std::max(0.0, end_ms));
+  std::vector<engarde::Scenario> physics = attacks(true, std::max(0.0, end_ms));
   engarde::SimOptions o;
   o.record_trajectory = false;
   o.reuse_attack_facts = false;
   o.physical_limit = state.range(1) == 1;
+  o.replay_undefended = state.range(1) != 2;  // 2: the closed loop only
   double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
+  // Where the time goes, per run: SQP and QP iterations, the estimator's and the controller's
+  // wall time, MuJoCo steps.
+  double sqp[2] = {0, 0}, qp[2] = {0, 0}, est[2] = {0, 0}, rhc[2] = {0, 0}, steps[2] = {0, 0};
   for (auto _ : state) {
     for (size_t a = 0; a < touch.size(); ++a) {
       for (int k = 0; k < 2; ++k) {
         const double t0 = thread_cpu_seconds();
         const auto w0 = std::chrono::steady_clock::now();
         const engarde::RunResult r = engarde::simulate(k == 0 ? touch[a] : physics[a], o);
+        // end_ms -1: the physics run is cut where the touch run ended (its first touch or hit),
+        // so both simulate the same stretch and run the same cycles.
+        if (k == 0 && end_ms < 0) physics[a].sim.end = r.end_time;
         cpu[k] += thread_cpu_seconds() - t0;
         wall[k] += std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
         simulated[k] += r.end_time;
         cycles[k] += static_cast<double>(r.cycles.size());
         world[k] += r.world_time;
+        steps[k] += static_cast<double>(r.physics_steps);
+        for (const engarde::CycleRecord& c : r.cycles) {
+          sqp[k] += c.step.controller.iterations;
+          qp[k] += c.step.controller.qp_iterations;
+          est[k] += c.step.estimator.wall_time;
+          rhc[k] += c.step.controller.wall_time;
+        }
         if (k == 0 && r.limit) limit += r.limit->wall_time;
         benchmark::DoNotOptimize(r.outcome);
       }
@@ -102,13 +123,95 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_wall_ms"] = wall[1] / n * 1e3;
   state.counters["touch_world_ms"] = world[0] / n * 1e3;
   state.counters["physics_world_ms"] = world[1] / n * 1e3;
+  for (int k = 0; k < 2; ++k) {
+    const std::string who = k == 0 ? "touch_" : "physics_";
+    state.counters[who + "sqp_iters"] = sqp[k] / n;
+    state.counters[who + "qp_iters"] = qp[k] / n;
+    state.counters[who + "est_ms"] = est[k] / n * 1e3;
+    state.counters[who + "rhc_ms"] = rhc[k] / n * 1e3;
+  }
+  state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
-    ->ArgsProduct({{150, 0}, {1, 0}})
+    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}})
     ->ArgNames({"end_ms", "limit"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();
+
+// The physical limit alone (docs/limit.md) of the first N attacks of referee.toml under its
+// referee (physics), without running any defender: how many are blockable, the median earliest
+// block, and the acceleration bound it assumed (the first attack's). range(1) = 0
+// assumes the velocity limits only, as before the acceleration bound.
+void BM_LimitOfStudy(benchmark::State& state) {
+  const std::vector<engarde::Scenario> runs = attacks(true, 0, static_cast<int>(state.range(0)));
+  engarde::PhysicalLimitOptions o;
+  o.acceleration = state.range(1) == 1;
+  int blockable = 0;
+  double evaluations = 0, solves = 0, accel_cpu = 0;
+  std::vector<double> earliest;
+  engarde::AccelerationBound accel;
+  for (auto _ : state) {
+    blockable = 0;
+    earliest.clear();
+    for (const engarde::Scenario& s : runs) {
+      o.reaction = engarde::default_reaction_time(s);
+      const engarde::PhysicalLimit lim = engarde::physical_limit(s, engarde::undefended_hit_time(s), o);
+      blockable += lim.blockable;
+      evaluations += lim.evaluations;
+      solves += lim.local_solves;
+      const double t0 = thread_cpu_seconds();
+      benchmark::DoNotOptimize(engarde::limit_acceleration(s, lim.horizon, o));
+      accel_cpu += thread_cpu_seconds() - t0;
+      if (lim.earliest_block) earliest.push_back(*lim.earliest_block);
+      if (&s == &runs.front()) accel = lim.acceleration;
+    }
+  }
+  std::sort(earliest.begin(), earliest.end());
+  state.counters["attacks"] = static_cast<double>(runs.size());
+  state.counters["evaluations"] = evaluations / static_cast<double>(runs.size());
+  state.counters["solves"] = solves / static_cast<double>(runs.size());
+  // CPU of limit_acceleration alone (once more after the limit: the per-scene part is cached)
+  state.counters["acceleration_cpu_ms"] = accel_cpu / static_cast<double>(runs.size()) * 1e3;
+  state.counters["blockable"] = blockable;
+  state.counters["median_earliest_ms"] = earliest.empty() ? -1 : earliest[earliest.size() / 2] * 1e3;
+  state.counters["servo_rate"] = accel.servo_rate;
+  state.counters["lead_ms"] = accel.lead * 1e3;
+  state.counters["bias_share"] = accel.bias_share;
+  state.counters["servo_until_ms"] = accel.servo_until * 1e3;
+  // The first attack's bound, rad/s^2: over the first stretch (5 ms of moving) and the last.
+  for (size_t k : {size_t{0}, accel.qddot.size() - 1})
+    for (int i = 0; i < 6 && k < accel.qddot.size(); ++i)
+      state.counters[(k == 0 ? "first_qddot_" : "last_qddot_") + std::to_string(i + 1)] = accel.qddot[k][i];
+}
+BENCHMARK(BM_LimitOfStudy)
+    ->ArgsProduct({{10, 200}, {0, 1}})
+    ->ArgNames({"attacks", "acceleration"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+// The judged world alone, with MuJoCo's collision detection skipped while the blades are apart
+// (skip 1, the default) or run at every MuJoCo step (skip 0, as before): each of the ten attacks
+// against a still defender up to its hit or sim.end (the undefended replay), in thread CPU time.
+void BM_World(benchmark::State& state) {
+  const std::vector<engarde::Scenario> runs = attacks(true, 0);
+  double cpu = 0, steps = 0;
+  for (auto _ : state) {
+    for (const engarde::Scenario& s : runs) {
+      const double t0 = thread_cpu_seconds();
+      engarde::PhysicsWorld w(s);
+      w.set_contact_skip(state.range(0) == 1);
+      for (long k = 0; k * s.sim.dt < s.sim.end; ++k)
+        if (w.advance(engarde::Vec6::Zero(), s.sim.dt).hit) break;
+      cpu += thread_cpu_seconds() - t0;
+      steps += static_cast<double>(w.fine_steps() + w.coarse_steps());
+    }
+  }
+  const double n = static_cast<double>(runs.size() * state.iterations());
+  state.counters["cpu_ms_per_run"] = cpu / n * 1e3;
+  state.counters["steps_per_run"] = steps / n;
+}
+BENCHMARK(BM_World)->Arg(0)->Arg(1)->ArgName("skip")->Unit(benchmark::kMillisecond)->Iterations(3);
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));
