@@ -32,6 +32,22 @@ namespace engarde {
 
 class RhcProblem;
 
+/// @brief The controller's QP options: QpOptions' defaults but for the starting multipliers,
+/// init_dual = 100 instead of 1 (each side starts at slack max(value, 1) and multiplier
+/// 100 / slack). The controller's rows are in mm with gradients of ~10 .. 500 mm/rad and an
+/// elastic price of 1e3 per mm, and its QP gradient has |g|_inf ~ 70 .. 90: multipliers of 1
+/// start far below the scale of the solution's, and the elastic sides violated at the
+/// linearisation point (sigma mu ~ 1e3 x their violation) far above the hard sides' t lam = 1.
+/// Measured on the default controller (one QP per cycle) over 30 baselines attacks
+/// (docs/performance.md, issue 19): interior-point iterations per QP median / p90 / p99
+/// 23 / 29 / 34 -> 19 / 25 / 30, the same attacks blocked. (10 / 30 / 300 / 1000: 20 / 19 /
+/// 19 / 19 median; init_slack 0.1 .. 100 did not help.)
+inline QpOptions controller_qp_options() {
+  QpOptions o;
+  o.init_dual = 100.0;
+  return o;
+}
+
 struct SqpOptions {
   /// SQP iterations per solve (measured: 10 lose Example 1, docs/performance.md). `Rhc` sets
   /// it from the scenario's controller.sqp_iterations.
@@ -81,7 +97,7 @@ struct SqpOptions {
   int polish_steps = 3;
   double polish_cost_change = 1e-4;
   double polish_max_step = 1e-2;
-  QpOptions qp;
+  QpOptions qp = controller_qp_options();
   /// A QP that stopped at its iteration limit or failed numerically (its normal matrix no longer
   /// factorises) is used only when its last iterate is primal feasible to qp.primal_tol, with a
   /// relative dual residual and a mean complementarity (relative to 1 + |g|_inf) below these
