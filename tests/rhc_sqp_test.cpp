@@ -335,6 +335,40 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
   EXPECT_TRUE(error_names({{"controller.sqp_retry", "\"warm\""}}, "controller.sqp_retry"));
 }
 
+// The joint-bound and trust-region sides that the speed rows imply are left out of each QP
+// (SqpOptions::drop_implied_bounds): the feasible set is the same, so the one QP of the real-time
+// iteration from a cold start gives a plan of the same cost and violation with them and without
+// them, at every fixed state of Example 1's oracle loop. (Not the same commands: the convexified
+// Hessian's floor, 1e-4, leaves directions so flat that two plans solved to the QP's tolerance
+// differ by up to 2 rad/s at a cost 1e-5 apart.) Measured: cost within 9.7e-6 and the largest
+// violation (39 .. 178 mm) within 6.4e-5, relative. Seen failing with every lower bound side
+// left out, implied or not: cost 0.63 and violation 1.4 apart.
+TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
+  const Scenario sc = load_scenario(
+      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
+                                 {"controller.sqp_retry", "\"none\""}});
+  RhcOptions kept = options_from_env(), dropped = kept;
+  kept.sqp.drop_implied_bounds = false;
+  dropped.sqp.drop_implied_bounds = true;
+  Rhc a(sc.scene, sc.controller, kept), b(sc.scene, sc.controller, dropped);
+  const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
+  double worst_cost = 0.0, worst_violation = 0.0;
+  for (size_t i = 0; i < states.size(); ++i) {
+    const RhcInput in = oracle_input(sc, i * sc.defender.t_int, states[i]);
+    RhcSummary sa, sb;
+    a.solve_cold(in, &sa);
+    b.solve_cold(in, &sb);
+    ASSERT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
+    worst_cost = std::max(worst_cost, std::abs(sa.cost - sb.cost) / (1.0 + std::abs(sa.cost)));
+    worst_violation = std::max(worst_violation, std::abs(sa.max_violation - sb.max_violation) /
+                                                    (1.0 + sa.max_violation));
+  }
+  std::printf("with and without the implied bounds: cost %.2g, violation %.2g apart (relative)\n",
+              worst_cost, worst_violation);
+  EXPECT_LT(worst_cost, 1e-4);
+  EXPECT_LT(worst_violation, 1e-3);
+}
+
 // gamma1 = 0 leaves the epigraph variable s without cost or curvature; the SQP's QP must still
 // be regular (it failed numerically on every state before the H_ss floor) and match IPOPT.
 TEST(RhcSqp, Gamma1ZeroStillSolves) {

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <stdexcept>
 
 #include "engarde/control/rhc_problem.hpp"
 
@@ -81,6 +82,12 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
       jac_kind_[e] = 2;
     }
   }
+  // The speed row of node k's joint j (k -> k + 1), as RhcProblem lays them out: 6 k + j.
+  speed_row_.assign(6 * N_, 0);
+  for (int r = 0; r < 6 * N_; ++r) speed_row_[r] = r;
+  for (int r = 0; r < 6 * N_; ++r)
+    if (p_->row_kind(r) != RhcRow::kSpeed)
+      throw std::logic_error("RhcSqp: rows 0 .. 6N - 1 must be the speed rows");
   elastic_row_.assign(m_, false);
   merit_row_.assign(m_, false);
   for (int r = 0; r < m_; ++r) {
@@ -211,6 +218,33 @@ void RhcSqp::build_qp(const double* x) {
   qp_.g_s = grad_[is];
   qp_.s_lo = xl_[is] - x[is];
   qp_.s_hi = kInf;
+  if (opt_.drop_implied_bounds) drop_implied_bounds();
+}
+
+// A bound side that the hard speed rows imply is left out of the QP (its bound set to +-kInf):
+// node 0 is fixed, so the step of node k's joint j lies within the sum of the speed rows' step
+// ranges up to k, and a bound outside that range by more than kImpliedMargin can never be
+// active. The QP's feasible set is the same; it has fewer sides (each one a slack, a multiplier
+// and a complementarity pair in every interior-point iteration). The trust region's +-0.5 rad
+// and the joint limits are implied at most nodes past the first few. The margin covers the speed
+// rows' primal tolerance (qp.primal_tol, in rad/s, over at most N steps of T_disc).
+void RhcSqp::drop_implied_bounds() {
+  constexpr double kImpliedMargin = 1e-6;  // rad
+  for (int j = 0; j < 6; ++j) {
+    double lo = 0.0, hi = 0.0;  // the step's range at the node, rad
+    for (int k = 0; k < N_; ++k) {
+      const auto& R = qp_.rows[speed_row_[6 * k + j]];
+      const double c = R.next ? R.b[j] : R.a[j];  // the row's coefficient on node k + 1
+      if (!(c > 0.0) || R.lo <= -kInf || R.hi >= kInf) {
+        lo = -kInf;
+        hi = kInf;
+      }
+      lo = lo <= -kInf ? lo : lo + R.lo / c;
+      hi = hi >= kInf ? hi : hi + R.hi / c;
+      if (lo > -kInf && lo >= qp_.x_lo[k][j] + kImpliedMargin) qp_.x_lo[k][j] = -kInf;
+      if (hi < kInf && hi <= qp_.x_hi[k][j] - kImpliedMargin) qp_.x_hi[k][j] = kInf;
+    }
+  }
 }
 
 bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {

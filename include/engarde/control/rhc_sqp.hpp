@@ -97,6 +97,12 @@ struct SqpOptions {
   int polish_steps = 3;
   double polish_cost_change = 1e-4;
   double polish_max_step = 1e-2;
+  /// Leave out of each QP the joint-bound and trust-region sides that the hard speed rows
+  /// imply (RhcSqp::drop_implied_bounds): the same feasible set with fewer sides. `Rhc` turns it
+  /// off for more than one SQP iteration (rhc.cpp says why). Measured on the default controller
+  /// (one QP per cycle), 40 baselines attacks in one minute: RHC thread CPU median 0.735 -> 0.595
+  /// ms, the same interior-point iterations (20), 17 against 16 blocked.
+  bool drop_implied_bounds = true;
   QpOptions qp = controller_qp_options();
   /// A QP that stopped at its iteration limit or failed numerically (its normal matrix no longer
   /// factorises) is used only when its last iterate is primal feasible to qp.primal_tol, with a
@@ -158,6 +164,7 @@ class RhcSqp {
   double merit(const double* x, bool* ok, double* f, double* viol);
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
+  void drop_implied_bounds();
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
   // *f and *viol when a correction lowers the violation; true when x is then feasible.
   bool polish(double* x, double* f, double* viol, SqpSummary* sum);
@@ -168,6 +175,7 @@ class RhcSqp {
   BlockTridiagonalQp qp_;
   // Where each Jacobian nonzero goes in the QP rows: kind 0 = a, 1 = b, 2 = c, 3 = ignored.
   std::vector<int> jac_row_, jac_kind_, jac_j_;
+  std::vector<int> speed_row_;  // the speed row of node k's joint j, k -> k + 1, at 6 k + j
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
