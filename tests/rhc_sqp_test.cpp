@@ -369,6 +369,33 @@ TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
   EXPECT_LT(worst_violation, 1e-3);
 }
 
+// The controller's QP starts its multipliers at 100 (controller_qp_options), not at QpOptions'
+// 1: along Example 1's fixed states the real-time iteration's QPs, each from a cold start, take
+// fewer interior-point iterations in all, with the same statuses. Measured: 324 against 366.
+// Seen failing with controller_qp_options' init_dual at 1 (366 against 366).
+TEST(RhcSqp, ControllerQpStartTakesFewerIterations) {
+  const Scenario sc = load_scenario(
+      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
+                                 {"controller.sqp_retry", "\"none\""}});
+  RhcOptions ours = options_from_env(), unit = ours;
+  unit.sqp.qp = QpOptions{};
+  Rhc a(sc.scene, sc.controller, ours), b(sc.scene, sc.controller, unit);
+  const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
+  int it_ours = 0, it_unit = 0;
+  for (size_t i = 0; i < states.size(); ++i) {
+    const RhcInput in = oracle_input(sc, i * sc.defender.t_int, states[i]);
+    RhcSummary sa, sb;
+    a.solve_cold(in, &sa);
+    b.solve_cold(in, &sb);
+    EXPECT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
+    it_ours += sa.qp_iterations;
+    it_unit += sb.qp_iterations;
+  }
+  std::printf("interior-point iterations along Example 1: %d (init_dual %g), %d (init_dual 1)\n",
+              it_ours, ours.sqp.qp.init_dual, it_unit);
+  EXPECT_LT(it_ours, it_unit);
+}
+
 // gamma1 = 0 leaves the epigraph variable s without cost or curvature; the SQP's QP must still
 // be regular (it failed numerically on every state before the H_ss floor) and match IPOPT.
 TEST(RhcSqp, Gamma1ZeroStillSolves) {
