@@ -8,6 +8,7 @@
 #include <random>
 
 #include "engarde/io/defender_config.hpp"
+#include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/simulator.hpp"
 
@@ -238,6 +239,48 @@ TEST(PhysicsWorld, AdaptiveSteppingSeesWhatTheFineStepsSee) {
     EXPECT_LT(adaptive.fine_steps(), fine.fine_steps() / 2);
     EXPECT_EQ(fine.coarse_steps(), 0);
   }
+}
+
+// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
+// finds no contact there anyway, so the state must be the same to the last bit as with it on,
+// through a parry that stops the thrust, a graze, a moving defender and one generated attack of
+// each kind.
+TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+  Vec6 moving;
+  moving << 0.5, -0.8, 0.6, 0.0, 1.0, 0.0;  // rad/s
+  std::vector<std::pair<Scenario, Vec6>> cases = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
+                                                  {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
+                                                  {example1(), moving}};
+  // ... and one generated attack of each kind against the defender sweeping its blade.
+  AttackGeneratorOptions g;
+  g.count = 4;
+  g.seed = 7;
+  g.mix = {0.25, 0.25, 0.25, 0.25};
+  for (const GeneratedAttack& a : generate_attack_set(example1(), g)) {
+    Scenario s = example1();
+    s.attack = a.segments;
+    cases.emplace_back(s, moving);
+  }
+  int contacts = 0;
+  for (const auto& [s, ud] : cases) {
+    PhysicsWorld skip(s), full(s);
+    full.set_contact_skip(false);
+    const double dt = s.sim.dt;
+    for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
+      const PhysicsStep a = skip.advance(ud, dt), b = full.advance(ud, dt);
+      ASSERT_EQ(a.contact, b.contact) << k;
+      ASSERT_EQ(a.hit, b.hit) << k;
+      ASSERT_EQ(a.max_contact_force, b.max_contact_force) << k;
+      for (Side side : {Side::kDefender, Side::kAttacker}) {
+        ASSERT_EQ(skip.q(side), full.q(side)) << k;
+        ASSERT_EQ(skip.qdot(side), full.qdot(side)) << k;
+      }
+      if (a.hit) break;
+    }
+    contacts += skip.contacts();
+    EXPECT_EQ(skip.coarse_steps(), full.coarse_steps());
+  }
+  EXPECT_GE(contacts, 2) << "the cases must include contacts";
 }
 
 TEST(Baselines, BlindDefenderGetsNoFrames) {

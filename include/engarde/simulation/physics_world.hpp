@@ -57,6 +57,21 @@ class PhysicsWorld {
   /// (mj_kinematics); for tests and for starting a run.
   void set_pose(const Vec6& q_defender, const Vec6& q_attacker);
 
+  /// @brief Whether MuJoCo's collision detection is skipped while the blades are apart (on by
+  /// default when the blades are the model's only colliding geoms; it changes no state, which
+  /// tests/physics_world_test.cpp checks by turning it off).
+  void set_contact_skip(bool on);
+
+  /// @brief One arm's joint-space dynamics at (q, qdot) from MuJoCo's model: the mass matrix
+  /// M (6 x 6) and the bias forces (Coriolis and gravity, N m: MuJoCo's qfrc_bias), so that
+  /// M qddot + bias = the joint torques before any contact. Moves that arm there: for a world
+  /// built to ask this (the physical limit's acceleration bound), not one being run.
+  void dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::Matrix<double, 6, 6>* M, Vec6* bias);
+
+  /// @brief The longest MuJoCo step this world takes for a simulation step of `dt` (s): a
+  /// coarse step's part, or the fine step when that is longer.
+  double longest_step(double dt) const;
+
   double time() const;
   Vec6 q(Side side) const;     ///< joint angles, rad (MuJoCo qpos)
   Vec6 qdot(Side side) const;  ///< joint velocities, rad/s (MuJoCo qvel)
@@ -82,6 +97,7 @@ class PhysicsWorld {
   };
   double blade_speed(Side side) const;
   Clearance clearance() const;
+  void stage1();
   void integrate(double h);
   bool try_coarse(double dt);
   void servo_torques();
@@ -102,6 +118,9 @@ class PhysicsWorld {
   double max_force_ = 0.0;
   double fine_h_ = 0.0;            // s: the MuJoCo step of the fine sub-steps
   bool stage1_done_ = false;       // mj_step1 already computed for the current state
+  bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
+  bool contact_skip_ = false;      // ... and are
+  double blade_radii_ = 0.0;       // m: the two blade capsules' radii
   long coarse_steps_ = 0, fine_steps_ = 0;
   std::vector<double> saved_;      // the state before a coarse step, to go back to
 };
