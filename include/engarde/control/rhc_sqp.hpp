@@ -32,6 +32,22 @@ namespace engarde {
 
 class RhcProblem;
 
+/// @brief The controller's QP options: QpOptions' defaults but for the starting multipliers,
+/// init_dual = 100 instead of 1 (each side starts at slack max(value, 1) and multiplier
+/// 100 / slack). The controller's rows are in mm with gradients of ~10 .. 500 mm/rad and an
+/// elastic price of 1e3 per mm, and its QP gradient has |g|_inf ~ 70 .. 90: multipliers of 1
+/// start far below the scale of the solution's, and the elastic sides violated at the
+/// linearisation point (sigma mu ~ 1e3 x their violation) far above the hard sides' t lam = 1.
+/// Measured on the default controller (one QP per cycle) over 30 baselines attacks
+/// (docs/performance.md, issue 19): interior-point iterations per QP median / p90 / p99
+/// 23 / 29 / 34 -> 19 / 25 / 30, the same attacks blocked. (10 / 30 / 300 / 1000: 20 / 19 /
+/// 19 / 19 median; init_slack 0.1 .. 100 did not help.)
+inline QpOptions controller_qp_options() {
+  QpOptions o;
+  o.init_dual = 100.0;
+  return o;
+}
+
 struct SqpOptions {
   /// SQP iterations per solve (measured: 10 lose Example 1, docs/performance.md). `Rhc` sets
   /// it from the scenario's controller.sqp_iterations.
@@ -81,7 +97,13 @@ struct SqpOptions {
   int polish_steps = 3;
   double polish_cost_change = 1e-4;
   double polish_max_step = 1e-2;
-  QpOptions qp;
+  /// Leave out of each QP the joint-bound and trust-region sides that the hard speed rows
+  /// imply (RhcSqp::drop_implied_bounds): the same feasible set with fewer sides. `Rhc` turns it
+  /// off for more than one SQP iteration (rhc.cpp says why). Measured on the default controller
+  /// (one QP per cycle), 40 baselines attacks in one minute: RHC thread CPU median 0.735 -> 0.595
+  /// ms, the same interior-point iterations (20), 17 against 16 blocked.
+  bool drop_implied_bounds = true;
+  QpOptions qp = controller_qp_options();
   /// A QP that stopped at its iteration limit or failed numerically (its normal matrix no longer
   /// factorises) is used only when its last iterate is primal feasible to qp.primal_tol, with a
   /// relative dual residual and a mean complementarity (relative to 1 + |g|_inf) below these
@@ -142,6 +164,7 @@ class RhcSqp {
   double merit(const double* x, bool* ok, double* f, double* viol);
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
+  void drop_implied_bounds();
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
   // *f and *viol when a correction lowers the violation; true when x is then feasible.
   bool polish(double* x, double* f, double* viol, SqpSummary* sum);
@@ -152,6 +175,7 @@ class RhcSqp {
   BlockTridiagonalQp qp_;
   // Where each Jacobian nonzero goes in the QP rows: kind 0 = a, 1 = b, 2 = c, 3 = ignored.
   std::vector<int> jac_row_, jac_kind_, jac_j_;
+  std::vector<int> speed_row_;  // the speed row of node k's joint j, k -> k + 1, at 6 k + j
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
