@@ -5,6 +5,8 @@
 // rung; the options are checked.
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -343,26 +345,36 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
 // differ by up to 2 rad/s at a cost 1e-5 apart.) Measured: cost within 9.7e-6 and the largest
 // violation (39 .. 178 mm) within 6.4e-5, relative. Seen failing with every lower bound side
 // left out, implied or not: cost 0.63 and violation 1.4 apart.
-TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
+// Example 1 with the real-time iteration (one QP per cycle): two controllers, one per set of
+// options, each solve every oracle state along its closed loop from a cold start, and `each`
+// is given the two summaries.
+void along_example1_rti(const RhcOptions& a_options, const RhcOptions& b_options,
+                        const std::function<void(const RhcSummary&, const RhcSummary&)>& each) {
   const Scenario sc = load_scenario(
       "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
                                  {"controller.sqp_retry", "\"none\""}});
-  RhcOptions kept = options_from_env(), dropped = kept;
-  kept.sqp.drop_implied_bounds = false;
-  dropped.sqp.drop_implied_bounds = true;
-  Rhc a(sc.scene, sc.controller, kept), b(sc.scene, sc.controller, dropped);
+  Rhc a(sc.scene, sc.controller, a_options), b(sc.scene, sc.controller, b_options);
   const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
-  double worst_cost = 0.0, worst_violation = 0.0;
   for (size_t i = 0; i < states.size(); ++i) {
     const RhcInput in = oracle_input(sc, i * sc.defender.t_int, states[i]);
     RhcSummary sa, sb;
     a.solve_cold(in, &sa);
     b.solve_cold(in, &sb);
+    each(sa, sb);
+  }
+}
+
+TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
+  RhcOptions kept = options_from_env(), dropped = kept;
+  kept.sqp.drop_implied_bounds = false;
+  dropped.sqp.drop_implied_bounds = true;
+  double worst_cost = 0.0, worst_violation = 0.0;
+  along_example1_rti(kept, dropped, [&](const RhcSummary& sa, const RhcSummary& sb) {
     ASSERT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
     worst_cost = std::max(worst_cost, std::abs(sa.cost - sb.cost) / (1.0 + std::abs(sa.cost)));
     worst_violation = std::max(worst_violation, std::abs(sa.max_violation - sb.max_violation) /
                                                     (1.0 + sa.max_violation));
-  }
+  });
   std::printf("with and without the implied bounds: cost %.2g, violation %.2g apart (relative)\n",
               worst_cost, worst_violation);
   EXPECT_LT(worst_cost, 1e-4);
@@ -374,23 +386,14 @@ TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
 // fewer interior-point iterations in all, with the same statuses. Measured: 324 against 366.
 // Seen failing with controller_qp_options' init_dual at 1 (366 against 366).
 TEST(RhcSqp, ControllerQpStartTakesFewerIterations) {
-  const Scenario sc = load_scenario(
-      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
-                                 {"controller.sqp_retry", "\"none\""}});
   RhcOptions ours = options_from_env(), unit = ours;
   unit.sqp.qp = QpOptions{};
-  Rhc a(sc.scene, sc.controller, ours), b(sc.scene, sc.controller, unit);
-  const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
   int it_ours = 0, it_unit = 0;
-  for (size_t i = 0; i < states.size(); ++i) {
-    const RhcInput in = oracle_input(sc, i * sc.defender.t_int, states[i]);
-    RhcSummary sa, sb;
-    a.solve_cold(in, &sa);
-    b.solve_cold(in, &sb);
+  along_example1_rti(ours, unit, [&](const RhcSummary& sa, const RhcSummary& sb) {
     EXPECT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
     it_ours += sa.qp_iterations;
     it_unit += sb.qp_iterations;
-  }
+  });
   std::printf("interior-point iterations along Example 1: %d (init_dual %g), %d (init_dual 1)\n",
               it_ours, ours.sqp.qp.init_dual, it_unit);
   EXPECT_LT(it_ours, it_unit);
