@@ -54,9 +54,15 @@ if(ENGARDE_SANITIZE)
   # compiles them about as fast (the three alone: 49.7 s, 48.7 s at -O1). tests/rhc_sqp_test.cpp
   # under ASan: 56 -> 46 s.
   # (The QP is three files since issue 21: its data, the normal equations, the interior point.)
+  # So are the arms' kinematics (src/model: sword_points, forward_kinematics) and what calls them
+  # in loops: the physical limit's search, the attack generator's reach checks, the referee, the
+  # blade distances. At -O1 Eigen's small fixed-size products stay calls, each checked by ASan:
+  # they were 45 % of tests/physical_limit_test.cpp's time (perf). Same compile time at -O2.
   set_source_files_properties(src/control/qp_block_tridiagonal.cpp
     src/control/qp_normal_equations.cpp src/control/qp_interior_point.cpp src/control/rhc_sqp.cpp
-    src/control/rhc_problem.cpp PROPERTIES COMPILE_OPTIONS "-O2")
+    src/control/rhc_problem.cpp src/model/arm.cpp src/model/scene.cpp
+    src/simulation/physical_limit.cpp src/simulation/attack_generator.cpp
+    src/simulation/referee.cpp src/simulation/contact.cpp PROPERTIES COMPILE_OPTIONS "-O2")
 endif()
 target_include_directories(engarde PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
@@ -104,10 +110,23 @@ if(ENGARDE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  # The suites whose slowest test takes longest under the sanitizers, with about that test's
+  # seconds in scripts/sanitize.sh (2 cores). ctest -j starts tests of a higher COST first, so
+  # that the run does not end with one long test alone on a core; a fresh CI machine has no
+  # Testing/Temporary/CTestCostData.txt of an earlier run to order them by.
+  set(ENGARDE_TEST_COSTS physical_limit_test=60 rhc_closed_loop_test=40 property_test=30
+    study_shard_test=30 bench_command_test=20 study_interrupt_test=20 simulator_test=20
+    study_test=20 rhc_test=15 faults_test=15 scene_test=15 estimator_test=15)
   # One executable per tests/<part>_test.cpp, named after it, so a part's tests build alone.
   file(GLOB ENGARDE_TESTS CONFIGURE_DEPENDS tests/*_test.cpp)
   foreach(src ${ENGARDE_TESTS})
     get_filename_component(name ${src} NAME_WE)
+    set(properties)
+    foreach(entry ${ENGARDE_TEST_COSTS})
+      if(entry MATCHES "^${name}=([0-9]+)$")
+        list(APPEND properties COST ${CMAKE_MATCH_1})
+      endif()
+    endforeach()
     add_executable(${name} ${src})
     target_include_directories(${name} PRIVATE tests)
     target_link_libraries(${name} PRIVATE engarde::engarde GTest::gtest_main
@@ -122,7 +141,21 @@ if(ENGARDE_BUILD_TESTS)
     else()
       target_precompile_headers(${name} REUSE_FROM ${engarde_first_test})
     endif()
-    gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+    if(name STREQUAL "study_shard_test")
+      # The whole study and its three shards, computed once for the suite (ctest runs each test
+      # in a process of its own) by a fixture test into the build folder; the suite's tests
+      # read them there (tests/study_shard_test.cpp).
+      set(shard_dir ENGARDE_SHARD_STUDY_DIR=${CMAKE_CURRENT_BINARY_DIR}/study_shard_fixture)
+      add_test(NAME StudyShards.ComputeTheStudyAndItsShards COMMAND ${name}
+        --gtest_filter=StudyShards.ThreeShardsMergedEqualTheWholeStudy
+        WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+      set_tests_properties(StudyShards.ComputeTheStudyAndItsShards PROPERTIES
+        FIXTURES_SETUP engarde_shard_study ENVIRONMENT "${shard_dir};ENGARDE_SHARD_STUDY_FRESH=1"
+        COST 1000)
+      list(APPEND properties FIXTURES_REQUIRED engarde_shard_study ENVIRONMENT ${shard_dir})
+    endif()
+    gtest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} DISCOVERY_TIMEOUT 60
+      PROPERTIES ${properties})
   endforeach()
   # The example program drives Example 1's arm to the end (with the SQP, which keeps it short
   # under the sanitizers): every command finite and in bounds.

@@ -14,7 +14,8 @@ endif()
 file(GLOB ENGARDE_FUZZED_SOURCES CONFIGURE_DEPENDS
   ${PROJECT_SOURCE_DIR}/src/model/*.cpp ${PROJECT_SOURCE_DIR}/src/estimation/*.cpp
   ${PROJECT_SOURCE_DIR}/src/io/scenario.cpp)
-set_source_files_properties(${ENGARDE_FUZZED_SOURCES} TARGET_DIRECTORY engarde PROPERTIES
+# (APPEND: the top-level CMakeLists.txt gives some of them -O2.)
+set_property(SOURCE ${ENGARDE_FUZZED_SOURCES} TARGET_DIRECTORY engarde APPEND PROPERTY
   COMPILE_OPTIONS "-fsanitize=fuzzer-no-link;-fsanitize-coverage-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/coverage_ignorelist.txt")
 
 foreach(name scenario_fuzzer frames_fuzzer)

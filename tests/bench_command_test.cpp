@@ -9,10 +9,12 @@
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "cli_support.hpp"
+#include "study_support.hpp"
 #include "engarde/viz/gnuplot.hpp"
 
 namespace engarde {
@@ -25,13 +27,26 @@ int count_lines_starting(const std::string& text, const std::string& prefix) {
   return n;
 }
 
-// The converged SQP on two attacks: the table's rows, and as many miss lines as the summary
-// counts misses (when written, none: 8 of 8 within; the next test has misses).
+// examples/baselines.toml with `attacks` generated attacks instead of its 200, written into
+// `dir`. (`--attacks N` replays the first N, but the study still generates all 200: that was
+// most of each test's time under the sanitizers.)
+std::string small_baselines(const test::ScratchDir& dir, int attacks) {
+  std::string text = test::example_text("baselines.toml");
+  const std::string count = "\ncount = 200\n";
+  const size_t at = text.find(count);
+  if (at == std::string::npos) throw std::runtime_error("examples/baselines.toml: no count = 200");
+  text.replace(at, count.size(), "\ncount = " + std::to_string(attacks) + "\n");
+  return test::write_study(dir / "baselines.toml", text);
+}
+
+// The converged SQP on one attack, IPOPT on every other cycle: the table's rows, and as many
+// miss lines as the summary counts misses (when written, none: 6 of 6 within; the next test has
+// misses).
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "2", "--solver", "sqp", "--ipopt-every",
-       "4", "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=20", "--set",
+      {"bench", small_baselines(dir, 1), "--solver", "sqp", "--ipopt-every", "2",
+       "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=20", "--set",
        "controller.sqp_retry=\"cold\""},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -59,12 +74,13 @@ TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
 }
 
 // One QP per cycle is never within 1 % of IPOPT (docs/performance.md), so every compared cycle
-// is a miss, and each must be named, with its run, cycle and cost against IPOPT's.
+// is a miss, and each must be named, with its run, cycle and cost against IPOPT's (one attack,
+// IPOPT on every 4th cycle from the first: 3 compared when written).
 TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
-       "1", "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=1",
+      {"bench", small_baselines(dir, 1), "--solver", "sqp", "--ipopt-every", "4",
+       "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=1",
        "--set", "controller.sqp_retry=\"none\""},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -80,14 +96,14 @@ TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
 
 // --out DIR: bench.json holds the table's counts, cycles.csv one row per replayed cycle whose
 // `within` column agrees with them and with the row's own cost and violation columns, and the
-// two figures are drawn. The one-QP controller on three attacks, which is cheap (every
+// two figures are drawn. The one-QP controller on one attack, which is cheap (every
 // compared cycle a miss, so the within-1 % count itself is 0: the per-row check carries it).
 TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   test::ScratchDir dir("bench");
   const std::filesystem::path out = dir / "out";
   const test::CliResult r = test::run_cli(
-      {"bench", "examples/baselines.toml", "--attacks", "3", "--solver", "sqp", "--ipopt-every",
-       "2", "--no-measured-delay", "--set", "controller.sqp_iterations=1", "--set",
+      {"bench", small_baselines(dir, 1), "--solver", "sqp", "--ipopt-every", "3",
+       "--no-measured-delay", "--set", "controller.sqp_iterations=1", "--set",
        "controller.sqp_retry=\"none\"", "--out", out.string()},
       dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -131,7 +147,7 @@ TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
     EXPECT_EQ(within, ok ? "1" : "0") << line;
   }
   EXPECT_EQ(rows, cycles);
-  // IPOPT ran on every other cycle of each run, and converged on the compared ones.
+  // IPOPT ran on every third cycle of each run, and converged on the compared ones.
   EXPECT_GE(with_reference, compared);
   EXPECT_LT(with_reference, cycles);
   EXPECT_EQ(marked, compared);

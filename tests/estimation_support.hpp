@@ -55,6 +55,19 @@ inline AttackerEstimate truth(const Scenario& s, double t) {
 /// Largest error over joints 1-5 (joint 6 turns the sword about its axis: unobservable).
 inline double max_err5(const Vec6& a, const Vec6& b) { return (a - b).head<5>().cwiseAbs().maxCoeff(); }
 
+/// Runs an estimator as the defender does: the frames up to each update time added, an update
+/// every 15 ms from 15 ms to t_end (s). Returns the last update's summary.
+inline EstimatorSummary update_every_15_ms(Estimator* est, const std::vector<Frame>& frames, double t_end) {
+  size_t i = 0;
+  EstimatorSummary sum;
+  for (int k = 1; 0.015 * k <= t_end + 1e-9; ++k) {
+    const double t = 0.015 * k;
+    while (i < frames.size() && frames[i].time <= t + 1e-9) est->add_frame(frames[i++]);
+    est->update(t, &sum);
+  }
+  return sum;
+}
+
 // The RHE's window gradient (RheEstimator::window_cost) against central differences at `trials`
 // random points around its solution (angles +-0.05 rad, speeds +-0.5 rad/s), to 1e-6 relative.
 inline void expect_window_gradient_matches_differences(const RheEstimator& est, std::mt19937& rng,

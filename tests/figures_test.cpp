@@ -434,6 +434,37 @@ TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
   EXPECT_NE(slurp((dir / "block_rate.svg").string()).find("3 of 4"), std::string::npos);
 }
 
+// A study whose variants ran no estimator (the oracle) and no controller (the static defender)
+// has no estimation errors and no solve times: every figure is still drawn, those two panels
+// saying why they are empty (gnuplot refused a plot of no points, and no figure was written).
+TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  StudySpec spec;
+  spec.name = "no estimates";
+  spec.scenario = example("example1.toml");
+  spec.variants = {{"oracle", {}}, {"static", {}}};
+  std::vector<RunRecord> records(4);
+  for (int i = 0; i < 4; ++i) {
+    records[i].index = i;
+    records[i].variant = i % 2;
+    records[i].metrics.outcome = i == 0 ? Outcome::kBlocked : Outcome::kHit;
+    if (i == 0) records[i].metrics.contact_time_ms = 150;
+  }
+  const fs::path dir = fresh_dir("study_empty");
+  std::vector<std::string> files;
+  ASSERT_NO_THROW(files = write_study_figures(spec, records, dir.string()));
+  EXPECT_EQ(files.size(), 8u);
+  for (const auto& f : files) {
+    ASSERT_TRUE(fs::exists(f)) << f;
+    if (f.ends_with(".svg")) {
+      EXPECT_TRUE(well_formed(slurp(f))) << f;
+    }
+  }
+  EXPECT_NE(slurp((dir / "error_boxes.svg").string()).find("no variant ran an estimator"), std::string::npos);
+  EXPECT_NE(slurp((dir / "solve_time.svg").string()).find("no variant ran the estimator or the controller"),
+            std::string::npos);
+}
+
 TEST(Replay, JsonHasEveryFrameAndTheOutcome) {
   const Scenario s = load_scenario(example("example1.toml"));
   const RunResult r = synthetic_run(s, 0.145);

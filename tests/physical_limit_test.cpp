@@ -2,15 +2,12 @@
 
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 
 #include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/simulator.hpp"
 #include "engarde/simulation/study.hpp"
+#include "study_support.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
@@ -283,12 +280,12 @@ TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
 // of every mode under the physics referee with the default reaction time; for every run the
 // first contact comes no earlier than that run's limit.earliest_block_ms.
 TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
-  const std::string example = std::filesystem::absolute("examples/example1.toml").string();
-  const std::string path =
-      (std::filesystem::temp_directory_path() / ("engarde_limit_study_" + std::to_string(::getpid()) + ".toml"))
-          .string();
-  std::ofstream(path) << "name = \"limit\"\nscenario = \"" << example << "\"\n"
-                      << R"(set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
+  std::vector<std::pair<std::string, std::vector<std::string>>> variants;
+  for (DefenderMode mode : kAllModes)
+    variants.push_back({to_string(mode), {std::string("defender.mode=\"") + to_string(mode) + "\""}});
+  const StudySpec spec = test::study_from_text(R"(name = "limit"
+scenario = "example1.toml"
+set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
        "sim.hit_radius_mm=50", "sim.reaction_ms=20"]
 [attacks]
 kind = "generated"
@@ -298,24 +295,7 @@ hit_min_ms = 150
 hit_max_ms = 300
 mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
 guard_clearance_mm = 80
-[[variant]]
-name = "static"
-set = ["defender.mode=\"static\""]
-[[variant]]
-name = "blind"
-set = ["defender.mode=\"blind\""]
-[[variant]]
-name = "random"
-set = ["defender.mode=\"random\""]
-[[variant]]
-name = "rhe"
-set = ["defender.mode=\"rhc\""]
-[[variant]]
-name = "oracle"
-set = ["defender.mode=\"oracle\""]
-)";
-  const StudySpec spec = load_study(path);
-  std::filesystem::remove(path);
+)" + test::variant_tables(variants));
   const std::vector<StudyRun> runs = expand_study(spec);
   ASSERT_EQ(runs.size(), 30u);
   StudyOptions opt;

@@ -20,18 +20,8 @@ namespace {
 using testing_support::example;
 using testing_support::record;
 using testing_support::truth;
+using testing_support::update_every_15_ms;
 using Vector12 = RheEstimator::Vector12;
-
-// Frames in, an update every 15 ms up to t_end, as the defender does.
-void run(Estimator* est, const std::vector<Frame>& frames, double t_end) {
-  size_t i = 0;
-  EstimatorSummary sum;
-  for (int k = 1; 0.015 * k <= t_end + 1e-9; ++k) {
-    const double t = 0.015 * k;
-    while (i < frames.size() && frames[i].time <= t + 1e-9) est->add_frame(frames[i++]);
-    est->update(t, &sum);
-  }
-}
 
 RheOptions rhe_options(const Scenario& s, bool weigh) {
   RheOptions o = RheOptions::FromSettings(s.estimator, s.camera);
@@ -61,7 +51,7 @@ TEST(PixelConfidence, WindowGradientWithConfidenceWeightsMatchesCentralDifferenc
     RheOptions o = rhe_options(s, true);
     o.loss = loss;
     RheEstimator est(s.scene, o);
-    run(&est, frames, 0.045);
+    update_every_15_ms(&est, frames, 0.045);
     est.load_window(0.075);
     testing_support::expect_window_gradient_matches_differences(est, rng, 10);
   }
@@ -98,7 +88,7 @@ double outlier_effect(const Scenario& s, double c, Make make) {
   frames[7].pixels.base += Vec2(16.0, -12.0);
   frames[7].pixels.base_confidence = c;
   auto est = make();
-  run(est.get(), frames, 0.045);
+  update_every_15_ms(est.get(), frames, 0.045);
   return (est->predict(0.045).tip - truth(s, 0.045).tip).norm();
 }
 
@@ -129,14 +119,14 @@ TEST(PixelConfidence, ALowConfidenceOutlierMovesTheEkfLessThanAConfidentOne) {
   // exact on this window: ekf_test NoiselessFromThePriorConvergesButNotTo1e6).
   std::vector<Frame> clean = record(s, 0.0, 0.045);
   auto ref = ekf(true)();
-  run(ref.get(), clean, 0.045);
+  update_every_15_ms(ref.get(), clean, 0.045);
   const Vec3 tip0 = ref->predict(0.045).tip;
   auto effect = [&](double c, bool weigh) {
     std::vector<Frame> frames = clean;
     frames[7].pixels.base += Vec2(16.0, -12.0);
     frames[7].pixels.base_confidence = c;
     auto est = ekf(weigh)();
-    run(est.get(), frames, 0.045);
+    update_every_15_ms(est.get(), frames, 0.045);
     return (est->predict(0.045).tip - tip0).norm();
   };
   const double sure = effect(1.0, true), unsure = effect(0.3, true), equal = effect(0.3, false);

@@ -26,19 +26,6 @@ RheOptions options(const Scenario& s, RheFormulation f, RheLoss loss = RheLoss::
   return o;
 }
 
-// Runs the estimator as the defender does: frames up to each update time, updates every 15 ms
-// from 15 ms to t_end. Returns the last summary.
-EstimatorSummary run(RheEstimator* est, const std::vector<Frame>& frames, double t_end) {
-  size_t i = 0;
-  EstimatorSummary sum;
-  for (int k = 1; 0.015 * k <= t_end + 1e-9; ++k) {
-    const double t = 0.015 * k;
-    while (i < frames.size() && frames[i].time <= t + 1e-9) est->add_frame(frames[i++]);
-    est->update(t, &sum);
-  }
-  return sum;
-}
-
 TEST(RheArrival, DefaultsAreTheArrivalFormulationWithAHuberLoss) {
   // Example 1 without its `formulation = "paper"` (the paper's examples keep eq. rhe).
   std::ifstream in("examples/example1.toml");
@@ -94,7 +81,7 @@ void check_window_gradient(RheLoss loss) {
   for (Frame& f : frames)
     if (std::abs(f.time - 0.06) < 1e-9) f.pixels.base += Vec2(25.0, -30.0);  // a wrong detection
   RheEstimator est(s.scene, options(s, RheFormulation::kArrival, loss));
-  run(&est, frames, 0.045);  // solves at 15, 30, 45 ms: the next arrival folds frames
+  update_every_15_ms(&est, frames, 0.045);  // solves at 15, 30, 45 ms: the next arrival folds frames
   est.load_window(0.075);
   std::mt19937 rng(20240611);
   expect_window_gradient_matches_differences(est, rng, 15);
@@ -111,8 +98,8 @@ TEST(RheArrival, ArrivalCostCarriesTheLastSolveAndGrowsWithTime) {
   const std::vector<Frame> frames = record(s, 0.0, 0.105);
   RheEstimator arrival(s.scene, options(s, RheFormulation::kArrival, RheLoss::kNone));
   RheEstimator paper(s.scene, options(s, RheFormulation::kPaper));
-  run(&arrival, frames, 0.045);
-  run(&paper, frames, 0.045);
+  update_every_15_ms(&arrival, frames, 0.045);
+  update_every_15_ms(&paper, frames, 0.045);
   const Vector12 xs = arrival.solution();  // window [-5, 45] ms
   Vector12 x = xs;
   x.head<6>() += 0.015 * xs.tail<6>();     // propagated to the window starting at 10 ms
@@ -139,7 +126,7 @@ TEST(RheArrival, AFrameWithOneEndSeenChangesTheEstimate) {
     int i = 0;
     for (RheFormulation f : {RheFormulation::kArrival, RheFormulation::kPaper}) {
       RheEstimator est(s.scene, options(s, f));
-      run(&est, frames, 0.09);
+      update_every_15_ms(&est, frames, 0.09);
       const AttackerEstimate before = est.predict(0.105);
       EstimatorSummary sum;
       const AttackerEstimate after = est.update(0.105, &sum);
@@ -174,7 +161,7 @@ TEST(RheArrival, NoiselessSequenceRecoversTheAttack) {
   const Scenario s = example(1);
   const std::vector<Frame> frames = record(s, 0.0, 0.105);
   RheEstimator est(s.scene, options(s, RheFormulation::kArrival));
-  const EstimatorSummary sum = run(&est, frames, 0.105);
+  const EstimatorSummary sum = update_every_15_ms(&est, frames, 0.105);
   ASSERT_EQ(sum.status, EstimatorStatus::kSolved) << sum.BriefReport();
   const AttackerEstimate e = est.predict(0.105), tr = truth(s, 0.105);
   EXPECT_LT(max_err5(e.q, tr.q), 1e-4) << sum.BriefReport();
@@ -225,7 +212,7 @@ TEST(RheArrival, RobustLossLimitsTheEffectOfAnOutlierPixel) {
   int i = 0;
   for (RheLoss loss : {RheLoss::kHuber, RheLoss::kNone}) {
     RheEstimator est(s.scene, options(s, RheFormulation::kArrival, loss));
-    run(&est, frames, 0.045);
+    update_every_15_ms(&est, frames, 0.045);
     err[i++] = (est.predict(0.045).tip - tr.tip).norm();
   }
   EXPECT_GT(err[1], 1e-3);                // the outlier matters to the squared loss

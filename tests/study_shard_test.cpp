@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -119,30 +120,58 @@ void expect_same_study(const fs::path& a, const fs::path& b) {
   }
 }
 
-// One scratch folder for the suite; the whole study and its three shards are run at most once
-// per process, and only for the tests that need them (ctest runs each test in its own process).
+// The whole study (one/) and its three shards (s0/, s1/, s2/) are computed once and read by
+// every test of the suite. ctest runs each test in its own process, so CMakeLists.txt computes
+// them in a fixture test, StudyShards.ComputeTheStudyAndItsShards (this suite's first test with
+// ENGARDE_SHARD_STUDY_FRESH set), into ENGARDE_SHARD_STUDY_DIR, where the other tests find them;
+// each test writes its own folders in a scratch folder of its own. Run by hand without the
+// variable, a process computes them at most once, in its scratch folder, for the tests that
+// need them.
 class StudyShards : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() { dir_ = std::make_unique<ScratchDir>("study_shard"); }
+  static void SetUpTestSuite() {
+    dir_ = std::make_unique<ScratchDir>("study_shard");
+    const char* shared = std::getenv("ENGARDE_SHARD_STUDY_DIR");
+    computed_ = shared && *shared ? fs::path(shared) : dir_->path();
+    if (shared && std::getenv("ENGARDE_SHARD_STUDY_FRESH")) fs::remove_all(computed_);
+    fs::create_directories(computed_);
+  }
   static void TearDownTestSuite() { dir_.reset(); }
   // "" once the study ran whole (--jobs 2) into one/, else why not.
   static std::string whole() {
-    static const test::CliResult r = engarde(study_args({"--out", at("one").string(), "--jobs", "2"}), dir_->path());
-    return r.exit_code == 0 ? "" : "the whole study failed: " + r.err;
+    static const std::string why = once("one", [] {
+      const test::CliResult r = engarde(study_args({"--out", at("one").string(), "--jobs", "2"}), dir_->path());
+      return r.exit_code == 0 ? "" : "the whole study failed: " + r.err;
+    });
+    return why;
   }
   // "" once GNU parallel ran shards 0/3, 1/3 and 2/3 into s0/, s1/ and s2/, as a user would
   // (-q: pass the arguments through its shell unchanged).
   static std::string shards() {
-    static const test::CliResult r = [] {
+    static const std::string why = once("shards", [] {
       std::vector<std::string> p = {"-q", "--halt", "now,fail=1", test::engarde_binary()};
-      const auto a = study_args({"--shard", "{}/3", "--out", (*dir_ / "s{}").string()});
+      const auto a = study_args({"--shard", "{}/3", "--out", (computed_ / "s{}").string()});
       p.insert(p.end(), a.begin(), a.end());
       for (const char* s : {":::", "0", "1", "2"}) p.push_back(s);
-      return run_program("parallel", p, dir_->path());
-    }();
-    return r.exit_code == 0 ? "" : "GNU parallel (scripts/setup.sh installs it): " + r.err + r.out;
+      const test::CliResult r = run_program("parallel", p, dir_->path());
+      return r.exit_code == 0 ? "" : "GNU parallel (scripts/setup.sh installs it): " + r.err + r.out;
+    });
+    return why;
   }
-  static fs::path at(const std::string& name) { return *dir_ / name; }
+  // `run` unless a process already did it in the computed folder (it left NAME.done there).
+  template <class Run>
+  static std::string once(const std::string& name, Run run) {
+    const fs::path done = computed_ / (name + ".done");
+    if (fs::exists(done)) return "";
+    const std::string why = run();
+    if (why.empty()) test::write_text(done, "");
+    return why;
+  }
+  // The computed folders (one, s0, s1, s2) where they were computed; any other in this test's own.
+  static fs::path at(const std::string& name) {
+    const bool computed = name == "one" || name == "s0" || name == "s1" || name == "s2";
+    return (computed ? computed_ : dir_->path()) / name;
+  }
   test::CliResult merge(const std::vector<std::string>& shards, const std::string& out) {
     std::vector<std::string> a = {"study", "merge"};
     for (const std::string& s : shards) a.push_back(at(s).string());
@@ -155,8 +184,10 @@ class StudyShards : public ::testing::Test {
   }
 
   static std::unique_ptr<ScratchDir> dir_;
+  static fs::path computed_;
 };
 std::unique_ptr<ScratchDir> StudyShards::dir_;
+fs::path StudyShards::computed_;
 
 TEST_F(StudyShards, ThreeShardsMergedEqualTheWholeStudy) {
   ASSERT_EQ(whole(), "");

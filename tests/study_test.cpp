@@ -3,31 +3,20 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
-
-#include <unistd.h>
 
 #include "engarde/report/study_output.hpp"
 #include "cli_support.hpp"
 #include "engarde/io/scenario.hpp"
 #include "engarde/simulation/attack_generator.hpp"
 #include "engarde/simulation/simulator.hpp"
+#include "study_support.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
 namespace {
 
-// Studies name their scenario relative to themselves; the temporary one names it absolutely.
-std::string write_temp(const std::string& name, std::string text) {
-  const std::string example = std::filesystem::absolute("examples/example1.toml").string();
-  text.replace(text.find("example1.toml"), 13, example);
-  const std::string path = (std::filesystem::temp_directory_path() / name).string();
-  std::ofstream(path) << text;
-  return path;
-}
-
 // A short study: 2 generated attacks x 2 variants, 150 ms of simulation each.
-const char* const kSmallStudy = R"(
+const std::string kSmallStudy = R"(
 name = "small"
 scenario = "example1.toml"
 set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"]
@@ -35,20 +24,9 @@ set = ["sim.end_ms=150", "camera.noise_px=1", "controller.max_cpu_time_ms=20000"
 kind = "generated"
 count = 2
 seed = 3
-[[variant]]
-name = "static"
-set = ["defender.mode=static"]
-[[variant]]
-name = "rhc"
-set = []
-)";
+)" + test::variant_tables({{"static", {"defender.mode=static"}}, {"rhc", {}}});
 
-StudySpec small_study() {
-  const std::string p = write_temp("engarde_study_test_" + std::to_string(::getpid()) + ".toml", kSmallStudy);
-  StudySpec s = load_study(p);
-  std::filesystem::remove(p);
-  return s;
-}
+StudySpec small_study() { return test::study_from_text(kSmallStudy); }
 
 TEST(AttackGenerator, AttacksReachTargetsUndefended) {
   AttackGeneratorOptions o;
@@ -177,7 +155,8 @@ TEST(StudyOutput, RunsCsvHasACountPerColumn) {
 // `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives
 // the run the study made.
 TEST(Study, ExportedRunReplaysTheStudysRun) {
-  const std::string path = write_temp("engarde_export_test_" + std::to_string(::getpid()) + ".toml", kSmallStudy);
+  test::ScratchDir study_dir("export_study");
+  const std::string path = test::write_study(study_dir / "small.toml", kSmallStudy);
   const StudySpec spec = load_study(path);
   const auto runs = expand_study(spec);
   test::ScratchDir dir("export");
@@ -186,7 +165,6 @@ TEST(Study, ExportedRunReplaysTheStudysRun) {
       test::run_cli({"study", path, "--out", dir.path().string(), "--export", std::to_string(index)}, dir.path());
   const test::CliResult bad =
       test::run_cli({"study", path, "--out", dir.path().string(), "--export", "99"}, dir.path());
-  std::filesystem::remove(path);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string file = (dir / ("run-" + std::to_string(index) + ".toml")).string();
   ASSERT_TRUE(std::filesystem::exists(file)) << r.out;

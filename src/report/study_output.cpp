@@ -28,36 +28,51 @@ struct VariantTotals {
   std::vector<double> contact_after_limit_ms;  // contact time - limit.earliest_block_ms
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
-  int rhc_ok = 0, rhc_slack = 0, rhc_shifted = 0, rhc_stopped = 0, est_predicted = 0, est_failed = 0,
-      limit_violations = 0, rhc_suboptimal = 0, est_diverged = 0, est_with_data = 0,
-      est_solved_with_data = 0;
-  int cycles = 0, compute_overruns = 0;  ///< sim.compute_delay = "budget": cycles over the budget
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
-  // The camera against the ideal projection (docs/camera.md), summed over the runs.
-  int frames = 0, rendered_runs = 0, cam_rendered = 0, cam_blurred = 0, cam_in_view = 0, cam_detected = 0,
-      cam_missed = 0, cam_wrong = 0;
-  std::array<int, kMissReasons> cam_missed_by{};
+  int rendered_runs = 0;           // runs with the rendered camera
   std::vector<double> cam_error, cam_confidence;
-  RunMetrics cam;  // the sums as one run's metrics, for camera_hidden() and friends
+  // The runs' counts (kSummedCounts, the camera's misses by reason) summed, as one run's
+  // metrics: the solver statuses, the cycles over the compute budget, the camera against the
+  // ideal projection (docs/camera.md), read by camera_hidden() and friends as for one run.
+  RunMetrics sum;
 };
+
+// The counts of a run that add up over a variant's runs.
+constexpr int RunMetrics::*kSummedCounts[] = {
+    &RunMetrics::cycles, &RunMetrics::compute_overruns, &RunMetrics::limit_violations, &RunMetrics::frames,
+    &RunMetrics::rhc_ok, &RunMetrics::rhc_suboptimal, &RunMetrics::rhc_slack, &RunMetrics::rhc_shifted,
+    &RunMetrics::rhc_stopped, &RunMetrics::est_predicted, &RunMetrics::est_failed, &RunMetrics::est_diverged,
+    &RunMetrics::est_with_data, &RunMetrics::est_solved_with_data, &RunMetrics::camera_rendered,
+    &RunMetrics::camera_blurred, &RunMetrics::camera_points_in_view, &RunMetrics::camera_detected,
+    &RunMetrics::camera_missed, &RunMetrics::camera_wrong};
+
+void add_counts(RunMetrics* sum, const RunMetrics& m) {
+  for (int RunMetrics::*count : kSummedCounts) sum->*count += m.*count;
+  for (int k = 0; k < kMissReasons; ++k) sum->camera_missed_by[k] += m.camera_missed_by[k];
+}
+
+void append(std::vector<double>* to, const std::vector<double>& samples) {
+  to->insert(to->end(), samples.begin(), samples.end());
+}
 
 // The camera block of a variant: what was seen against the ideal projection, and why not.
 json camera_json(const VariantTotals& v) {
+  const RunMetrics& c = v.sum;
   json missed_by = json::object();
-  for (int k = 1; k < kMissReasons; ++k) missed_by[camera_miss_key(k)] = v.cam_missed_by[k];
+  for (int k = 1; k < kMissReasons; ++k) missed_by[camera_miss_key(k)] = c.camera_missed_by[k];
   const char* model = v.rendered_runs == 0 ? "ideal" : v.rendered_runs == v.runs - v.failed_runs ? "rendered" : "mixed";
   return {{"model", model},
-          {"frames", v.frames},
-          {"frames_rendered", v.cam_rendered},
-          {"frames_blurred", v.cam_blurred},
-          {"points_in_view", v.cam_in_view},
-          {"detected", v.cam_detected},
-          {"detected_fraction", v.cam_in_view ? json(double(v.cam_in_view - v.cam_missed) / v.cam_in_view) : json(nullptr)},
-          {"missed", v.cam_missed},
+          {"frames", c.frames},
+          {"frames_rendered", c.camera_rendered},
+          {"frames_blurred", c.camera_blurred},
+          {"points_in_view", c.camera_points_in_view},
+          {"detected", c.camera_detected},
+          {"detected_fraction", c.camera_points_in_view ? json(camera_detected_fraction(c)) : json(nullptr)},
+          {"missed", c.camera_missed},
           {"missed_by", missed_by},
-          {"hidden", camera_hidden(v.cam)},
-          {"partly_hidden", camera_partly_hidden(v.cam)},
-          {"wrong", v.cam_wrong},
+          {"hidden", camera_hidden(c)},
+          {"partly_hidden", camera_partly_hidden(c)},
+          {"wrong", c.camera_wrong},
           {"error_px", spread(v.cam_error)},
           {"confidence", spread(v.cam_confidence)}};
 }
@@ -117,42 +132,20 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.tip_visible.push_back(m.tip_visible_fraction);
     v.base_visible.push_back(m.base_visible_fraction);
     for (int j = 0; j < 5; ++j) {
-      v.joint_err[j].insert(v.joint_err[j].end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
-      v.joints_err.insert(v.joints_err.end(), m.joint_error_samples_deg[j].begin(), m.joint_error_samples_deg[j].end());
+      append(&v.joint_err[j], m.joint_error_samples_deg[j]);
+      append(&v.joints_err, m.joint_error_samples_deg[j]);
     }
-    v.tip_err.insert(v.tip_err.end(), m.tip_error_samples_mm.begin(), m.tip_error_samples_mm.end());
-    v.base_err.insert(v.base_err.end(), m.base_error_samples_mm.begin(), m.base_error_samples_mm.end());
-    v.rhe.insert(v.rhe.end(), m.rhe_samples_ms.begin(), m.rhe_samples_ms.end());
-    v.rhc.insert(v.rhc.end(), m.rhc_samples_ms.begin(), m.rhc_samples_ms.end());
-    v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
-    v.rhc_ok += m.rhc_ok;
-    v.rhc_suboptimal += m.rhc_suboptimal;
-    v.rhc_slack += m.rhc_slack;
-    v.rhc_shifted += m.rhc_shifted;
-    v.rhc_stopped += m.rhc_stopped;
-    v.est_predicted += m.est_predicted;
-    v.est_failed += m.est_failed;
-    v.est_diverged += m.est_diverged;
-    v.est_with_data += m.est_with_data;
-    v.est_solved_with_data += m.est_solved_with_data;
-    v.since_both.insert(v.since_both.end(), m.since_both_samples_ms.begin(), m.since_both_samples_ms.end());
-    v.limit_violations += m.limit_violations;
-    v.frames += m.frames;
+    append(&v.tip_err, m.tip_error_samples_mm);
+    append(&v.base_err, m.base_error_samples_mm);
+    append(&v.rhe, m.rhe_samples_ms);
+    append(&v.rhc, m.rhc_samples_ms);
+    append(&v.cycle, m.cycle_samples_ms);
+    append(&v.since_both, m.since_both_samples_ms);
+    append(&v.cam_error, m.camera_error_samples_px);
+    append(&v.cam_confidence, m.camera_confidence_samples);
     v.rendered_runs += m.camera_rendered > 0;
-    v.cam_rendered += m.camera_rendered;
-    v.cam_blurred += m.camera_blurred;
-    v.cam_in_view += m.camera_points_in_view;
-    v.cam_detected += m.camera_detected;
-    v.cam_missed += m.camera_missed;
-    v.cam_wrong += m.camera_wrong;
-    for (int k = 0; k < kMissReasons; ++k) v.cam_missed_by[k] += m.camera_missed_by[k];
-    v.cam_error.insert(v.cam_error.end(), m.camera_error_samples_px.begin(), m.camera_error_samples_px.end());
-    v.cam_confidence.insert(v.cam_confidence.end(), m.camera_confidence_samples.begin(),
-                            m.camera_confidence_samples.end());
-    v.cycles += m.cycles;
-    v.compute_overruns += m.compute_overruns;
+    add_counts(&v.sum, m);
   }
-  for (VariantTotals& v : t) v.cam.camera_missed_by = v.cam_missed_by;
   return t;
 }
 
@@ -248,17 +241,17 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                               {"tip_mm", spread(v.tip_err)}, {"base_mm", spread(v.base_err)}}},
         // Overruns depend on the machine as the times do (sim.compute_delay = "budget").
         {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)},
-                    {"cycles", v.cycles}, {"compute_overruns", v.compute_overruns}}},
-        {"solves", {{"ok", v.rhc_ok}, {"suboptimal", v.rhc_suboptimal}, {"slack", v.rhc_slack},
-                    {"shifted", v.rhc_shifted},
-                    {"stopped", v.rhc_stopped}, {"fallback", v.rhc_shifted + v.rhc_stopped},
-                    {"estimator_predicted", v.est_predicted}, {"estimator_failed", v.est_failed},
-                    {"estimator_diverged", v.est_diverged},
-                    {"estimator_with_data", v.est_with_data},
-                    {"estimator_solved_with_data", v.est_solved_with_data}}},
+                    {"cycles", v.sum.cycles}, {"compute_overruns", v.sum.compute_overruns}}},
+        {"solves", {{"ok", v.sum.rhc_ok}, {"suboptimal", v.sum.rhc_suboptimal}, {"slack", v.sum.rhc_slack},
+                    {"shifted", v.sum.rhc_shifted},
+                    {"stopped", v.sum.rhc_stopped}, {"fallback", v.sum.rhc_shifted + v.sum.rhc_stopped},
+                    {"estimator_predicted", v.sum.est_predicted}, {"estimator_failed", v.sum.est_failed},
+                    {"estimator_diverged", v.sum.est_diverged},
+                    {"estimator_with_data", v.sum.est_with_data},
+                    {"estimator_solved_with_data", v.sum.est_solved_with_data}}},
         {"error_by_time_since_both_ms", error_by_time_since_both(v)},
         {"camera", camera_json(v)},
-        {"limit_violations", v.limit_violations},
+        {"limit_violations", v.sum.limit_violations},
     });
   }
   json j = {{"study", spec.name}, {"scenario", spec.scenario}, {"runs_total", total_runs},
@@ -305,32 +298,34 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
     std::snprintf(line, sizeof line, "  %-22s %5d %14s %12s %10.1f %10.3f %10.1f %9.2f %9.2f %10.2f %8d %9d\n",
                   spec.variants[i].name.c_str(), v.runs, rate, of_blockable, med(v.contact_ms), med(v.joints_err),
                   med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
-                  v.rhc_shifted + v.rhc_stopped, v.compute_overruns);
+                  v.sum.rhc_shifted + v.sum.rhc_stopped, v.sum.compute_overruns);
     os << line;
     if (v.failed_runs) os << "    " << v.failed_runs << " runs failed (see runs.csv)\n";
-    if (v.est_with_data > 0) {
+    if (v.sum.est_with_data > 0) {
       std::snprintf(line, sizeof line,
                     "    estimator: solved %d of the %d updates with a point in its window (%.1f%%); "
                     "base err med %.1f mm\n",
-                    v.est_solved_with_data, v.est_with_data, 100.0 * v.est_solved_with_data / v.est_with_data,
+                    v.sum.est_solved_with_data, v.sum.est_with_data,
+                    100.0 * v.sum.est_solved_with_data / v.sum.est_with_data,
                     v.base_err.empty() ? NAN : percentile(v.base_err, 50));
       os << line;
     }
-    if (v.cam_in_view > 0 || v.cam_rendered > 0) {  // the camera against the ideal projection
+    const RunMetrics& c = v.sum;
+    if (c.camera_points_in_view > 0 || c.camera_rendered > 0) {  // the camera against the ideal projection
       const bool rendered = v.rendered_runs > 0;
       std::snprintf(line, sizeof line,
                     "    camera: %s, %d frames; %.1f%% of %d points in view found, error med %.3f p99 %.3f px, "
                     "%d wrong",
-                    rendered ? "rendered" : "ideal", v.frames,
-                    v.cam_in_view ? 100.0 * (v.cam_in_view - v.cam_missed) / v.cam_in_view : 100.0, v.cam_in_view,
+                    rendered ? "rendered" : "ideal", c.frames,
+                    100.0 * camera_detected_fraction(c), c.camera_points_in_view,
                     v.cam_error.empty() ? NAN : percentile(v.cam_error, 50),
-                    v.cam_error.empty() ? NAN : percentile(v.cam_error, 99), v.cam_wrong);
+                    v.cam_error.empty() ? NAN : percentile(v.cam_error, 99), c.camera_wrong);
       os << line;
       if (rendered) {
         std::snprintf(line, sizeof line, "; missed %d hidden, %d partly hidden, %d at the edge, %d other; %d blurred",
-                      camera_hidden(v.cam), camera_partly_hidden(v.cam), camera_at_edge(v.cam),
-                      v.cam_missed - camera_hidden(v.cam) - camera_partly_hidden(v.cam) - camera_at_edge(v.cam),
-                      v.cam_blurred);
+                      camera_hidden(c), camera_partly_hidden(c), camera_at_edge(c),
+                      c.camera_missed - camera_hidden(c) - camera_partly_hidden(c) - camera_at_edge(c),
+                      c.camera_blurred);
         os << line;
       }
       os << "\n";

@@ -54,8 +54,22 @@ std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<Run
 
 // Box plots of groups (x = 1, 2, ...) with one box per variant side by side. `groups[g][v]` is
 // the sample of group g and variant v. Returns the plot command; adds the datablocks to `fig`.
+// With no sample in any group (a study of oracles, say, has no estimation errors), an empty
+// panel that says so: `empty`, its note.
 std::string box_panel(Figure* fig, const std::string& id, const StudySpec& spec,
-                      const std::vector<std::vector<std::vector<double>>>& groups, bool* log_scale) {
+                      const std::vector<std::vector<std::vector<double>>>& groups, bool* log_scale,
+                      const std::string& empty) {
+  size_t samples = 0;
+  for (const auto& g : groups)
+    for (const auto& v : g) samples += v.size();
+  if (samples == 0) {
+    *log_scale = false;
+    // gnuplot refuses a plot of no points unless its y range is set.
+    std::ostringstream cmd;
+    cmd << "set label 10 " << quote(empty) << " at graph 0.5, graph 0.5 center font ',11'\n"
+        << "set yrange [1:10]; unset ytics\nplot NaN notitle\nunset label 10; set autoscale y; set ytics\n";
+    return cmd.str();
+  }
   const int V = static_cast<int>(spec.variants.size());
   const double slot = 0.8 / V;
   double max_q3 = 0.0, max_all = 0.0, min_median = 1e300;
@@ -114,10 +128,11 @@ Figure error_boxes(const StudySpec& spec, const std::vector<VariantSamples>& vs)
   b << "set title \"attacker's joint angles\" font ',12'; set xrange [0.4:5.6]\n"
     << "set xtics ('theta_1' 1, 'theta_2' 2, 'theta_3' 3, 'theta_4' 4, 'theta_5' 5)\n"
     << "set ylabel 'estimation error (deg)'; set xlabel 'joint'\n";
-  b << box_panel(&fig, "j", spec, joints, &log_scale);
+  const std::string none = "no estimation errors:\nno variant ran an estimator\n(the oracle and the static defender have none)";
+  b << box_panel(&fig, "j", spec, joints, &log_scale, none);
   b << "set title \"attacker's sword\" font ',12'; set xrange [0.4:2.6]; set xtics ('tip' 1, 'base' 2)\n"
     << "set ylabel 'estimation error (mm)'; set xlabel 'point'\n";
-  b << box_panel(&fig, "p", spec, points, &log_scale);
+  b << box_panel(&fig, "p", spec, points, &log_scale, none);
   b << "unset multiplot\n";
   fig.body = b.str();
   return fig;
@@ -173,7 +188,10 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
   std::vector<double> undefended;
   for (int v = 0; v < V; ++v) {
     const double offset = (v - 0.5 * (V - 1)) * 0.8 * bin / V;
-    fig.data.push_back({std::string("h") + std::to_string(v), histogram(vs[v].contact_ms, offset)});
+    // (Appended, not inserted: GCC 12 -O3 warns of a false overlap in "h" + to_string(v).)
+    std::string name = "h";
+    name += std::to_string(v);
+    fig.data.push_back({name, histogram(vs[v].contact_ms, offset)});
     b << "$h" << v << " using 1:2 with boxes lc rgb '" << colour(v) << "' title "
       << quote(spec.variants[v].name + ": " + std::to_string(vs[v].contact_ms.size()) + " blocked") << ", \\\n     ";
   }
@@ -215,7 +233,8 @@ Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, 
     << " nohead lw 2 dt 2 lc rgb '#d62728'\n"
     << "set label 1 " << quote("budget T_int = " + number(budget_ms) + " ms") << " at graph 0.99, first "
     << budget_ms * 1.5 << " right textcolor rgb '#d62728'\n";
-  std::string panel = box_panel(&fig, "t", spec, groups, &log_scale);
+  std::string panel = box_panel(&fig, "t", spec, groups, &log_scale,
+                                "no solve times:\nno variant ran the estimator or the controller");
   // box_panel sets and clears its own log scale; this figure keeps one throughout.
   const std::string unset = "unset logscale y\n";
   if (auto pos = panel.rfind(unset); pos != std::string::npos) panel.erase(pos, unset.size());

@@ -71,8 +71,6 @@ class EkfEstimator final : public Estimator {
   /// @brief Throws std::invalid_argument when options.IsValid() fails (bad user input).
   EkfEstimator(const Scene& scene, const EkfOptions& options);
   ~EkfEstimator() override;
-  EkfEstimator(const EkfEstimator&) = delete;
-  EkfEstimator& operator=(const EkfEstimator&) = delete;
 
   bool add_frame(const Frame& frame) override;
   /// @brief Fuse every frame added with time <= t, in order, then predict to t.

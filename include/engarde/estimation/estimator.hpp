@@ -69,7 +69,12 @@ struct EstimatorSummary {
 
 class Estimator {
  public:
+  Estimator() = default;
   virtual ~Estimator() = default;
+  /// An estimator owns its solver's state (a Ceres problem, a filter): not copyable, and
+  /// neither is any estimator derived from it.
+  Estimator(const Estimator&) = delete;
+  Estimator& operator=(const Estimator&) = delete;
   /// @brief Add a frame. Frames with non-finite pixels or defender angles, older than the
   /// newest frame already added, or with a point marked seen off the sensor, are rejected
   /// (false) and counted, each kind apart, in the next summary.

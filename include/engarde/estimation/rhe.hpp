@@ -107,8 +107,6 @@ class RheEstimator final : public Estimator {
   /// @brief Throws std::invalid_argument when options.IsValid() fails (bad user input).
   RheEstimator(const Scene& scene, const RheOptions& options);
   ~RheEstimator() override;
-  RheEstimator(const RheEstimator&) = delete;
-  RheEstimator& operator=(const RheEstimator&) = delete;
 
   bool add_frame(const Frame& frame) override;
   const AttackerEstimate& update(double t, EstimatorSummary* summary) override;
