@@ -56,13 +56,20 @@ if(ENGARDE_SANITIZE)
   # (The QP is three files since issue 21: its data, the normal equations, the interior point.)
   # So are the arms' kinematics (src/model: sword_points, forward_kinematics) and what calls them
   # in loops: the physical limit's search, the attack generator's reach checks, the referee, the
-  # blade distances. At -O1 Eigen's small fixed-size products stay calls, each checked by ASan:
-  # they were 45 % of tests/physical_limit_test.cpp's time (perf). Same compile time at -O2.
-  set_source_files_properties(src/control/qp_block_tridiagonal.cpp
+  # blade distances (perf: 45 % of tests/physical_limit_test.cpp's time at -O1).
+  # And in these files Eigen's small fixed-size kernels are forced inline: with the sanitizers'
+  # checks in them the compiler kept them as calls even at -O2 (perf: the evaluators of 2-element
+  # arrays as functions of their own, __asan_memcpy and its checks ~17 % of the time). With the
+  # three QP files so, PhysicalLimit.NoSimulatedDefenderMeetsTheBladeBeforeTheLimit took 44 s of
+  # CPU instead of 123 s; the three compile in 35 s instead of 28 s. (The same inline functions
+  # then carry another attribute than in the other files, which changes no result.)
+  set(ENGARDE_SANITIZER_HOT_SOURCES src/control/qp_block_tridiagonal.cpp
     src/control/qp_normal_equations.cpp src/control/qp_interior_point.cpp src/control/rhc_sqp.cpp
     src/control/rhc_problem.cpp src/model/arm.cpp src/model/scene.cpp
     src/simulation/physical_limit.cpp src/simulation/attack_generator.cpp
-    src/simulation/referee.cpp src/simulation/contact.cpp PROPERTIES COMPILE_OPTIONS "-O2")
+    src/simulation/referee.cpp src/simulation/contact.cpp)
+  set_source_files_properties(${ENGARDE_SANITIZER_HOT_SOURCES} PROPERTIES COMPILE_OPTIONS "-O2"
+    COMPILE_DEFINITIONS "EIGEN_STRONG_INLINE=inline __attribute__((always_inline))")
 endif()
 target_include_directories(engarde PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
