@@ -191,7 +191,9 @@ TEST(PhysicalLimit, ReactionTimeIsTheKeyOrOneFramePlusOneCycle) {
   EXPECT_EQ(default_reaction_time(s), 0.035);
 }
 
-// One generated attack of each kind, 1 px noise, the SQP controller, with the default reaction.
+// One generated attack of each kind, 1 px noise, the real-time SQP (one QP per cycle, the
+// product's default controller; the converged SQP made these runs 10x dearer under the
+// sanitizers), with the default reaction.
 std::vector<Scenario> one_attack_of_each_kind(Referee referee) {
   AttackGeneratorOptions g;
   g.count = 4;
@@ -207,6 +209,8 @@ std::vector<Scenario> one_attack_of_each_kind(Referee referee) {
     s.sim.reaction.reset();  // one frame period plus one T_int: 20 ms
     s.camera.noise_px = 1.0;
     s.controller.solver = RhcSolver::kSqp;
+    s.controller.sqp_iterations = 1;
+    s.controller.sqp_cold_retry = false;
     out.push_back(s);
   }
   return out;
@@ -277,7 +281,7 @@ TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
 }
 
 // The same over a whole study as `engarde study` runs it (two workers): a small generated study
-// of every mode under the physics referee with the default reaction time; for every run the
+// of every mode (the real-time SQP) under the physics referee with the default reaction time; for every run the
 // first contact comes no earlier than that run's limit.earliest_block_ms.
 TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
   std::vector<std::pair<std::string, std::vector<std::string>>> variants;
@@ -286,7 +290,8 @@ TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
   const StudySpec spec = test::study_from_text(R"(name = "limit"
 scenario = "example1.toml"
 set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
-       "sim.hit_radius_mm=50", "sim.reaction_ms=20"]
+       "controller.sqp_iterations=1", "controller.sqp_retry=\"none\"", "sim.hit_radius_mm=50",
+       "sim.reaction_ms=20"]
 [attacks]
 kind = "generated"
 count = 6

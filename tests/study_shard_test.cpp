@@ -1,4 +1,4 @@
-// Studies in shards (issue 22): three shards of examples/paper_study.toml (3 attacks, the SQP)
+// Studies in shards (issue 22): three shards of examples/paper_study.toml (3 attacks, the RTI)
 // run through GNU parallel and merged equal the unsharded study, timings aside; a shard
 // interrupted and resumed merges the same; the Slurm array variables pick the shard and --shard
 // wins; and the merge refuses shards of another study, of other settings, overlapping and
@@ -27,9 +27,12 @@ using test::read_text;
 using test::ScratchDir;
 
 const std::string kStudy = std::string(ENGARDE_SOURCE_DIR) + "/examples/paper_study.toml";
-// paper_study.toml made small and fast: 3 attacks x 2 variants, the SQP instead of IPOPT.
-const std::vector<std::string> kSmall = {"--set", "attacks.count=3", "--set",
-                                         "set=[\"camera.noise_px=1\", \"controller.solver=\\\"sqp\\\"\"]"};
+// paper_study.toml made small and fast: 3 attacks x 2 variants, the real-time SQP (one QP per
+// cycle) instead of IPOPT.
+const std::vector<std::string> kSmall = {
+    "--set", "attacks.count=3", "--set",
+    "set=[\"camera.noise_px=1\", \"controller.solver=\\\"sqp\\\"\", \"controller.sqp_iterations=1\", "
+    "\"controller.sqp_retry=\\\"none\\\"\"]"};
 
 std::vector<std::string> study_args(const std::vector<std::string>& extra) {
   std::vector<std::string> a = {"study", kStudy};
