@@ -39,13 +39,13 @@ std::string small_baselines(const test::ScratchDir& dir, int attacks) {
   return test::write_study(dir / "baselines.toml", text);
 }
 
-// The converged SQP on one attack, IPOPT on every other cycle: the table's rows, and as many
-// miss lines as the summary counts misses (when written, none: 6 of 6 within; the next test has
+// The converged SQP on three attacks, IPOPT on every 4th cycle: the table's rows, and as many
+// miss lines as the summary counts misses (when written, none: 8 of 8 within; the next test has
 // misses).
 TEST(BenchCommand, PrintsTheTableAndListsEachMiss) {
   test::ScratchDir dir("bench");
   const test::CliResult r = test::run_cli(
-      {"bench", small_baselines(dir, 1), "--solver", "sqp", "--ipopt-every", "2",
+      {"bench", small_baselines(dir, 3), "--solver", "sqp", "--ipopt-every", "4",
        "--no-measured-delay", "--list-misses", "--set", "controller.sqp_iterations=20", "--set",
        "controller.sqp_retry=\"cold\""},
       dir.path());
