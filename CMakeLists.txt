@@ -121,9 +121,11 @@ if(ENGARDE_BUILD_TESTS)
   # seconds in scripts/sanitize.sh (2 cores). ctest -j starts tests of a higher COST first, so
   # that the run does not end with one long test alone on a core; a fresh CI machine has no
   # Testing/Temporary/CTestCostData.txt of an earlier run to order them by.
-  set(ENGARDE_TEST_COSTS physical_limit_test=60 rhc_closed_loop_test=40 property_test=30
-    study_shard_test=30 bench_command_test=20 study_interrupt_test=20 simulator_test=20
-    study_test=20 rhc_test=15 faults_test=15 scene_test=15 estimator_test=15)
+  # (2026-12-17, at a load of 6-7: the slowest test of each suite, s.)
+  set(ENGARDE_TEST_COSTS rhc_closed_loop_test=56 scene_test=31 rhc_test=28 contact_test=22
+    estimator_test=22 study_interrupt_test=21 study_test=20 property_test=20 physical_limit_test=18
+    frame_renderer_test=18 faults_test=18 simulator_test=14 rhc_sqp_test=13 bench_command_test=10
+    rhe_test=10)
   # One executable per tests/<part>_test.cpp, named after it, so a part's tests build alone.
   file(GLOB ENGARDE_TESTS CONFIGURE_DEPENDS tests/*_test.cpp)
   foreach(src ${ENGARDE_TESTS})
