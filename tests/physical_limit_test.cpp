@@ -2,11 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 #include <random>
 
 #include "engarde/simulation/attack_generator.hpp"
@@ -14,6 +10,7 @@
 #include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/simulator.hpp"
 #include "engarde/simulation/study.hpp"
+#include "study_support.hpp"
 #include "test_support.hpp"
 
 namespace engarde {
@@ -338,7 +335,9 @@ TEST(PhysicalLimit, ReactionTimeIsTheKeyOrOneFramePlusOneCycle) {
   EXPECT_EQ(default_reaction_time(s), 0.035);
 }
 
-// One generated attack of each kind, 1 px noise, the SQP controller, with the default reaction.
+// One generated attack of each kind, 1 px noise, the real-time SQP (one QP per cycle, the
+// product's default controller; the converged SQP made these runs 10x dearer under the
+// sanitizers), with the default reaction.
 std::vector<Scenario> one_attack_of_each_kind(Referee referee) {
   AttackGeneratorOptions g;
   g.count = 4;
@@ -354,6 +353,8 @@ std::vector<Scenario> one_attack_of_each_kind(Referee referee) {
     s.sim.reaction.reset();  // one frame period plus one T_int: 20 ms
     s.camera.noise_px = 1.0;
     s.controller.solver = RhcSolver::kSqp;
+    s.controller.sqp_iterations = 1;
+    s.controller.sqp_cold_retry = false;
     out.push_back(s);
   }
   return out;
@@ -424,16 +425,17 @@ TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
 }
 
 // The same over a whole study as `engarde study` runs it (two workers): a small generated study
-// of every mode under the physics referee with the default reaction time; for every run the
+// of every mode (the real-time SQP) under the physics referee with the default reaction time; for every run the
 // first contact comes no earlier than that run's limit.earliest_block_ms.
 TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
-  const std::string example = std::filesystem::absolute("examples/example1.toml").string();
-  const std::string path =
-      (std::filesystem::temp_directory_path() / ("engarde_limit_study_" + std::to_string(::getpid()) + ".toml"))
-          .string();
-  std::ofstream(path) << "name = \"limit\"\nscenario = \"" << example << "\"\n"
-                      << R"(set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
-       "sim.hit_radius_mm=50", "sim.reaction_ms=20"]
+  std::vector<std::pair<std::string, std::vector<std::string>>> variants;
+  for (DefenderMode mode : kAllModes)
+    variants.push_back({to_string(mode), {std::string("defender.mode=\"") + to_string(mode) + "\""}});
+  const StudySpec spec = test::study_from_text(R"(name = "limit"
+scenario = "example1.toml"
+set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
+       "controller.sqp_iterations=1", "controller.sqp_retry=\"none\"", "sim.hit_radius_mm=50",
+       "sim.reaction_ms=20"]
 [attacks]
 kind = "generated"
 count = 6
@@ -442,24 +444,7 @@ hit_min_ms = 150
 hit_max_ms = 300
 mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
 guard_clearance_mm = 80
-[[variant]]
-name = "static"
-set = ["defender.mode=\"static\""]
-[[variant]]
-name = "blind"
-set = ["defender.mode=\"blind\""]
-[[variant]]
-name = "random"
-set = ["defender.mode=\"random\""]
-[[variant]]
-name = "rhe"
-set = ["defender.mode=\"rhc\""]
-[[variant]]
-name = "oracle"
-set = ["defender.mode=\"oracle\""]
-)";
-  const StudySpec spec = load_study(path);
-  std::filesystem::remove(path);
+)" + test::variant_tables(variants));
   const std::vector<StudyRun> runs = expand_study(spec);
   ASSERT_EQ(runs.size(), 30u);
   StudyOptions opt;
