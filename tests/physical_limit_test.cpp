@@ -106,15 +106,26 @@ Scenario three_joint_case() {
   return s;
 }
 
+// The limit of a brute-force case with its 20 ms reaction time, and its undefended hit.
+struct SmallCaseLimit {
+  std::optional<double> hit;
+  PhysicalLimitOptions options;
+  PhysicalLimit limit;
+};
+SmallCaseLimit small_case_limit(const Scenario& s) {
+  SmallCaseLimit c;
+  c.hit = undefended_hit_time(s);
+  c.options.reaction = 0.020;
+  if (c.hit) c.limit = physical_limit(s, c.hit, c.options);
+  return c;
+}
+
 TEST(PhysicalLimit, EarliestBlockAgreesWithBruteForceOverTimeAndPoses) {
   const Scenario s = three_joint_case();
   const Arm& def = s.scene.defender;
-  const double r = 0.020, thr = 2 * s.sim.blade_radius;
-  const auto hit = undefended_hit_time(s);
+  const auto [hit, o, lim] = small_case_limit(s);
   ASSERT_TRUE(hit.has_value());
-  PhysicalLimitOptions o;
-  o.reaction = r;
-  const PhysicalLimit lim = physical_limit(s, hit, o);
+  const double r = o.reaction, thr = 2 * s.sim.blade_radius;
   ASSERT_TRUE(lim.blockable);
   ASSERT_TRUE(lim.earliest_block.has_value());
   // The witness: reachable at its time, blades within 2 r, just after earliest_block.
@@ -152,12 +163,9 @@ TEST(PhysicalLimit, EarliestBlockWithAnAccelerationLimitAgreesWithBruteForce) {
   Scenario s = three_joint_case();
   s.scene.defender.model.qddot_max = Vec6::Constant(150.0);  // rad/s^2: 40 ms to full speed
   const Arm& def = s.scene.defender;
-  const double r = 0.020, thr = 2 * s.sim.blade_radius;
-  const auto hit = undefended_hit_time(s);
+  auto [hit, o, lim] = small_case_limit(s);
   ASSERT_TRUE(hit.has_value());
-  PhysicalLimitOptions o;
-  o.reaction = r;
-  const PhysicalLimit lim = physical_limit(s, hit, o);
+  const double r = o.reaction, thr = 2 * s.sim.blade_radius;
   ASSERT_EQ(lim.acceleration.qddot.size(), 1u);
   o.acceleration = false;
   const PhysicalLimit fast = physical_limit(s, hit, o);
