@@ -203,6 +203,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
     std::unique_ptr<Estimator> est_reference =
         rhe_ref ? make_estimator(s.scene, rhe_converged, s.camera) : nullptr;
     const long cycle_every = std::max(1L, std::lround(s.defender.t_int / s.sim.dt));
+    const Vec6& umax = s.scene.defender.model.qdot_max;
     EstimatorSummary es, res;
     RhcSummary cs, rs, qs;
     for (size_t c = 0; c < r.cycles.size(); ++c) {
@@ -231,6 +232,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       in.q_defender = r.trajectory[k].qd;
       in.q_attacker = e.q;
       in.qdot_attacker = e.qdot;
+      // The command being executed, as the Defender gives it (controller.gamma_rate): the
+      // replayed controller's previous plan at t, zero before its first (Plan::command_at).
+      // The measured velocity (the parry formulation's funnel) is not recorded, so stays zero.
+      in.u_applied = controller.plan().command_at(t).cwiseMax(-umax).cwiseMin(umax);
       a0 = alloc_counter::count();
       c1 = thread_cpu();
       t1 = Clock::now();
