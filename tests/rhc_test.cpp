@@ -486,7 +486,8 @@ TEST(Rhc, Gamma3KeepsTheSwordCloserToTheImageCentre) {
 
 // controller.gamma_rate keeps the plan's first command near the one being executed: with a
 // large weight the first command stays within a small fraction of the distance the unweighted
-// plan puts between them, and with none it is free.
+// plan puts between them, and with none it is free. Seen failing with the term priced against
+// a zero command instead.
 TEST(Rhc, CommandRateKeepsTheFirstCommandNearTheExecutedOne) {
   const Scenario& sc = example1();
   // Example 1 at 15 ms, where the plane and box rows do not yet pull the first step anywhere.
@@ -507,6 +508,9 @@ TEST(Rhc, CommandRateKeepsTheFirstCommandNearTheExecutedOne) {
               free_change, kept_change);
   EXPECT_GT(free_change, 0.5);
   EXPECT_LT(kept_change, 0.1 * free_change);
+  // Near the executed command itself, not merely small: a plan pulled to standing still would
+  // be |u_applied| = 1.58 rad/s from it.
+  EXPECT_LT(kept_change, 0.05 * in.u_applied.norm());
 }
 
 // In the documented unit system (mm, s, rad, px) each weighted term moves the optimum: along

@@ -19,7 +19,6 @@ struct Defender::Impl {
   // Random mode: one draw per cycle, held for T_int. Seeded from defender.seed and camera.seed
   // (a study advances the latter per attack), so each attack has its own sequence.
   Plan random_plan;
-  Vec6 u_now = Vec6::Zero();  // the command being executed when the cycle started
   std::mt19937_64 rng;
 
   explicit Impl(const DefenderConfig& c)
@@ -41,7 +40,7 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot_own,
                                    std::span<const Frame> frames, const AttackerEstimate* truth) {
   Impl& m = *impl_;
-  m.u_now = command_at(t);  // before this cycle replaces anything
+  const Vec6 u_now = command_at(t);  // the command being executed, before this cycle replaces anything
   DefenderStep& r = m.last;
   // The plan in effect until this step's takes effect (an empty plan before the first).
   if (r.planned) m.previous = m.rhc.plan();
@@ -77,7 +76,7 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot
   in.time = t;
   in.q_defender = q_own;
   in.qdot_defender = qdot_own.allFinite() ? qdot_own : Vec6::Zero();
-  in.u_applied = m.u_now;
+  in.u_applied = u_now;
   in.q_attacker = r.estimate.q;
   in.qdot_attacker = r.estimate.qdot;
   m.rhc.solve(in, &r.controller);
