@@ -381,6 +381,48 @@ TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
   EXPECT_LT(worst_violation, 1e-3);
 }
 
+// SqpOptions::drop_unreachable_sides: an elastic row side that no step within the QP's hard
+// sides (the speed rows from the fixed node 0, the joint bounds, the trust region) can reach is
+// left out of the QP, which then has the same solution. Along Example 1's oracle states, one
+// SQP iteration from standing still with and without them: the same status and the same QP
+// objective (to the QP's tolerance), with sides left out on the way. (Not the same plan: the
+// convexified Hessian's floor leaves directions so flat that two solutions to the tolerance
+// differ visibly in the plan, and so in the rows' nonlinear violation after the step.) Seen
+// failing with every side within 50 mm of reach also left out (reachable ones among them):
+// 1.3e-5 apart.
+TEST(RhcSqp, UnreachableSidesLeftOutGiveTheSameSolution) {
+  const Scenario sc = load_scenario(
+      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
+                                 {"controller.sqp_retry", "\"none\""}});
+  RhcProblem problem(sc.scene, sc.controller);
+  const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
+  const std::vector<Vec6> still(problem.steps(), Vec6::Zero());
+  SqpOptions kept, dropped;
+  kept.max_iterations = dropped.max_iterations = 1;
+  kept.drop_unreachable_sides = false;
+  RhcSqp a(&problem, kept), b(&problem, dropped);
+  double worst = 0.0;
+  int left_out = 0;
+  for (size_t i = 0; i < states.size(); ++i) {
+    problem.set_state(oracle_input(sc, i * sc.defender.t_int, states[i]));
+    std::vector<double> xa(problem.num_variables()), xb(xa.size());
+    std::vector<double> la(problem.num_constraints(), 0.0), lb(la.size(), 0.0);
+    problem.x_from_commands(still, xa.data());
+    problem.x_from_commands(still, xb.data());
+    const SqpSummary sa = a.solve(xa.data(), la.data());
+    const SqpSummary sb = b.solve(xb.data(), lb.data());
+    ASSERT_EQ(sa.status, sb.status) << to_string(sa.status) << " " << to_string(sb.status);
+    EXPECT_EQ(sa.sides_left_out, 0);
+    left_out += sb.sides_left_out;
+    worst = std::max(worst, std::abs(sa.qp_objective - sb.qp_objective) /
+                                (1.0 + std::abs(sa.qp_objective)));
+  }
+  std::printf("with and without the unreachable sides: QP objectives %.2g apart (relative), "
+              "%d sides left out over %zu states\n", worst, left_out, states.size());
+  EXPECT_GT(left_out, 0);
+  EXPECT_LT(worst, 3e-6);  // the QPs' duality gap at their tolerance: 7.8e-7 measured
+}
+
 // The controller's QP starts its multipliers at 100 (controller_qp_options), not at QpOptions'
 // 1: along Example 1's fixed states the real-time iteration's QPs, each from a cold start, take
 // fewer interior-point iterations in all, with the same statuses. Measured: 324 against 366.

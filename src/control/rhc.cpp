@@ -57,13 +57,14 @@ using Clock = ThreadCpuClock;
 constexpr double kAcceptViolation = 1e-3;
 
 // The scenario's controller.sqp_iterations decides the SQP's iteration limit. The implied
-// bound sides (SqpOptions::drop_implied_bounds) are left out of the real-time iteration's one QP
+// bound sides (SqpOptions::drop_implied_bounds) and the unreachable row sides
+// (drop_unreachable_sides) are left out of the real-time iteration's one QP
 // only: the converged SQP, a reference, keeps every side as it was measured against IPOPT (with
 // them left out its iterates differ, and one of Example 1's oracle solves ended on the slack
 // rung, RhcSqp.OracleLoopBlocksExample1).
 SqpOptions with_iterations(SqpOptions o, int iterations) {
   o.max_iterations = iterations;
-  if (iterations > 1) o.drop_implied_bounds = false;
+  if (iterations > 1) o.drop_implied_bounds = o.drop_unreachable_sides = false;
   return o;
 }
 

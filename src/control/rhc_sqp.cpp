@@ -48,6 +48,7 @@ bool SqpOptions::IsValid(std::string* error) const {
 
 namespace {
 constexpr double kInf = 1e19;
+constexpr double kUnreachableMargin = 1e-6;  // relative to 1 + the row's range, in its unit
 }
 
 RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
@@ -107,6 +108,10 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
   lam_qp_.assign(m_, 0.0);
   d_.assign(n_, 0.0);
   g0_.assign(m_, 0.0);
+  row_lo_.assign(m_, 0.0);
+  row_hi_.assign(m_, 0.0);
+  for (std::vector<Vec6>* v : {&step_lo_, &step_hi_, &range_lo_, &range_hi_})
+    v->assign(N_, Vec6::Zero());
   shift_.assign(m_, 0.0);
   shift_total_.assign(m_, 0.0);
   jd_.assign(m_, 0.0);
@@ -218,7 +223,16 @@ void RhcSqp::build_qp(const double* x) {
   qp_.g_s = grad_[is];
   qp_.s_lo = xl_[is] - x[is];
   qp_.s_hi = kInf;
+  for (int r = 0; r < m_; ++r) {
+    row_lo_[r] = qp_.rows[r].lo;
+    row_hi_[r] = qp_.rows[r].hi;
+  }
+  for (int k = 0; k < N_; ++k) {
+    step_lo_[k] = qp_.x_lo[k];
+    step_hi_[k] = qp_.x_hi[k];
+  }
   if (opt_.drop_implied_bounds) drop_implied_bounds();
+  sides_left_out_ = opt_.drop_unreachable_sides ? drop_unreachable_sides() : 0;
 }
 
 // A bound side that the hard speed rows imply is left out of the QP (its bound set to +-kInf):
@@ -245,6 +259,68 @@ void RhcSqp::drop_implied_bounds() {
       if (hi < kInf && hi <= qp_.x_hi[k][j] - kImpliedMargin) qp_.x_hi[k][j] = kInf;
     }
   }
+}
+
+// The range of each node's step that the QP's hard sides allow, propagated from node 0 (fixed)
+// along the speed rows and cut by the bounds at every node: d_k in ([range_{k-1}] + [speed
+// row's step range]) intersected with [x_lo_k, x_hi_k], with the bounds the QP had before
+// drop_implied_bounds (kept in step_lo_ / step_hi_). Every feasible step lies in it.
+void RhcSqp::step_ranges() {
+  for (int j = 0; j < 6; ++j) {
+    double lo = 0.0, hi = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      const auto& R = qp_.rows[speed_row_[6 * k + j]];
+      const double c = R.next ? R.b[j] : R.a[j];
+      if (!(c > 0.0) || R.lo <= -kInf || R.hi >= kInf || lo <= -kInf || hi >= kInf) {
+        lo = -kInf;
+        hi = kInf;
+      } else {
+        lo += R.lo / c;
+        hi += R.hi / c;
+      }
+      lo = std::max(lo, step_lo_[k][j]);
+      hi = std::min(hi, step_hi_[k][j]);
+      range_lo_[k][j] = lo;
+      range_hi_[k][j] = hi;
+    }
+  }
+}
+
+// An elastic row side that no feasible step can bring to its bound is left out of the QP (its
+// bound set to +-kInf): over the box of step_ranges(), a row a^T d_k (+ b^T d_{k+1}) takes values
+// in [vmin, vmax], and a lower side with vmin above its bound (an upper side with vmax below)
+// holds strictly at every feasible step, so at the QP's solution it is slack, its multiplier and
+// its elastic violation zero. The QP's solution is the same; it has fewer sides (each a slack, a
+// multiplier, an elastic variable with its own multiplier, two complementarity pairs in every
+// pass of every interior-point iteration), and a row left with no side costs nothing.
+// The margin covers the rounding of the ranges and the hard rows' primal tolerance.
+int RhcSqp::drop_unreachable_sides() {
+  step_ranges();
+  int dropped = 0;
+  for (int r = 0; r < m_; ++r) {
+    if (!elastic_row_[r]) continue;
+    auto& R = qp_.rows[r];
+    if (R.c != 0.0) continue;
+    const int k = R.block;
+    double vmin = 0.0, vmax = 0.0;
+    bool bounded = true;
+    auto add = [&](const Vec6& a, int kk) {
+      for (int j = 0; j < 6; ++j) {
+        if (a[j] == 0.0) continue;
+        const double lo = range_lo_[kk][j], hi = range_hi_[kk][j];
+        if (lo <= -kInf || hi >= kInf) bounded = false;
+        vmin += a[j] > 0.0 ? a[j] * lo : a[j] * hi;
+        vmax += a[j] > 0.0 ? a[j] * hi : a[j] * lo;
+      }
+    };
+    add(R.a, k);
+    if (R.next) add(R.b, k + 1);
+    if (!bounded) continue;
+    const double margin = kUnreachableMargin * (1.0 + std::max(std::abs(vmin), std::abs(vmax)));
+    if (R.lo > -kInf && vmin > R.lo + margin) R.lo = -kInf, ++dropped;
+    if (R.hi < kInf && vmax < R.hi - margin) R.hi = kInf, ++dropped;
+  }
+  return dropped;
 }
 
 bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
@@ -339,7 +415,9 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
       break;
     }
     build_qp(x);
+    sum.sides_left_out += sides_left_out_;
     const QpSummary qs = qp_.solve(opt_.qp);
+    if (sum.iterations == 0) sum.qp_objective = qs.objective;
     ++sum.iterations;
     sum.qp_iterations += qs.iterations;
     if (!qp_usable(qs, opt_)) {
@@ -424,13 +502,16 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
         std::printf("    full step: f %.6g viol %.4g (ok %d)\n", f_t, viol_t, ok_t);
       if (bt == 0 && ok_t && opt_.second_order_correction) {
         // Rows shifted by their second-order error at x + d: g(x + d) - g(x) - J d.
+        // From the rows' whole bounds (row_lo_, row_hi_): a side left out of the first QP
+        // may be reachable once shifted, so the shifted QP is screened again.
         for (int r = 0; r < m_; ++r) {
           if (!merit_row_[r]) continue;
           auto& R = qp_.rows[r];
           const double err = g_[r] - g0_[r] - jd_[r];
-          if (R.lo > -kInf) R.lo -= err;
-          if (R.hi < kInf) R.hi -= err;
+          R.lo = row_lo_[r] > -kInf ? row_lo_[r] - err : row_lo_[r];
+          R.hi = row_hi_[r] < kInf ? row_hi_[r] - err : row_hi_[r];
         }
+        if (opt_.drop_unreachable_sides) sum.sides_left_out += drop_unreachable_sides();
         const QpSummary qc = qp_.solve(opt_.qp);
         sum.qp_iterations += qc.iterations;
         if (!qp_usable(qc, opt_)) ++sum.qp_refused;  // the correction is not tried

@@ -103,6 +103,10 @@ struct SqpOptions {
   /// (one QP per cycle), 40 baselines attacks in one minute: RHC thread CPU median 0.735 -> 0.595
   /// ms, the same interior-point iterations (20), 17 against 16 blocked.
   bool drop_implied_bounds = true;
+  /// Leave out of each QP the elastic row sides (blocking plane, box) that no step within the
+  /// QP's hard sides can reach (RhcSqp::drop_unreachable_sides): the same solution with fewer
+  /// sides. `Rhc` turns it off for more than one SQP iteration, as drop_implied_bounds.
+  bool drop_unreachable_sides = true;
   QpOptions qp = controller_qp_options();
   /// A QP that stopped at its iteration limit or failed numerically (its normal matrix no longer
   /// factorises) is used only when its last iterate is primal feasible to qp.primal_tol, with a
@@ -137,6 +141,10 @@ struct SqpSummary {
   int evaluations = 0;    ///< merit evaluations in line searches
   /// QP results refused by qp_usable (their steps, or second-order corrections, not taken)
   int qp_refused = 0;
+  /// elastic row sides left out of the QPs as unreachable (drop_unreachable_sides), summed
+  int sides_left_out = 0;
+  /// the first QP's objective (1/2 d^T B d + grad^T d + the elastic price of its violation)
+  double qp_objective = 0.0;
   double cost = 0.0;      ///< f at the returned point
   double merit = 0.0;     ///< f + slack_weight * violation
   /// summed violation of every row and joint bound (mm, rad/s, rad; in practice the plane,
@@ -165,6 +173,8 @@ class RhcSqp {
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
   void drop_implied_bounds();
+  void step_ranges();
+  int drop_unreachable_sides();  // returns the number of sides left out
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
   // *f and *viol when a correction lowers the violation; true when x is then feasible.
   bool polish(double* x, double* f, double* viol, SqpSummary* sum);
@@ -179,9 +189,14 @@ class RhcSqp {
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
+  // The rows' bounds before drop_unreachable_sides, the QP's step bounds before
+  // drop_implied_bounds, and the step's range at each node (step_ranges).
+  std::vector<double> row_lo_, row_hi_;
+  std::vector<Vec6> step_lo_, step_hi_, range_lo_, range_hi_;
   double weight_;
   double nu_ = 0.0;  // the merit's current price of violation (<= weight_)
   double radius_ = 0.5;  // current trust radius, rad
+  int sides_left_out_ = 0;  // by the last build_qp
 };
 
 }  // namespace engarde
