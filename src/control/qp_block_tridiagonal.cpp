@@ -61,6 +61,7 @@ BlockTridiagonalQp::BlockTridiagonalQp(int blocks, int rows_) : N_(std::max(1, b
   L_diag_.assign(N_, Mat6::Zero());
   L_inv_diag_.assign(N_, Vec6::Zero());
   sparse_j_.assign(rows_, -1);
+  live_.assign(rows_, 0);
   m_border_.assign(N_, Vec6::Zero());
   z_border_.assign(N_, Vec6::Zero());
   rhs_.assign(N_, Vec6::Zero());
@@ -83,12 +84,14 @@ double BlockTridiagonalQp::row_value(int r) const {
   return v;
 }
 
-// v = [a_r^T xx (+ c_r ss) per row; xx; ss], the values that the sides' e are taken from.
+// v = [a_r^T xx (+ c_r ss) per row; xx; ss], the values that the sides' e are taken from (for
+// the rows with a side only: the others' entries are not read).
 void BlockTridiagonalQp::row_values(const std::vector<Vec6>& xx, double ss,
                                     std::vector<double>* vp) const {
   std::vector<double>& v = *vp;
   const int m = num_rows();
-  for (int r = 0; r < m; ++r) {
+  for (int i = 0; i < n_live_; ++i) {
+    const int r = live_[i];
     const Row& R = rows[r];
     const int j = sparse_j_[r];
     double val;

@@ -104,7 +104,8 @@ BlockTridiagonalQp::ResidualSums BlockTridiagonalQp::residuals() {
     if (k + 1 < N_) rd_[k].noalias() += H_sub[k].transpose() * x[k + 1];
   }
   rd_s_ = H_ss * s + g_s;
-  for (int r = 0; r < m; ++r) {
+  for (int i = 0; i < n_live_; ++i) {
+    const int r = live_[i];
     const Row& R = rows[r];
     const double yr = sum_y_[r];
     y[r] = yr;
@@ -196,8 +197,8 @@ bool BlockTridiagonalQp::shift_rows(const double* shift) {
   }
   for (int k = 0; k < N_; ++k) rhs_[k].setZero();
   rhs_s_ = 0.0;
-  const int m = num_rows();
-  for (int r = 0; r < m; ++r) {
+  for (int i = 0; i < n_live_; ++i) {
+    const int r = live_[i];
     const double q = -shift[r] * sum_w_[r];
     if (q == 0.0) continue;
     const Row& R = rows[r];
@@ -289,6 +290,12 @@ void BlockTridiagonalQp::initialise(const QpOptions& o) {
     on_[2 * r] = lo;
     on_[2 * r + 1] = hi;
   }
+  // The rows with a side; the others (both bounds infinite) enter nothing, and their
+  // multipliers stay zero.
+  n_live_ = 0;
+  for (int r = 0; r < m; ++r)
+    if (on_[2 * r] || on_[2 * r + 1]) live_[n_live_++] = r;
+  std::fill(y.begin(), y.end(), 0.0);
   for (int i = 0; i < nv; ++i) {
     const double lo = i < kB * N_ ? x_lo[i / kB][i % kB] : s_lo;
     const double hi = i < kB * N_ ? x_hi[i / kB][i % kB] : s_hi;

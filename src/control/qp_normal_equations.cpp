@@ -50,7 +50,8 @@ void BlockTridiagonalQp::build_normal() {
   }
   rhs_s_ = -rd_s_;
   if constexpr (Matrix) m_ss_ = H_ss;
-  for (int r = 0; r < m; ++r) {
+  for (int i = 0; i < n_live_; ++i) {
+    const int r = live_[i];
     const Row& R = rows[r];
     const double q = sum_q_[r];
     // The matrix takes every row with sides (w > 0), the right-hand side alone those with

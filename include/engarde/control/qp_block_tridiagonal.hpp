@@ -186,6 +186,8 @@ class BlockTridiagonalQp {
   std::vector<Mat6> M_diag_, M_sub_, L_diag_, L_sub_;
   std::vector<Vec6> L_inv_diag_;
   std::vector<int> sparse_j_;  // per row: the one joint index it touches, or -1
+  std::vector<int> live_;      // the rows with at least one side, n_live_ of them
+  int n_live_ = 0;
   std::vector<Vec6> m_border_, z_border_, rhs_, dx_;
   double m_ss_ = 0, schur_ = 0, rhs_s_ = 0, ds_ = 0;
 };
