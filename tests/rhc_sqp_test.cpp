@@ -337,72 +337,18 @@ TEST(ControllerSqpRetry, NoneGivesOneQpPerSolve) {
   EXPECT_TRUE(error_names({{"controller.sqp_retry", "\"warm\""}}, "controller.sqp_retry"));
 }
 
-// The joint-bound and trust-region sides that the speed rows imply are left out of each QP
-// (SqpOptions::drop_implied_bounds): the feasible set is the same, so the one QP of the real-time
-// iteration from a cold start gives a plan of the same cost and violation with them and without
-// them, at every fixed state of Example 1's oracle loop. (Not the same commands: the convexified
-// Hessian's floor, 1e-4, leaves directions so flat that two plans solved to the QP's tolerance
-// differ by up to 2 rad/s at a cost 1e-5 apart.) Measured: cost within 9.7e-6 and the largest
-// violation (39 .. 178 mm) within 6.4e-5, relative. Seen failing with every lower bound side
-// left out, implied or not: cost 0.63 and violation 1.4 apart.
-// Example 1 with the real-time iteration (one QP per cycle): two controllers, one per set of
-// options, each solve every oracle state along its closed loop from a cold start, and `each`
-// is given the two summaries.
-void along_example1_rti(const RhcOptions& a_options, const RhcOptions& b_options,
-                        const std::function<void(const RhcSummary&, const RhcSummary&)>& each) {
-  const Scenario sc = load_scenario(
-      "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
-                                 {"controller.sqp_retry", "\"none\""}});
-  Rhc a(sc.scene, sc.controller, a_options), b(sc.scene, sc.controller, b_options);
-  const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
-  for (size_t i = 0; i < states.size(); ++i) {
-    const RhcInput in = oracle_input(sc, i * sc.defender.t_int, states[i]);
-    RhcSummary sa, sb;
-    a.solve_cold(in, &sa);
-    b.solve_cold(in, &sb);
-    each(sa, sb);
-  }
-}
-
-TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameCost) {
-  RhcOptions kept = options_from_env(), dropped = kept;
-  kept.sqp.drop_implied_bounds = false;
-  dropped.sqp.drop_implied_bounds = true;
-  double worst_cost = 0.0, worst_violation = 0.0;
-  along_example1_rti(kept, dropped, [&](const RhcSummary& sa, const RhcSummary& sb) {
-    ASSERT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
-    worst_cost = std::max(worst_cost, std::abs(sa.cost - sb.cost) / (1.0 + std::abs(sa.cost)));
-    worst_violation = std::max(worst_violation, std::abs(sa.max_violation - sb.max_violation) /
-                                                    (1.0 + sa.max_violation));
-  });
-  std::printf("with and without the implied bounds: cost %.2g, violation %.2g apart (relative)\n",
-              worst_cost, worst_violation);
-  EXPECT_LT(worst_cost, 1e-4);
-  EXPECT_LT(worst_violation, 1e-3);
-}
-
-// SqpOptions::drop_unreachable_sides: an elastic row side that no step within the QP's hard
-// sides (the speed rows from the fixed node 0, the joint bounds, the trust region) can reach is
-// left out of the QP, which then has the same solution. Along Example 1's oracle states, one
-// SQP iteration from standing still with and without them: the same status and the same QP
-// objective (to the QP's tolerance), with sides left out on the way. (Not the same plan: the
-// convexified Hessian's floor leaves directions so flat that two solutions to the tolerance
-// differ visibly in the plan, and so in the rows' nonlinear violation after the step.) Seen
-// failing with every side within 50 mm of reach also left out (reachable ones among them):
-// 1.3e-5 apart.
-TEST(RhcSqp, UnreachableSidesLeftOutGiveTheSameSolution) {
+// Example 1's oracle states, each solved by one SQP iteration from standing still by two
+// RhcSqp, one per set of options (on one problem); `each` is given the two summaries.
+void along_example1_one_iteration(
+    const SqpOptions& a_options, const SqpOptions& b_options,
+    const std::function<void(const SqpSummary&, const SqpSummary&)>& each) {
   const Scenario sc = load_scenario(
       "examples/example1.toml", {{"controller.solver", "\"sqp\""}, {"controller.sqp_iterations", "1"},
                                  {"controller.sqp_retry", "\"none\""}});
   RhcProblem problem(sc.scene, sc.controller);
   const std::vector<Vec6>& states = oracle_states("examples/example1.toml");
   const std::vector<Vec6> still(problem.steps(), Vec6::Zero());
-  SqpOptions kept, dropped;
-  kept.max_iterations = dropped.max_iterations = 1;
-  kept.drop_unreachable_sides = false;
-  RhcSqp a(&problem, kept), b(&problem, dropped);
-  double worst = 0.0;
-  int left_out = 0;
+  RhcSqp a(&problem, a_options), b(&problem, b_options);
   for (size_t i = 0; i < states.size(); ++i) {
     problem.set_state(oracle_input(sc, i * sc.defender.t_int, states[i]));
     std::vector<double> xa(problem.num_variables()), xb(xa.size());
@@ -411,33 +357,103 @@ TEST(RhcSqp, UnreachableSidesLeftOutGiveTheSameSolution) {
     problem.x_from_commands(still, xb.data());
     const SqpSummary sa = a.solve(xa.data(), la.data());
     const SqpSummary sb = b.solve(xb.data(), lb.data());
-    ASSERT_EQ(sa.status, sb.status) << to_string(sa.status) << " " << to_string(sb.status);
+    each(sa, sb);
+  }
+}
+
+// The same QP solved with and without some of its sides: the largest difference of the first
+// QP's objective, relative to 1 + |objective|, along Example 1 (one SQP iteration, the QP solved
+// to QpOptions' tolerances, 1e-9 complementarity: the objectives agree to the QPs' duality gap).
+// (Not the plans: the convexified Hessian's floor, 1e-4, leaves directions so flat that two
+// plans solved to the QP's tolerance differ by up to 2 rad/s at a cost 1e-5 apart, and so do
+// the rows' nonlinear violations after the step.)
+double qp_objective_gap(const SqpOptions& with_all, const SqpOptions& with_fewer, int* left_out) {
+  double worst = 0.0;
+  along_example1_one_iteration(with_all, with_fewer, [&](const SqpSummary& sa, const SqpSummary& sb) {
+    EXPECT_EQ(sa.status, sb.status) << to_string(sa.status) << " " << to_string(sb.status);
     EXPECT_EQ(sa.sides_left_out, 0);
-    left_out += sb.sides_left_out;
+    if (left_out) *left_out += sb.sides_left_out;
     worst = std::max(worst, std::abs(sa.qp_objective - sb.qp_objective) /
                                 (1.0 + std::abs(sa.qp_objective)));
-  }
+  });
+  return worst;
+}
+
+// The joint-bound and trust-region sides that the speed rows imply are left out of each QP
+// (SqpOptions::drop_implied_bounds): the feasible set is the same, so the one QP from a cold
+// start has the same objective with them and without them, at every fixed state of Example 1's
+// oracle loop. Measured 8.1e-7 apart (relative). Seen failing with every lower bound side left
+// out, implied or not: 0.69 apart.
+TEST(RhcSqp, ImpliedBoundsLeftOutGiveTheSameSolution) {
+  SqpOptions kept, dropped;
+  kept.max_iterations = dropped.max_iterations = 1;
+  kept.drop_implied_bounds = kept.drop_unreachable_sides = false;
+  dropped.drop_unreachable_sides = false;
+  const double gap = qp_objective_gap(kept, dropped, nullptr);
+  std::printf("with and without the implied bounds: QP objectives %.2g apart (relative)\n", gap);
+  EXPECT_LT(gap, 3e-6);
+}
+
+// SqpOptions::drop_unreachable_sides: an elastic row side that no step within the QP's hard
+// sides (the speed rows from the fixed node 0, the joint bounds, the trust region) can reach is
+// left out of the QP, which then has the same solution: the same objective along Example 1's
+// oracle states, with sides left out on the way. Measured 7.8e-7 apart (relative), 1412 sides
+// left out over 13 states. Seen failing with every side within 50 mm of reach also left out
+// (reachable ones among them): 1.3e-5 apart.
+TEST(RhcSqp, UnreachableSidesLeftOutGiveTheSameSolution) {
+  SqpOptions kept, dropped;
+  kept.max_iterations = dropped.max_iterations = 1;
+  kept.drop_unreachable_sides = false;
+  int left_out = 0;
+  const double gap = qp_objective_gap(kept, dropped, &left_out);
   std::printf("with and without the unreachable sides: QP objectives %.2g apart (relative), "
-              "%d sides left out over %zu states\n", worst, left_out, states.size());
+              "%d sides left out\n", gap, left_out);
   EXPECT_GT(left_out, 0);
-  EXPECT_LT(worst, 3e-6);  // the QPs' duality gap at their tolerance: 7.8e-7 measured
+  EXPECT_LT(gap, 3e-6);  // the QPs' duality gap at their tolerance
+}
+
+// real_time_iteration: along Example 1's oracle states, one SQP iteration from standing still
+// with the real-time iteration's options solves one QP per state (no second-order correction)
+// in fewer interior-point iterations in all than with the converged SQP's QP options, with the
+// same statuses. Measured: 148 iterations in 13 QPs against 328 in 17. Seen failing with
+// real_time_iteration changing only max_iterations (327 in 17 both).
+TEST(RhcSqp, RealTimeIterationSolvesOneLooserQp) {
+  SqpOptions tight;
+  tight.max_iterations = 1;
+  const SqpOptions rti = real_time_iteration(SqpOptions{});
+  EXPECT_EQ(rti.max_iterations, 1);
+  int it_tight = 0, it_rti = 0, solves_tight = 0, solves_rti = 0;
+  along_example1_one_iteration(tight, rti, [&](const SqpSummary& sa, const SqpSummary& sb) {
+    EXPECT_EQ(sa.status, sb.status) << to_string(sa.status) << " " << to_string(sb.status);
+    EXPECT_EQ(sb.qp_solves, 1);
+    it_tight += sa.qp_iterations;
+    it_rti += sb.qp_iterations;
+    solves_tight += sa.qp_solves;
+    solves_rti += sb.qp_solves;
+  });
+  std::printf("along Example 1: %d interior-point iterations in %d QPs (converged SQP's QP "
+              "options), %d in %d (real-time iteration's)\n",
+              it_tight, solves_tight, it_rti, solves_rti);
+  EXPECT_LT(it_rti, it_tight);
 }
 
 // The controller's QP starts its multipliers at 100 (controller_qp_options), not at QpOptions'
-// 1: along Example 1's fixed states the real-time iteration's QPs, each from a cold start, take
-// fewer interior-point iterations in all, with the same statuses. Measured: 324 against 366.
-// Seen failing with controller_qp_options' init_dual at 1 (366 against 366).
+// 1: along Example 1's fixed states one SQP iteration's QPs (QpOptions' tolerances), each from
+// standing still, take fewer interior-point iterations in all, with the same statuses.
+// Measured: 328 against 374 (324 against 366 through Rhc before the real-time iteration had its
+// own tolerances). Seen failing with controller_qp_options' init_dual at 1 (366 against 366).
 TEST(RhcSqp, ControllerQpStartTakesFewerIterations) {
-  RhcOptions ours = options_from_env(), unit = ours;
-  unit.sqp.qp = QpOptions{};
+  SqpOptions ours, unit;
+  ours.max_iterations = unit.max_iterations = 1;
+  unit.qp = QpOptions{};
   int it_ours = 0, it_unit = 0;
-  along_example1_rti(ours, unit, [&](const RhcSummary& sa, const RhcSummary& sb) {
-    EXPECT_EQ(sa.status, sb.status) << sa.BriefReport() << "\n" << sb.BriefReport();
+  along_example1_one_iteration(ours, unit, [&](const SqpSummary& sa, const SqpSummary& sb) {
+    EXPECT_EQ(sa.status, sb.status) << to_string(sa.status) << " " << to_string(sb.status);
     it_ours += sa.qp_iterations;
     it_unit += sb.qp_iterations;
   });
   std::printf("interior-point iterations along Example 1: %d (init_dual %g), %d (init_dual 1)\n",
-              it_ours, ours.sqp.qp.init_dual, it_unit);
+              it_ours, ours.qp.init_dual, it_unit);
   EXPECT_LT(it_ours, it_unit);
 }
 

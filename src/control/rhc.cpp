@@ -56,13 +56,15 @@ using Clock = ThreadCpuClock;
 // a limit there is suboptimal, not a failure. Optimal needs the solver's own tolerance.
 constexpr double kAcceptViolation = 1e-3;
 
-// The scenario's controller.sqp_iterations decides the SQP's iteration limit. The implied
+// The scenario's controller.sqp_iterations decides the SQP's iteration limit; one iteration is
+// the real-time iteration, with its own QP tolerances (real_time_iteration). The implied
 // bound sides (SqpOptions::drop_implied_bounds) and the unreachable row sides
 // (drop_unreachable_sides) are left out of the real-time iteration's one QP
 // only: the converged SQP, a reference, keeps every side as it was measured against IPOPT (with
 // them left out its iterates differ, and one of Example 1's oracle solves ended on the slack
 // rung, RhcSqp.OracleLoopBlocksExample1).
 SqpOptions with_iterations(SqpOptions o, int iterations) {
+  if (iterations == 1) return real_time_iteration(o);
   o.max_iterations = iterations;
   if (iterations > 1) o.drop_implied_bounds = o.drop_unreachable_sides = false;
   return o;

@@ -46,6 +46,18 @@ bool SqpOptions::IsValid(std::string* error) const {
   return qp.IsValid(error);
 }
 
+SqpOptions real_time_iteration(SqpOptions o) {
+  o.max_iterations = 1;
+  o.second_order_correction = false;
+  o.qp.complementarity_tol = 1e-4;
+  o.qp.primal_tol = 1e-5;
+  o.qp.dual_tol = 1e-3;
+  o.qp_acceptable_dual = std::max(o.qp_acceptable_dual, o.qp.dual_tol);
+  o.qp_acceptable_complementarity =
+      std::max(o.qp_acceptable_complementarity, o.qp.complementarity_tol);
+  return o;
+}
+
 namespace {
 constexpr double kInf = 1e19;
 constexpr double kUnreachableMargin = 1e-6;  // relative to 1 + the row's range, in its unit
@@ -420,6 +432,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     if (sum.iterations == 0) sum.qp_objective = qs.objective;
     ++sum.iterations;
     sum.qp_iterations += qs.iterations;
+    ++sum.qp_solves;
     if (!qp_usable(qs, opt_)) {
       // Not taken. A smaller trust region gives the next QP a smaller, better-conditioned
       // problem; at the smallest one the solve ends here with the last accepted iterate.
@@ -514,6 +527,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
         if (opt_.drop_unreachable_sides) sum.sides_left_out += drop_unreachable_sides();
         const QpSummary qc = qp_.solve(opt_.qp);
         sum.qp_iterations += qc.iterations;
+        ++sum.qp_solves;
         if (!qp_usable(qc, opt_)) ++sum.qp_refused;  // the correction is not tried
         if (qp_usable(qc, opt_)) {
           for (int k = 0; k < N_; ++k)

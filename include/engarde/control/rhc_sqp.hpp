@@ -118,6 +118,23 @@ struct SqpOptions {
   bool IsValid(std::string* error) const;
 };
 
+/// @brief The real-time iteration's options (one QP per cycle, `controller.sqp_iterations = 1`):
+/// `o` with the QP solved to looser tolerances and no second-order correction. `Rhc` applies it
+/// when the scenario asks for one SQP iteration.
+///  - QP tolerances: mean complementarity 1e-4 (relative to 1 + |g|_inf, as before), primal
+///    residual 1e-5 (mm, rad/s), dual residual 1e-3 (relative), instead of 1e-9 / 1e-8 / 1e-8,
+///    and the acceptable level of a QP stopped short (qp_usable) no tighter than that. One QP
+///    per cycle is a step of a sequence that the next cycle, 15 ms later and from a new estimate,
+///    continues: its last digits are never used. The interior point's last iterations only
+///    shrink the complementarity from ~1e-4 to ~1e-9; at 1e-4 an active side is held to ~1e-6 mm
+///    and a loose one's multiplier is ~1e-4 of the elastic price. (acados/HPIPM run their
+///    real-time iterations' QPs at similar tolerances.)
+///  - No second-order correction: when the merit refuses the full step the line search backtracks
+///    instead of solving a second QP (5 % of the cycles had two QPs, and they were the p99).
+/// Measured (docs/performance.md, issue 19): interior-point iterations per cycle median / p99
+/// 20 / 42 -> 15 / 28 on 20 baselines attacks; blocks on 60 (oracle, rhe) 48, 35 -> 48, 39.
+SqpOptions real_time_iteration(SqpOptions o);
+
 enum class SqpStatus {
   kConverged,         ///< step and predicted decrease below their tolerances
   kMaxIterations,     ///< iteration limit; the last accepted iterate is returned
@@ -143,6 +160,7 @@ struct SqpSummary {
   int qp_refused = 0;
   /// elastic row sides left out of the QPs as unreachable (drop_unreachable_sides), summed
   int sides_left_out = 0;
+  int qp_solves = 0;  ///< QPs solved, second-order corrections included
   /// the first QP's objective (1/2 d^T B d + grad^T d + the elastic price of its violation)
   double qp_objective = 0.0;
   double cost = 0.0;      ///< f at the returned point
