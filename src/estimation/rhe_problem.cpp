@@ -244,13 +244,15 @@ double RheEstimator::Impl::normal_equations(const RheEstimator::Vector12& x, Mat
     const Eigen::Map<const Eigen::Matrix<double, N, 1>> rv(r);
     const Eigen::Map<const JN> Ju(j1);
     cost += rv.squaredNorm();
-    H->template bottomRightCorner<6, 6>().noalias() += Ju.transpose() * Ju;
-    g->template tail<6>().noalias() += Ju.transpose() * rv;
+    // Coefficient-wise products: with 12 or 18 rows Eigen's operator* would take its blocked
+    // general product (GEMM / GEMV) for a 6 x 6 result, whose set-up cost a third of the update.
+    H->template bottomRightCorner<6, 6>().noalias() += Ju.transpose().lazyProduct(Ju);
+    g->template tail<6>().noalias() += Ju.transpose().lazyProduct(rv);
     if (!with_xi) return;
     const Eigen::Map<const JN> Jx(j0);
-    H->template topLeftCorner<6, 6>().noalias() += Jx.transpose() * Jx;
-    H->template topRightCorner<6, 6>().noalias() += Jx.transpose() * Ju;
-    g->template head<6>().noalias() += Jx.transpose() * rv;
+    H->template topLeftCorner<6, 6>().noalias() += Jx.transpose().lazyProduct(Jx);
+    H->template topRightCorner<6, 6>().noalias() += Jx.transpose().lazyProduct(Ju);
+    g->template head<6>().noalias() += Jx.transpose().lazyProduct(rv);
   };
   for (size_t i = 0; i < frame_costs.size(); ++i) {
     if (!slots[i].active) continue;
