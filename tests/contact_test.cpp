@@ -32,6 +32,20 @@ TEST(Contact, SegmentDistanceKnownCases) {
   EXPECT_NEAR(point_segment_distance({-1, 0, 0}, {{0, 0, 0}, {1, 0, 0}}), 1.0, 1e-15);
 }
 
+// blade_touch: where two crossing blades are closest, from each one's base.
+TEST(Contact, BladeTouchIsTheClosestPointsDistanceFromEachBase) {
+  const BladeSegment defender{Vec3(0, 0, 0), Vec3(0, 0, 0.8)};      // along z
+  const BladeSegment attacker{Vec3(-0.6, 0.01, 0.3), Vec3(0.3, 0.01, 0.3)};  // along x, 1 cm off
+  const BladeTouch b = blade_touch(0.125, defender, attacker);
+  EXPECT_EQ(b.time, 0.125);
+  EXPECT_NEAR(b.defender, 0.3, 1e-12);
+  EXPECT_NEAR(b.attacker, 0.6, 1e-12);
+  // Past the attacker's tip the closest point is its tip: its whole length.
+  const BladeTouch t = blade_touch(0.0, defender, {Vec3(-0.6, 0.0, 0.5), Vec3(-0.1, 0.0, 0.5)});
+  EXPECT_NEAR(t.attacker, 0.5, 1e-12);
+  EXPECT_NEAR(t.defender, 0.5, 1e-12);
+}
+
 TEST(Contact, SegmentDistanceMatchesBruteForce) {
   std::mt19937 rng(test::test_seed());
   std::uniform_real_distribution<double> u(-1, 1);

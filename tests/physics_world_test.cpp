@@ -180,6 +180,39 @@ TEST(PhysicsReferee, ABladeHeldInThePathStopsTheThrust) {
       ASSERT_GT(point_segment_distance(target, {row.base, row.tip}), s.sim.hit_radius) << row.t;
 }
 
+// Where the blades met (RunResult::first_touch, last_touch): the blade held with its point
+// kDefenderPoint in the attacker's path at kAttackerPoint of the attacker's blade is touched
+// there, under both referees, and only at times the blades touched.
+TEST(PhysicsReferee, SaysWhereAlongEachBladeTheBladesMet) {
+  Scenario s = held_in_the_path(kDefenderPoint);
+  const double L = s.scene.defender.model.sword_length;
+  for (Referee referee : {Referee::kPhysics, Referee::kTouch}) {
+    s.sim.referee = referee;
+    const char* name = referee == Referee::kTouch ? "touch" : "physics";
+    const RunResult r = simulate(s);
+    ASSERT_TRUE(r.first_touch && r.last_touch && r.contact_time) << name;
+    EXPECT_DOUBLE_EQ(r.first_touch->time, *r.contact_time);
+    // The attacker's blade reaches the held blade a little before its point kAttackerPoint
+    // gets there (the capsules' radii, the blade's motion): within 40 mm along either blade
+    // under physics, where the pose was found (blade_across_the_path); the touch referee's
+    // attacker is exactly on its script, ahead of the servo-driven one: 60 mm (measured 51).
+    const double tol = referee == Referee::kTouch ? 0.06 : 0.04;
+    EXPECT_NEAR(r.first_touch->defender, kDefenderPoint * L, tol) << name;
+    EXPECT_NEAR(r.first_touch->attacker, kAttackerPoint * L, tol) << name;
+    EXPECT_GE(r.last_touch->time, r.first_touch->time);
+    EXPECT_LE(r.last_touch->time, r.end_time);
+    if (referee == Referee::kTouch) {
+      EXPECT_DOUBLE_EQ(r.last_touch->time, r.first_touch->time);
+    }
+  }
+  // A still defender far from the attack: no touch, nothing to say.
+  Scenario apart = example1({{"defender.mode", "\"static\""}});
+  const RunResult r = simulate(apart);
+  EXPECT_FALSE(r.contact_time);
+  EXPECT_FALSE(r.first_touch);
+  EXPECT_FALSE(r.last_touch);
+}
+
 // The same blade pulled back so that only its tip reaches 2 mm into the attacker's path: the
 // touch referee calls that blocked, the physics referee sees the attack go on and hit.
 TEST(PhysicsReferee, ABladeThatOnlyGrazesDoesNotStopIt) {
@@ -187,6 +220,9 @@ TEST(PhysicsReferee, ABladeThatOnlyGrazesDoesNotStopIt) {
   const RunResult r = simulate(s);
   EXPECT_EQ(r.outcome, Outcome::kHit);
   EXPECT_TRUE(r.contact_time) << "the blades must have touched (a graze)";
+  // ... with the defender's point, the last millimetres of its blade.
+  ASSERT_TRUE(r.first_touch);
+  EXPECT_GT(r.first_touch->defender, s.scene.defender.model.sword_length - 5e-3);
   s.sim.referee = Referee::kTouch;
   EXPECT_EQ(simulate(s).outcome, Outcome::kBlocked) << "the paper's rule counts the graze";
 }

@@ -4,6 +4,8 @@
 
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include "engarde/report/study_output.hpp"
 #include "cli_support.hpp"
 #include "engarde/io/scenario.hpp"
@@ -95,6 +97,8 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.variant = 1;
   r.metrics.outcome = Outcome::kBlocked;
   r.metrics.contact_time_ms = 141.5;
+  r.metrics.first_touch = TouchPoint{141.5, 220.0, 700.0};
+  r.metrics.last_touch = TouchPoint{180.25, 90.5, 610.0};
   r.metrics.tip_error_samples_mm = {1.0, 2.0, 4.0};
   r.metrics.joint_error_samples_deg[2] = {0.5};
   RunRecord back;
@@ -103,11 +107,37 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_EQ(back.index, 3);
   EXPECT_EQ(back.metrics.outcome, Outcome::kBlocked);
   EXPECT_EQ(back.metrics.contact_time_ms, 141.5);
+  ASSERT_TRUE(back.metrics.first_touch && back.metrics.last_touch);
+  EXPECT_EQ(back.metrics.first_touch->defender_mm, 220.0);
+  EXPECT_EQ(back.metrics.last_touch->time_ms, 180.25);
+  EXPECT_EQ(back.metrics.last_touch->attacker_mm, 610.0);
   EXPECT_DOUBLE_EQ(back.metrics.tip_error_mm.median, 2.0);
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
   EXPECT_NE(summary.find("\"interrupted\": true"), std::string::npos);
+}
+
+// The study summary's hit_after_meeting: the runs hit after the blades met, and where the blades
+// last met in them; blocked runs and hits without a touch are not among them.
+TEST(StudyOutput, SummarySaysWhereTheBladesLastMetInTheRunsHitAfterMeeting) {
+  const StudySpec spec = small_study();
+  std::vector<RunRecord> records(4);
+  const Outcome outcomes[4] = {Outcome::kHit, Outcome::kHit, Outcome::kBlocked, Outcome::kHit};
+  const double defender_mm[4] = {90.0, 150.0, 20.0, 0.0};
+  for (int k = 0; k < 4; ++k) {
+    records[k].index = k;
+    records[k].attack = k;
+    records[k].variant = 0;
+    records[k].metrics.outcome = outcomes[k];
+    if (k < 3) records[k].metrics.last_touch = TouchPoint{100.0 + k, defender_mm[k], 600.0 + 100.0 * k};
+  }
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 4, false));
+  const nlohmann::json& h = j.at("variants").at(0).at("hit_after_meeting");
+  EXPECT_EQ(h.at("runs"), 2);
+  EXPECT_EQ(h.at("last_touch_defender_mm").at("count"), 2);
+  EXPECT_DOUBLE_EQ(h.at("last_touch_defender_mm").at("median").get<double>(), 120.0);
+  EXPECT_DOUBLE_EQ(h.at("last_touch_attacker_mm").at("max").get<double>(), 700.0);
 }
 
 // runs.csv: one row per record under a header, every count in its named column.
@@ -120,6 +150,7 @@ TEST(StudyOutput, RunsCsvHasACountPerColumn) {
   r.metrics.rhc_shifted = 2;
   r.metrics.est_failed = 5;
   r.metrics.est_diverged = 7;
+  r.metrics.last_touch = TouchPoint{180.0, 90.5, 610.0};
   const std::string csv = runs_csv(spec, {r});
   const auto split = [](const std::string& line) {
     std::vector<std::string> cells;
@@ -150,6 +181,10 @@ TEST(StudyOutput, RunsCsvHasACountPerColumn) {
   EXPECT_EQ(cell("estimator_failed"), "5");
   EXPECT_EQ(cell("estimator_diverged"), "7");
   EXPECT_EQ(cell("attack"), "1");
+  EXPECT_EQ(std::stod(cell("last_touch_defender_mm")), 90.5);
+  EXPECT_EQ(std::stod(cell("last_touch_attacker_mm")), 610.0);
+  EXPECT_EQ(std::stod(cell("last_touch_ms")), 180.0);
+  EXPECT_EQ(cell("first_touch_defender_mm"), "");  // never met first: no number
 }
 
 // `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives

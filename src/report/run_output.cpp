@@ -17,6 +17,11 @@ json opt(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); 
 json dist(const Distribution& d) {
   return {{"median", d.median}, {"p99", d.p99}, {"max", d.max}, {"count", d.count}};
 }
+json touch_point(const std::optional<TouchPoint>& p) {
+  if (!p) return nullptr;
+  return {{"time_ms", p->time_ms}, {"defender_mm", p->defender_mm}, {"attacker_mm", p->attacker_mm}};
+}
+
 json median_max(const Distribution& d) { return {{"median", d.median}, {"max", d.max}}; }
 
 // The points the ideal camera sees that this one missed, by the segmenter's reason.
@@ -39,7 +44,9 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"blades",
        {{"first_contact_ms", opt(m.contact_time_ms)},
         {"contacts", m.contacts},
-        {"max_contact_force_n", m.referee == Referee::kTouch ? json(nullptr) : json(m.max_contact_force_n)}}},
+        {"max_contact_force_n", m.referee == Referee::kTouch ? json(nullptr) : json(m.max_contact_force_n)},
+        {"first_touch", touch_point(m.first_touch)},
+        {"last_touch", touch_point(m.last_touch)}}},
       {"hit_time_ms", opt(m.hit_time_ms)},
       {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
       {"limit", m.limit_computed ? json{{"blockable", m.limit_blockable},
@@ -157,10 +164,26 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
   std::snprintf(line, sizeof line, "  %-28s %s\n", touch ? "contact time" : "blades first met",
                 t(m.contact_time_ms).c_str());
   os << line;
+  // Where along each blade (mm from its base, the hand end): a touch near the defender's hand
+  // or past the attacker's tip is a blade that slid off (docs/referee.md).
+  auto where = [](const TouchPoint& p) {
+    char b[128];
+    std::snprintf(b, sizeof b, "%.1f ms, %.0f mm up the defender's blade, %.0f mm up the attacker's",
+                  p.time_ms, p.defender_mm, p.attacker_mm);
+    return std::string(b);
+  };
+  if (m.first_touch) {
+    std::snprintf(line, sizeof line, "  %-28s %s\n", "where they first met", where(*m.first_touch).c_str());
+    os << line;
+  }
   if (!touch) {
     std::snprintf(line, sizeof line, "  %-28s %d separate contact(s), largest force %.1f N\n",
                   "blade contacts", m.contacts, m.max_contact_force_n);
     os << line;
+    if (m.last_touch) {
+      std::snprintf(line, sizeof line, "  %-28s %s\n", "where they last met", where(*m.last_touch).c_str());
+      os << line;
+    }
   }
   std::snprintf(line, sizeof line, "  %-28s %s\n", "hit time", t(m.hit_time_ms).c_str());
   os << line;

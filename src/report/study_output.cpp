@@ -24,6 +24,10 @@ struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
   int blades_met = 0;  ///< runs in which the blades touched at least once
   std::vector<double> contact_force;
+  /// Runs hit after the blades met, and where the blades last met in them (mm from each
+  /// blade's base): how the attacker's blade got past (docs/referee.md).
+  int hit_after_meeting = 0;
+  std::vector<double> passed_defender_mm, passed_attacker_mm;
   int limit_runs = 0, blockable = 0, blocked_blockable = 0;  // runs with a physical limit computed
   std::vector<double> contact_after_limit_ms;  // contact time - limit.earliest_block_ms
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
@@ -128,6 +132,11 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.blades_met += m.contact_time_ms.has_value();
     if (m.referee == Referee::kPhysics && m.contacts > 0) v.contact_force.push_back(m.max_contact_force_n);
     if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
+    if (m.outcome == Outcome::kHit && m.last_touch) {
+      ++v.hit_after_meeting;
+      v.passed_defender_mm.push_back(m.last_touch->defender_mm);
+      v.passed_attacker_mm.push_back(m.last_touch->attacker_mm);
+    }
     v.visible.push_back(m.visible_fraction);
     v.tip_visible.push_back(m.tip_visible_fraction);
     v.base_visible.push_back(m.base_visible_fraction);
@@ -162,7 +171,8 @@ std::pair<double, double> wilson95(int k, int n) {
 std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& records) {
   std::ostringstream os;
   os << "variant,attack,attack_kind,outcome,referee,contact_time_ms,contacts,max_contact_force_n,"
-        "hit_time_ms,undefended_hit_time_ms,"
+        "first_touch_defender_mm,first_touch_attacker_mm,last_touch_ms,last_touch_defender_mm,"
+        "last_touch_attacker_mm,hit_time_ms,undefended_hit_time_ms,"
         "limit_blockable,limit_earliest_block_ms,visible_fraction,"
         "joint_error_median_deg,joint_error_max_deg,tip_error_median_mm,base_error_median_mm,"
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
@@ -170,6 +180,10 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
         "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
+  auto field = [](const std::optional<TouchPoint>& p, double TouchPoint::*f) -> std::optional<double> {
+    if (!p) return std::nullopt;
+    return (*p).*f;
+  };
   for (const RunRecord& r : records) {
     const RunMetrics& m = r.metrics;
     std::string err = r.error;
@@ -179,6 +193,11 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << (r.error.empty() ? to_string(m.outcome) : "error") << ","
        << (m.referee == Referee::kTouch ? "touch" : "physics") << "," << o(m.contact_time_ms) << ","
        << m.contacts << "," << m.max_contact_force_n << ","
+       << o(field(m.first_touch, &TouchPoint::defender_mm)) << ","
+       << o(field(m.first_touch, &TouchPoint::attacker_mm)) << ","
+       << o(field(m.last_touch, &TouchPoint::time_ms)) << ","
+       << o(field(m.last_touch, &TouchPoint::defender_mm)) << ","
+       << o(field(m.last_touch, &TouchPoint::attacker_mm)) << ","
        << o(m.hit_time_ms) << "," << o(m.undefended_hit_time_ms) << ","
        << (m.limit_computed ? (m.limit_blockable ? "true" : "false") : "") << ","
        << o(m.limit_earliest_block_ms) << "," << m.visible_fraction << ","
@@ -234,6 +253,9 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
          }()},
         {"contact_time_ms", spread(v.contact_ms)},
         {"max_contact_force_n", spread(v.contact_force)},
+        {"hit_after_meeting", {{"runs", v.hit_after_meeting},
+                               {"last_touch_defender_mm", spread(v.passed_defender_mm)},
+                               {"last_touch_attacker_mm", spread(v.passed_attacker_mm)}}},
         {"visible_fraction", spread(v.visible)},
         {"tip_visible_fraction", spread(v.tip_visible)},
         {"base_visible_fraction", spread(v.base_visible)},
@@ -336,6 +358,13 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
       os << "    by kind:";
       for (const auto& [name, n] : v.by_kind) os << " " << name << " " << n[1] << "/" << n[0];
       os << "\n";
+    }
+    if (v.hit_after_meeting > 0) {  // physics: how the attacker's blade got past (docs/referee.md)
+      std::snprintf(line, sizeof line,
+                    "    hit after the blades met: %d; they last met %.0f mm up the defender's blade, "
+                    "%.0f mm up the attacker's (medians)\n",
+                    v.hit_after_meeting, percentile(v.passed_defender_mm, 50), percentile(v.passed_attacker_mm, 50));
+      os << line;
     }
   }
   return os.str();

@@ -44,6 +44,12 @@ double segment_distance(const BladeSegment& a, const BladeSegment& b, double* s_
   return ((a.base + s * d1) - (b.base + t * d2)).norm();
 }
 
+BladeTouch blade_touch(double t, const BladeSegment& defender, const BladeSegment& attacker) {
+  double sd = 0, sa = 0;
+  segment_distance(defender, attacker, &sd, &sa);
+  return {t, sd * (defender.tip - defender.base).norm(), sa * (attacker.tip - attacker.base).norm()};
+}
+
 double point_segment_distance(const Vec3& p, const BladeSegment& s) {
   const Vec3 d = s.tip - s.base;
   const double L2 = d.squaredNorm();

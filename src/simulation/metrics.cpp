@@ -55,6 +55,12 @@ RunMetrics compute_metrics(const RunResult& r) {
     return *t * 1e3;
   };
   m.contact_time_ms = ms(r.contact_time);
+  auto point = [](const std::optional<BladeTouch>& b) -> std::optional<TouchPoint> {
+    if (!b) return std::nullopt;
+    return TouchPoint{b->time * 1e3, b->defender * 1e3, b->attacker * 1e3};
+  };
+  m.first_touch = point(r.first_touch);
+  m.last_touch = point(r.last_touch);
   m.hit_time_ms = ms(r.hit_time);
   m.undefended_hit_time_ms = ms(r.undefended_hit_time);
   if (r.limit) {

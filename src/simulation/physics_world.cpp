@@ -490,6 +490,8 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
       last_touch_ = t;
       if (!e.contact) e.contact = t;
       if (!first_contact_) first_contact_ = t;
+      touch_last_ = blade_touch(t, blade(Side::kDefender), blade(Side::kAttacker));
+      if (!touch_first_) touch_first_ = touch_last_;
     }
     if (!e.hit) {
       const BladeSegment a = blade(Side::kAttacker);

@@ -34,6 +34,8 @@ class TouchReferee final : public RefereeWorld {
   Vec6 attacker_qdot(double t) const override { return s_.attack_qdot(t); }
   int contacts() const override { return contacts_; }
   double max_contact_force() const override { return 0.0; }
+  std::optional<BladeTouch> first_touch() const override { return touch_; }
+  std::optional<BladeTouch> last_touch() const override { return touch_; }
 
   RefereeStep advance(const Vec6& commanded, double t, double dt) override {
     const Scene& sc = s_.scene;
@@ -68,6 +70,7 @@ class TouchReferee final : public RefereeWorld {
     if (e.contact && (!e.hit || *e.contact <= *e.hit)) {
       e.hit.reset();  // the touch came first: the attack is over
       ++contacts_;
+      touch_ = blade_touch(*e.contact, def(*e.contact), att(*e.contact));
     } else {
       e.contact.reset();
     }
@@ -81,6 +84,7 @@ class TouchReferee final : public RefereeWorld {
   Vec6 qd_;
   Vec6 ud_ = Vec6::Zero();
   int contacts_ = 0;
+  std::optional<BladeTouch> touch_;
 };
 
 class PhysicsReferee final : public RefereeWorld {
@@ -93,6 +97,8 @@ class PhysicsReferee final : public RefereeWorld {
   Vec6 attacker_qdot(double) const override { return world_.qdot(Side::kAttacker); }
   int contacts() const override { return world_.contacts(); }
   double max_contact_force() const override { return world_.max_contact_force(); }
+  std::optional<BladeTouch> first_touch() const override { return world_.first_touch(); }
+  std::optional<BladeTouch> last_touch() const override { return world_.last_touch(); }
   long physics_steps() const override { return world_.coarse_steps() + world_.fine_steps(); }
 
   RefereeStep advance(const Vec6& ud, double /*t*/, double dt) override {

@@ -50,6 +50,9 @@ std::string record_to_json_line(const RunRecord& r) {
                  {"missed_by", m.camera_missed_by},
                  {"error_px", m.camera_error_samples_px},
                  {"confidence", m.camera_confidence_samples}};
+  // Where the blades met first and last: [time_ms, defender_mm, attacker_mm] (docs/referee.md).
+  for (const auto& [key, p] : {std::pair{"first_touch", &m.first_touch}, std::pair{"last_touch", &m.last_touch}})
+    if (*p) j[key] = {(*p)->time_ms, (*p)->defender_mm, (*p)->attacker_mm};
   if (m.limit_computed)
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
@@ -113,6 +116,12 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
       m.camera_error_samples_px = c.at("error_px").get<std::vector<double>>();
       m.camera_confidence_samples = c.at("confidence").get<std::vector<double>>();
     }
+    // Added later: older lines have no touch points.
+    for (const auto& [key, p] : {std::pair{"first_touch", &m.first_touch}, std::pair{"last_touch", &m.last_touch}})
+      if (j.contains(key)) {
+        const auto& a = j.at(key);
+        *p = TouchPoint{a.at(0).get<double>(), a.at(1).get<double>(), a.at(2).get<double>()};
+      }
     if (j.contains("limit")) {
       const auto& l = j.at("limit");
       m.limit_computed = true;

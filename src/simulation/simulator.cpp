@@ -317,6 +317,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   r.contacts = world->contacts();
   r.physics_steps = world->physics_steps();
   r.max_contact_force = world->max_contact_force();
+  r.first_touch = world->first_touch();
+  r.last_touch = world->last_touch();
   return r;
 }
 

@@ -20,6 +20,16 @@ double segment_distance(const BladeSegment& a, const BladeSegment& b);
 /// @brief The same, with the closest points' parameters: a.base + s (a.tip - a.base) and
 /// b.base + t (b.tip - b.base), s and t in [0, 1].
 double segment_distance(const BladeSegment& a, const BladeSegment& b, double* s, double* t);
+/// @brief Where two blades touch: their closest points' distances from each blade's base (the
+/// hand end), m, at `time`, s (docs/referee.md, "Where the blades met").
+struct BladeTouch {
+  double time = 0.0;
+  double defender = 0.0;  ///< m along the defender's blade from its base
+  double attacker = 0.0;  ///< m along the attacker's blade from its base
+};
+/// @brief The touch of the two blades at time t: where their closest points lie along each.
+BladeTouch blade_touch(double t, const BladeSegment& defender, const BladeSegment& attacker);
+
 /// @brief Shortest distance from a point to a segment, m.
 double point_segment_distance(const Vec3& p, const BladeSegment& s);
 

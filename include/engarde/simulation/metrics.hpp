@@ -23,6 +23,12 @@ struct Distribution {
 double percentile(std::vector<double> v, double p);
 Distribution distribution(const std::vector<double>& v);
 
+/// @brief Where the blades touched: when, ms, and how far from each blade's base (the hand
+/// end), mm (BladeTouch in the units of the summary).
+struct TouchPoint {
+  double time_ms = 0.0, defender_mm = 0.0, attacker_mm = 0.0;
+};
+
 struct RunMetrics {
   Outcome outcome = Outcome::kTimeout;
   Referee referee = Referee::kPhysics;
@@ -30,6 +36,8 @@ struct RunMetrics {
   std::optional<double> contact_time_ms, hit_time_ms, undefended_hit_time_ms;
   int contacts = 0;                  ///< separate touches of the blades
   double max_contact_force_n = 0.0;  ///< physics referee, N
+  /// Where the blades met first and last (RunResult::first_touch, last_touch).
+  std::optional<TouchPoint> first_touch, last_touch;
   /// The physical limit (docs/limit.md): computed for this run, blockable at all, and the
   /// earliest any defender could meet the blade; its reaction time and the time it took.
   bool limit_computed = false, limit_blockable = false;

@@ -85,6 +85,9 @@ class PhysicsWorld {
   /// separate touches: a touch after the blades were apart for at least 1 ms
   int contacts() const { return contacts_; }
   double max_contact_force() const { return max_force_; }
+  /// Where the blades touched first and last since the start (nothing while they never did).
+  const std::optional<BladeTouch>& first_touch() const { return touch_first_; }
+  const std::optional<BladeTouch>& last_touch() const { return touch_last_; }
   int substeps(double dt) const;
   /// Simulation steps taken coarse, and fine MuJoCo steps taken, since construction.
   long coarse_steps() const { return coarse_steps_; }
@@ -116,6 +119,7 @@ class PhysicsWorld {
   int contacts_ = 0;
   double last_touch_ = 0.0;
   double max_force_ = 0.0;
+  std::optional<BladeTouch> touch_first_, touch_last_;  // where the blades met (first_touch())
   double fine_h_ = 0.0;            // s: the MuJoCo step of the fine sub-steps
   bool stage1_done_ = false;       // mj_step1 already computed for the current state
   bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart

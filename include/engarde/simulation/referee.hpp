@@ -11,6 +11,7 @@
 #include <optional>
 
 #include "engarde/io/scenario.hpp"
+#include "engarde/simulation/contact.hpp"
 
 namespace engarde {
 
@@ -40,6 +41,9 @@ class RefereeWorld {
   // Totals since the start (the touch referee's first touch ends the run: 0 or 1 contact).
   virtual int contacts() const = 0;
   virtual double max_contact_force() const = 0;  ///< N (0 under touch: no forces)
+  /// Where the blades touched first and last (touch: the one touch, both), nothing if never.
+  virtual std::optional<BladeTouch> first_touch() const = 0;
+  virtual std::optional<BladeTouch> last_touch() const = 0;
   /// MuJoCo steps taken (coarse and fine) since the start; 0 under touch (no MuJoCo).
   virtual long physics_steps() const { return 0; }
 };

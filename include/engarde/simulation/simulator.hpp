@@ -54,6 +54,8 @@ struct RunResult {
   std::optional<double> contact_time, hit_time;  ///< s
   int contacts = 0;                 ///< separate touches of the blades (touch: 0 or 1)
   double max_contact_force = 0.0;   ///< largest normal force between the blades, N (physics)
+  /// Where and when the blades touched first and last (touch: the one touch), docs/referee.md.
+  std::optional<BladeTouch> first_touch, last_touch;
   std::optional<double> undefended_hit_time;     ///< the same attack against a still defender
   /// The physical limit of this attack (SimOptions::physical_limit; docs/limit.md).
   std::optional<PhysicalLimit> limit;
