@@ -183,10 +183,24 @@ TEST(SnapshotTimes, UnderPhysicsTheyRunPastTheMeetingToTheHitOrTheEnd) {
   r.outcome = Outcome::kHit;
   r.hit_time = 0.250;
   EXPECT_NEAR(snapshot_times(r).back(), 0.250, 1e-9);  // hit after the meeting: to the hit
+  // Where the blades met first and last are the third and fourth panels.
+  r.first_touch = BladeTouch{0.145, 0.2, 0.7};
+  r.last_touch = BladeTouch{0.190, 0.1, 0.6};
+  std::vector<double> t = snapshot_times(r);
+  ASSERT_EQ(t.size(), 5u);
+  EXPECT_NEAR(t[0], 0.0, 1e-9);
+  EXPECT_NEAR(t[2], 0.145, 1e-9);
+  EXPECT_NEAR(t[3], 0.190, 1e-9);
+  EXPECT_NEAR(t[4], 0.250, 1e-9);
+  EXPECT_LT(t[1], t[2]);
+  r.last_touch = r.first_touch;  // one touch: the fourth panel half-way to the hit
+  EXPECT_NEAR(snapshot_times(r)[3], 0.5 * (0.145 + 0.250), 1.1e-3);
   r.referee = Referee::kTouch;
   r.hit_time.reset();
   r.outcome = Outcome::kBlocked;
   EXPECT_NEAR(snapshot_times(r).back(), 0.145, 1e-9);  // touch: the meeting ended the attack
+  t = snapshot_times(r);
+  for (int i = 1; i < 5; ++i) EXPECT_NEAR(t[i] - t[i - 1], 0.145 / 4, 0.0011);  // evenly
 }
 
 TEST(SceneSvg, OnePanelPerSnapshotAndView) {

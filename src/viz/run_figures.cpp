@@ -60,10 +60,29 @@ void write_text(const std::string& path, const std::string& text) {
 
 using namespace run_figures_detail;
 
+namespace {
+
+// Whether the snapshots are the ones around the blades' meetings (snapshot_times).
+bool touch_snapshots(const RunResult& r, int count) {
+  return r.referee == Referee::kPhysics && r.first_touch && r.last_touch && count == 5;
+}
+
+}  // namespace
+
 std::vector<double> snapshot_times(const RunResult& r, int count) {
   std::vector<double> out;
   if (r.trajectory.empty() || count < 1) return out;
   const double end = attack_end(r);
+  // Under physics, when the blades met and there are five panels: the start, half-way to the
+  // meeting, where the blades first met, where they last met, and the hit or the end (what
+  // decides the run is how the attacker's blade left the defender's). A single touch gets the
+  // moment half-way between it and the end instead of its repeat.
+  if (touch_snapshots(r, count)) {
+    const double first = r.first_touch->time, last = r.last_touch->time;
+    const double fourth = last > first + 1e-9 ? last : 0.5 * (first + end);
+    for (double t : {0.0, 0.5 * first, first, fourth, end}) out.push_back(row_at(r, t).t);
+    return out;
+  }
   for (int i = 0; i < count; ++i) {
     const double t = count == 1 ? 0.0 : end * i / (count - 1);
     out.push_back(row_at(r, t).t);
@@ -133,9 +152,14 @@ std::vector<std::string> write_run_figures(const Scenario& s, const RunResult& r
   };
   // Snapshots (paper Figs. 3-4).
   std::vector<SceneSnapshot> snaps;
-  for (double t : snapshot_times(r)) {
-    const TrajectoryRow& row = row_at(r, t);
-    snaps.push_back({row.qd, row.qa, "t = " + ms_text(row.t), row.has_estimate, row.base_est, row.tip_est});
+  const std::vector<double> times = snapshot_times(r);
+  for (size_t i = 0; i < times.size(); ++i) {
+    const TrajectoryRow& row = row_at(r, times[i]);
+    std::string label = "t = " + ms_text(row.t);
+    if (touch_snapshots(r, static_cast<int>(times.size())) && i == 2) label += ", first touch";
+    if (touch_snapshots(r, static_cast<int>(times.size())) && i == 3 && r.last_touch->time > r.first_touch->time)
+      label += ", last touch";
+    snaps.push_back({row.qd, row.qa, label, row.has_estimate, row.base_est, row.tip_est});
   }
   write_text(dir + "/snapshots.svg", scene_svg(s, snaps, "Snapshots: " + s.name + ", " + outcome_text(r)));
   svg_to_png(dir + "/snapshots.svg", dir + "/snapshots.png");

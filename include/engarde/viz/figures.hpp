@@ -30,7 +30,9 @@ struct LabelledRun {
 };
 
 /// @brief The `count` snapshot instants: evenly from 0 to the end of the attack (contact, hit or
-/// the end of the run), each snapped to a recorded trajectory step, s.
+/// the end of the run), each snapped to a recorded trajectory step, s. Under physics, when the
+/// blades met, the five are the start, half-way to the first touch, the first touch, the last
+/// touch and the hit or the end.
 std::vector<double> snapshot_times(const RunResult& r, int count = 5);
 
 /// @brief The trajectory row nearest to time t (the run must have a trajectory).
