@@ -241,17 +241,14 @@ TEST(PhysicsWorld, AdaptiveSteppingSeesWhatTheFineStepsSee) {
   }
 }
 
-// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
-// finds no contact there anyway, so the state must be the same to the last bit as with it on,
-// through a parry that stops the thrust, a graze, a moving defender and one generated attack of
-// each kind.
-TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+// The cases the shortcut tests below run: a parry that stops the thrust, a graze, a moving
+// defender and one generated attack of each kind against the defender sweeping its blade.
+std::vector<std::pair<Scenario, Vec6>> shortcut_cases() {
   Vec6 moving;
   moving << 0.5, -0.8, 0.6, 0.0, 1.0, 0.0;  // rad/s
   std::vector<std::pair<Scenario, Vec6>> cases = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
                                                   {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
                                                   {example1(), moving}};
-  // ... and one generated attack of each kind against the defender sweeping its blade.
   AttackGeneratorOptions g;
   g.count = 4;
   g.seed = 7;
@@ -261,26 +258,68 @@ TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
     s.attack = a.segments;
     cases.emplace_back(s, moving);
   }
+  return cases;
+}
+
+// Runs every case in a world with all shortcuts (the default) and one with `off`, and asserts
+// the same state to the last bit after every step: the joints' angles, speeds and torques, the
+// blades, the events. Returns the contacts and the first world's motion skips.
+std::pair<int, long> expect_same_states(const PhysicsWorld::Shortcuts& off) {
   int contacts = 0;
-  for (const auto& [s, ud] : cases) {
-    PhysicsWorld skip(s), full(s);
-    full.set_contact_skip(false);
+  long motion_skips = 0;
+  for (const auto& [s, ud] : shortcut_cases()) {
+    PhysicsWorld on(s), other(s);
+    other.set_shortcuts(off);
     const double dt = s.sim.dt;
     for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
-      const PhysicsStep a = skip.advance(ud, dt), b = full.advance(ud, dt);
-      ASSERT_EQ(a.contact, b.contact) << k;
-      ASSERT_EQ(a.hit, b.hit) << k;
-      ASSERT_EQ(a.max_contact_force, b.max_contact_force) << k;
+      const PhysicsStep a = on.advance(ud, dt), b = other.advance(ud, dt);
+      EXPECT_EQ(a.contact, b.contact) << k;
+      EXPECT_EQ(a.hit, b.hit) << k;
+      EXPECT_EQ(a.max_contact_force, b.max_contact_force) << k;
       for (Side side : {Side::kDefender, Side::kAttacker}) {
-        ASSERT_EQ(skip.q(side), full.q(side)) << k;
-        ASSERT_EQ(skip.qdot(side), full.qdot(side)) << k;
+        EXPECT_EQ(on.q(side), other.q(side)) << k;
+        EXPECT_EQ(on.qdot(side), other.qdot(side)) << k;
+        EXPECT_EQ(on.torque(side), other.torque(side)) << k;
+        EXPECT_EQ(on.blade(side).tip, other.blade(side).tip) << k;
+        EXPECT_EQ(on.blade(side).base, other.blade(side).base) << k;
       }
+      if (::testing::Test::HasFailure()) return {contacts, motion_skips};
       if (a.hit) break;
     }
-    contacts += skip.contacts();
-    EXPECT_EQ(skip.coarse_steps(), full.coarse_steps());
+    contacts += on.contacts();
+    motion_skips += on.motion_skips();
+    EXPECT_EQ(on.coarse_steps(), other.coarse_steps());
+    EXPECT_EQ(on.contacts(), other.contacts());
   }
+  return {contacts, motion_skips};
+}
+
+// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
+// finds no contact there anyway, so the state must be the same to the last bit as with it on.
+TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.contact_skip = false;
+  const auto [contacts, motion_skips] = expect_same_states(off);
   EXPECT_GE(contacts, 2) << "the cases must include contacts";
+}
+
+// "Apart" decided from the joints' motion since the last kinematics (a bound, no forward
+// kinematics) before the DH model's blades: the same states as the DH check alone, and the
+// bound decides most MuJoCo steps.
+TEST(PhysicsWorld, TheMotionBoundSkipsOnlyWhatTheDhCheckWould) {
+  PhysicsWorld::Shortcuts off;
+  off.motion_bound = false;
+  const auto [contacts, motion_skips] = expect_same_states(off);
+  EXPECT_GE(contacts, 2);
+  EXPECT_GT(motion_skips, 1000) << "the bound must decide steps, or this test checks nothing";
+}
+
+// The next step's first stage computed at the end of a step (instead of mj_kinematics there and
+// mj_step1 at the start of the next): the same states.
+TEST(PhysicsWorld, TheFirstStageAtTheEndOfAStepChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.early_stage1 = false;
+  expect_same_states(off);
 }
 
 TEST(Baselines, BlindDefenderGetsNoFrames) {

@@ -214,6 +214,17 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
   contact_skip_ok_ = colliding == 2 && blade_geom_[0] >= 0 && blade_geom_[1] >= 0;
   contact_skip_ = contact_skip_ok_;
   if (contact_skip_) blade_radii_ = m_->geom_size[3 * blade_geom_[0]] + m_->geom_size[3 * blade_geom_[1]];
+  // How far a blade point can be from joint i's axis: the chain of DH offsets after joint i
+  // (each frame's origin is |a| + |d| from the one before) plus the blade (joint 6 too, although
+  // it only turns the blade about its own axis).
+  for (int side = 0; side < 2; ++side) {
+    const ArmModel& am = (side == 0 ? s.scene.defender : s.scene.attacker).model;
+    for (int i = 0; i < kJoints; ++i) {
+      double r = am.sword_length;
+      for (int k = i + 1; k < kJoints; ++k) r += std::abs(am.dh[k].a) + std::abs(am.dh[k].d);
+      reach_[side * kJoints + i] = r;
+    }
+  }
   set_pose(s.defender_q0, s.attacker_q0);
 }
 
@@ -231,10 +242,18 @@ void PhysicsWorld::set_pose(const Vec6& qd, const Vec6& qa) {
   for (int i = 0; i < m_->nv; ++i) d_->qvel[i] = 0.0;
   mj_kinematics(m_, d_);
   stage1_done_ = false;
+  remember_gap();
 }
 
 void PhysicsWorld::set_contact_skip(bool on) {
-  contact_skip_ = on && contact_skip_ok_;
+  Shortcuts c = shortcuts_;
+  c.contact_skip = on;
+  set_shortcuts(c);
+}
+
+void PhysicsWorld::set_shortcuts(const Shortcuts& c) {
+  shortcuts_ = c;
+  contact_skip_ = c.contact_skip && contact_skip_ok_;
   if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
 }
 
@@ -254,6 +273,7 @@ void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::M
     for (int j = 0; j < kJoints; ++j) (*M)(i, j) = full[static_cast<size_t>((o + i) * m_->nv + o + j)];
   }
   stage1_done_ = false;
+  remember_gap();
 }
 
 double PhysicsWorld::longest_step(double dt) const {
@@ -401,13 +421,42 @@ PhysicsWorld::Clearance PhysicsWorld::clearance() const {
 // with 1 um to spare. Off when the model has other colliding geoms (contact_skip_).
 void PhysicsWorld::stage1() {
   if (contact_skip_) {
-    const BladeSegment d = segment_of(sword_points(s_.scene.defender, q(Side::kDefender)));
-    const BladeSegment a = segment_of(sword_points(s_.scene.attacker, q(Side::kAttacker)));
-    const bool apart = segment_distance(a, d) > blade_radii_ + 1e-6;
+    const bool by_motion = apart_by_motion();
+    motion_skips_ += by_motion;
+    const bool apart = by_motion || apart_by_dh();
     if (apart) m_->opt.disableflags |= mjDSBL_CONTACT;
     else m_->opt.disableflags &= ~mjDSBL_CONTACT;
   }
   mj_step1(m_, d_);
+  remember_gap();
+}
+
+// The blades' gap at the last state MuJoCo computed the kinematics of (its site positions) and
+// that state's joint angles: the reference apart_by_motion() bounds the present gap from.
+void PhysicsWorld::remember_gap() {
+  if (!contact_skip_) return;
+  gap_ref_ = segment_distance(blade(Side::kAttacker), blade(Side::kDefender));
+  std::memcpy(q_ref_, d_->qpos, sizeof q_ref_);
+  gap_ref_valid_ = std::isfinite(gap_ref_);
+}
+
+// The blades are apart at d->qpos, proven from the reference: along the straight path in joint
+// space from q_ref to q, a blade point moves at most sum_i |q_i - q_ref,i| reach_i (joint i turns
+// it about an axis at most reach_i away), so the segments' distance fell by at most the sum of
+// both arms' bounds. No forward kinematics: most steps are decided here.
+bool PhysicsWorld::apart_by_motion() const {
+  if (!shortcuts_.motion_bound || !gap_ref_valid_) return false;
+  double moved = 0.0;
+  for (int j = 0; j < 2 * kJoints; ++j) moved += reach_[j] * std::abs(d_->qpos[j] - q_ref_[j]);
+  return gap_ref_ - moved > blade_radii_ + 1e-6;
+}
+
+// The blades are apart at d->qpos by the DH model's blades (the frames agree with MuJoCo's to
+// 1e-9 m), with 1 um to spare.
+bool PhysicsWorld::apart_by_dh() const {
+  const BladeSegment d = segment_of(sword_points(s_.scene.defender, q(Side::kDefender)));
+  const BladeSegment a = segment_of(sword_points(s_.scene.attacker, q(Side::kAttacker)));
+  return segment_distance(a, d) > blade_radii_ + 1e-6;
 }
 
 // One MuJoCo step of h from the state mj_step1 has just computed: servos, then integration.
@@ -505,7 +554,15 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
     ++fine_steps_;
     if (e.hit) break;  // the judge has decided; the caller ends the run
   }
-  mj_kinematics(m_, d_);  // sites for the state reached, so blade() matches q()
+  // MuJoCo's position and velocity stages for the state reached: its sites, so blade() matches
+  // q(), and the next step's first stage (nothing they compute depends on the next command).
+  if (shortcuts_.early_stage1) {
+    stage1();
+    stage1_done_ = true;
+  } else {
+    mj_kinematics(m_, d_);
+    remember_gap();
+  }
   return e;
 }
 

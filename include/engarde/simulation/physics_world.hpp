@@ -62,6 +62,21 @@ class PhysicsWorld {
   /// tests/physics_world_test.cpp checks by turning it off).
   void set_contact_skip(bool on);
 
+  /// @brief The ways the world saves work without changing any state (docs/referee.md,
+  /// "Cost"), all on by default; tests turn each off and compare the states with ==.
+  struct Shortcuts {
+    /// skip MuJoCo's collision detection while the blades are apart (as set_contact_skip)
+    bool contact_skip = true;
+    /// decide "apart" from the joints' motion since the last kinematics (a bound), before
+    /// the DH model's forward kinematics
+    bool motion_bound = true;
+    /// compute the next step's first stage (mj_step1) at the end of a step, instead of a
+    /// separate mj_kinematics there and mj_step1 at the start of the next
+    bool early_stage1 = true;
+  };
+  void set_shortcuts(const Shortcuts& c);
+  const Shortcuts& shortcuts() const { return shortcuts_; }
+
   /// @brief One arm's joint-space dynamics at (q, qdot) from MuJoCo's model: the mass matrix
   /// M (6 x 6) and the bias forces (Coriolis and gravity, N m: MuJoCo's qfrc_bias), so that
   /// M qddot + bias = the joint torques before any contact. Moves that arm there: for a world
@@ -89,6 +104,8 @@ class PhysicsWorld {
   /// Simulation steps taken coarse, and fine MuJoCo steps taken, since construction.
   long coarse_steps() const { return coarse_steps_; }
   long fine_steps() const { return fine_steps_; }
+  /// MuJoCo steps whose collision detection was skipped on the motion bound alone (Shortcuts).
+  long motion_skips() const { return motion_skips_; }
 
  private:
   struct Clearance {
@@ -98,6 +115,9 @@ class PhysicsWorld {
   double blade_speed(Side side) const;
   Clearance clearance() const;
   void stage1();
+  void remember_gap();
+  bool apart_by_motion() const;
+  bool apart_by_dh() const;
   void integrate(double h);
   bool try_coarse(double dt);
   void servo_torques();
@@ -121,7 +141,12 @@ class PhysicsWorld {
   bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
   bool contact_skip_ = false;      // ... and are
   double blade_radii_ = 0.0;       // m: the two blade capsules' radii
-  long coarse_steps_ = 0, fine_steps_ = 0;
+  double reach_[2 * kJoints] = {0};        // m: farthest blade point from each joint's axis (defender, attacker)
+  double q_ref_[2 * kJoints] = {0};        // qpos at the last kinematics (the reference of apart_by_motion)
+  double gap_ref_ = 0.0;           // m: the blades' distance there, from MuJoCo's sites
+  bool gap_ref_valid_ = false;
+  Shortcuts shortcuts_;
+  long coarse_steps_ = 0, fine_steps_ = 0, motion_skips_ = 0;
   std::vector<double> saved_;      // the state before a coarse step, to go back to
 };
 
