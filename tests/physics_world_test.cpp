@@ -5,6 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <mujoco/mujoco.h>
+
+#include <cstring>
+#include <fstream>
 #include <random>
 
 #include "engarde/io/defender_config.hpp"
@@ -46,6 +50,41 @@ TEST(PhysicsWorld, GeneratedModelCarriesTheRobotFilesMassesAndLimits) {
   EXPECT_NE(xml.find("ctrlrange=\"-11.9 11.9\""), std::string::npos) << xml;
   EXPECT_NE(xml.find("name=\"d_blade\""), std::string::npos);
   EXPECT_NE(xml.find("mass=\"0.5\""), std::string::npos);  // the sword
+}
+
+// MuJoCo's model read from a text, or nullptr.
+mjModel* compile(const std::string& xml) {
+  const std::string path = ::testing::TempDir() + "engarde_model_test.xml";
+  {
+    std::ofstream f(path);
+    f << xml;
+  }
+  char error[1000] = "";
+  mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof error);
+  EXPECT_NE(m, nullptr) << error;
+  return m;
+}
+
+// The model's numbers are written as the shortest text that reads back as the same double:
+// the compiled model is the same to the last byte as from the text with every number given
+// with 17 significant digits (as the MJCF was written before), and a scenario's name does not
+// enter it (the runs of a study share one compiled model and one acceleration bound).
+TEST(PhysicsWorld, TheGeneratedModelIsExactAndSharedByTheRunsOfAScene) {
+  const Scenario s = example1();
+  const std::string xml = PhysicsWorld::mjcf(s);
+  const std::string digits17 = PhysicsWorld::mjcf(s, 17);
+  ASSERT_NE(digits17, xml) << "some number must be written differently with 17 digits";
+  mjModel* a = compile(xml);
+  mjModel* b = compile(digits17);
+  ASSERT_TRUE(a && b);
+  ASSERT_EQ(a->nbuffer, b->nbuffer);
+  EXPECT_EQ(std::memcmp(a->buffer, b->buffer, static_cast<size_t>(a->nbuffer)), 0);
+  EXPECT_EQ(std::memcmp(&a->opt, &b->opt, sizeof a->opt), 0);
+  mj_deleteModel(a);
+  mj_deleteModel(b);
+  Scenario renamed = s;
+  renamed.name = "another run of the same scene";
+  EXPECT_EQ(PhysicsWorld::mjcf(renamed), xml);
 }
 
 // The defender's servo follows a constant command: not instantly (the arm has inertia and

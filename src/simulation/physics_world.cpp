@@ -3,6 +3,7 @@
 #include <mujoco/mujoco.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -24,12 +25,19 @@ constexpr double kSeparation = 1e-3;  // s apart before a touch counts as a new 
 // at 20 Hz) keeps them within about a millimetre.
 constexpr double kCoarseWh = 0.05;
 
-// Numbers in the MJCF with every digit a double has, so MuJoCo's frames equal the DH model's
-// to rounding (tests/physics_world_test.cpp checks 1e-9 m).
+// Numbers in the MJCF exactly: the shortest text that reads back as the same double
+// (std::to_chars), so MuJoCo's frames equal the DH model's to rounding (tests/physics_world_test.cpp
+// checks 1e-9 m). It gives the same model as printing 17 digits, several times faster: the text
+// is made for every world (it is the compiled model's key).
+thread_local int tl_digits = 0;  // mjcf(s, digits): 0 the shortest exact text, else %.<digits>g
 std::string num(double v) {
   char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
+  if (tl_digits > 0) {
+    std::snprintf(b, sizeof b, "%.*g", tl_digits, v);
+    return b;
+  }
+  const auto r = std::to_chars(b, b + sizeof b, v);
+  return std::string(b, r.ptr);
 }
 std::string vec3(const Vec3& v) { return num(v.x()) + " " + num(v.y()) + " " + num(v.z()); }
 std::string quat(const Mat3& R) {
@@ -107,10 +115,17 @@ void write_arm(std::ostringstream& os, const Scenario& s, int side) {
 
 }  // namespace
 
-std::string PhysicsWorld::mjcf(const Scenario& s) {
+std::string PhysicsWorld::mjcf(const Scenario& s, int digits) {
+  struct Restore {
+    int digits;
+    ~Restore() { tl_digits = digits; }
+  } restore{tl_digits};
+  tl_digits = digits;
   std::ostringstream os;
   const int n = std::max(1, static_cast<int>(std::ceil(s.sim.dt / s.sim.physics_dt - 1e-9)));
-  os << "<mujoco model=\"engarde " << s.name << "\">\n"
+  // No scenario name in the text: the runs of a study (every variant of every attack of one
+  // scene) share one compiled model (ModelCache, keyed by the text) and one acceleration bound.
+  os << "<mujoco model=\"engarde\">\n"
      << "  <compiler angle=\"radian\" inertiafromgeom=\"true\"/>\n"
      // Semi-implicit Euler at sim.dt / n; the servos are computed in code between
      // mj_step1 and mj_step2 (PhysicsWorld::advance).
@@ -507,6 +522,7 @@ bool PhysicsWorld::try_coarse(double dt) {
     stage1_done_ = true;
     return true;
   }
+  ++coarse_rejects_;
   std::memcpy(d_->qpos, p, sizeof(mjtNum) * nq);
   std::memcpy(d_->qvel, p + nq, sizeof(mjtNum) * nv);
   std::memcpy(d_->qacc_warmstart, p + nq + nv, sizeof(mjtNum) * nv);

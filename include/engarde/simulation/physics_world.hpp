@@ -44,8 +44,10 @@ class PhysicsWorld {
   PhysicsWorld(const PhysicsWorld&) = delete;
   PhysicsWorld& operator=(const PhysicsWorld&) = delete;
 
-  /// @brief The MJCF text of the scenario's world (what the constructor loads).
-  static std::string mjcf(const Scenario& s);
+  /// @brief The MJCF text of the scenario's world (what the constructor loads). Every number is
+  /// the shortest text that reads back as the same double; `digits` > 0 writes them with that
+  /// many significant digits instead (tests compare the compiled models).
+  static std::string mjcf(const Scenario& s, int digits = 0);
 
   /// @brief Advance by `dt` (s) in ceil(dt / sim.physics_dt) equal substeps, or in one coarse
   /// step when that provably misses no touch and no hit (Stepping). The defender's servos track
@@ -104,6 +106,8 @@ class PhysicsWorld {
   /// Simulation steps taken coarse, and fine MuJoCo steps taken, since construction.
   long coarse_steps() const { return coarse_steps_; }
   long fine_steps() const { return fine_steps_; }
+  /// Coarse steps taken and then undone (they could not prove they missed nothing).
+  long coarse_rejects() const { return coarse_rejects_; }
   /// MuJoCo steps whose collision detection was skipped on the motion bound alone (Shortcuts).
   long motion_skips() const { return motion_skips_; }
 
@@ -146,7 +150,7 @@ class PhysicsWorld {
   double gap_ref_ = 0.0;           // m: the blades' distance there, from MuJoCo's sites
   bool gap_ref_valid_ = false;
   Shortcuts shortcuts_;
-  long coarse_steps_ = 0, fine_steps_ = 0, motion_skips_ = 0;
+  long coarse_steps_ = 0, fine_steps_ = 0, motion_skips_ = 0, coarse_rejects_ = 0;
   std::vector<double> saved_;      // the state before a coarse step, to go back to
 };
 
