@@ -353,6 +353,13 @@ TEST(PhysicsWorld, TheMotionBoundSkipsOnlyWhatTheDhCheckWould) {
   EXPECT_GT(motion_skips, 1000) << "the bound must decide steps, or this test checks nothing";
 }
 
+// MuJoCo's passive forces, all zero in this model, not computed: the same states.
+TEST(PhysicsWorld, NoPassiveStageChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.passive_off = false;
+  expect_same_states(off);
+}
+
 // The next step's first stage computed at the end of a step (instead of mj_kinematics there and
 // mj_step1 at the start of the next): the same states.
 TEST(PhysicsWorld, TheFirstStageAtTheEndOfAStepChangesNothing) {

@@ -227,6 +227,14 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
   int colliding = 0;
   for (int g = 0; g < m_->ngeom; ++g) colliding += (m_->geom_contype[g] | m_->geom_conaffinity[g]) != 0;
   contact_skip_ok_ = colliding == 2 && blade_geom_[0] >= 0 && blade_geom_[1] >= 0;
+  // MuJoCo's passive forces (joint springs and dampers, tendons, fluid) are all zero in this
+  // model: mj_passive zeroes qfrc_passive and then subtracts 0 * q and 0 * qdot, which leaves
+  // +0 for every finite state (mj_checkPos/Vel reset a state that is not), exactly what the
+  // disabled stage leaves. So it is disabled when the model has none.
+  bool passive = m_->ntendon > 0 || m_->opt.viscosity != 0 || m_->opt.density != 0;
+  for (int j = 0; j < m_->njnt; ++j) passive = passive || m_->jnt_stiffness[j] != 0;
+  for (int i = 0; i < m_->nv; ++i) passive = passive || m_->dof_damping[i] != 0;
+  passive_off_ok_ = !passive && !mjcb_passive;
   contact_skip_ = contact_skip_ok_;
   if (contact_skip_) blade_radii_ = m_->geom_size[3 * blade_geom_[0]] + m_->geom_size[3 * blade_geom_[1]];
   // How far a blade point can be from joint i's axis: the chain of DH offsets after joint i
@@ -240,6 +248,7 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
       reach_[side * kJoints + i] = r;
     }
   }
+  set_shortcuts(shortcuts_);
   set_pose(s.defender_q0, s.attacker_q0);
 }
 
@@ -270,6 +279,8 @@ void PhysicsWorld::set_shortcuts(const Shortcuts& c) {
   shortcuts_ = c;
   contact_skip_ = c.contact_skip && contact_skip_ok_;
   if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
+  if (c.passive_off && passive_off_ok_) m_->opt.disableflags |= mjDSBL_PASSIVE;
+  else m_->opt.disableflags &= ~mjDSBL_PASSIVE;
 }
 
 void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::Matrix<double, 6, 6>* M,

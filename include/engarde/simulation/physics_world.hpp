@@ -75,6 +75,9 @@ class PhysicsWorld {
     /// compute the next step's first stage (mj_step1) at the end of a step, instead of a
     /// separate mj_kinematics there and mj_step1 at the start of the next
     bool early_stage1 = true;
+    /// MuJoCo's passive-force stage disabled (mjDSBL_PASSIVE) when the model has no springs,
+    /// dampers, tendons or fluid: it would compute zeros
+    bool passive_off = true;
   };
   void set_shortcuts(const Shortcuts& c);
   const Shortcuts& shortcuts() const { return shortcuts_; }
@@ -144,6 +147,7 @@ class PhysicsWorld {
   bool stage1_done_ = false;       // mj_step1 already computed for the current state
   bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
   bool contact_skip_ = false;      // ... and are
+  bool passive_off_ok_ = false;    // the model has no passive forces
   double blade_radii_ = 0.0;       // m: the two blade capsules' radii
   double reach_[2 * kJoints] = {0};        // m: farthest blade point from each joint's axis (defender, attacker)
   double q_ref_[2 * kJoints] = {0};        // qpos at the last kinematics (the reference of apart_by_motion)
