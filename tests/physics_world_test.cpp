@@ -307,8 +307,7 @@ std::pair<int, long> expect_same_states(const PhysicsWorld::Shortcuts& off) {
   int contacts = 0;
   long motion_skips = 0;
   for (const auto& [s, ud] : shortcut_cases()) {
-    PhysicsWorld on(s), other(s);
-    other.set_shortcuts(off);
+    PhysicsWorld on(s), other(s, PhysicsWorld::Stepping::kAdaptive, off);
     const double dt = s.sim.dt;
     for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
       const PhysicsStep a = on.advance(ud, dt), b = other.advance(ud, dt);
@@ -357,6 +356,14 @@ TEST(PhysicsWorld, TheMotionBoundSkipsOnlyWhatTheDhCheckWould) {
 TEST(PhysicsWorld, NoPassiveStageChangesNothing) {
   PhysicsWorld::Shortcuts off;
   off.passive_off = false;
+  expect_same_states(off);
+}
+
+// The lean model (the links' inertials without the link capsules, which never collide): the
+// same states as the model with the capsules.
+TEST(PhysicsWorld, TheLeanModelChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.lean_model = false;
   expect_same_states(off);
 }
 

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <functional>
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
@@ -62,7 +63,9 @@ Pose dh_fixed(const DhRow& r) {
 // (links and blades of one arm never do). Friction: sim.blade_friction (steel on steel).
 // solref: contact time constant sim.contact_time_ms, critically damped (MuJoCo asks for at
 // least two steps; validate() checks it).
-void write_arm(std::ostringstream& os, const Scenario& s, int side) {
+// inertials: a model compiled from this scene's full text (with the link capsules); its links'
+// inertial frames, masses and inertias are written instead of the link capsules (lean_text).
+void write_arm(std::ostringstream& os, const Scenario& s, int side, const mjModel* inertials) {
   const Arm& arm = side == 0 ? s.scene.defender : s.scene.attacker;
   const ArmModel& m = arm.model;
   const ArmDynamics& dyn = m.dynamics;
@@ -91,7 +94,18 @@ void write_arm(std::ostringstream& os, const Scenario& s, int side) {
       os << in << "<geom type=\"capsule\" fromto=\"" << vec3(a) << " " << vec3(b) << "\" size=\"" << r
          << "\" mass=\"" << num(mk) << "\"/>\n";
     };
-    if (l1 + l2 < 1e-9) {
+    if (inertials) {
+      const std::string name = p + "_link" + std::to_string(i + 1);
+      const int b = mj_name2id(inertials, mjOBJ_BODY, name.c_str());
+      if (b < 0) throw std::logic_error("PhysicsWorld: no body " + name + " in the full model");
+      const mjtNum* ip = inertials->body_ipos + 3 * b;
+      const mjtNum* iq = inertials->body_iquat + 4 * b;
+      const mjtNum* I = inertials->body_inertia + 3 * b;
+      os << in << "<inertial pos=\"" << num(ip[0]) << " " << num(ip[1]) << " " << num(ip[2]) << "\" quat=\""
+         << num(iq[0]) << " " << num(iq[1]) << " " << num(iq[2]) << " " << num(iq[3]) << "\" mass=\""
+         << num(inertials->body_mass[b]) << "\" diaginertia=\"" << num(I[0]) << " " << num(I[1]) << " "
+         << num(I[2]) << "\"/>\n";
+    } else if (l1 + l2 < 1e-9) {
       os << in << "<geom type=\"sphere\" size=\"" << r << "\" mass=\"" << num(mass) << "\"/>\n";
     } else {
       if (l1 > 1e-9) capsule(Vec3::Zero(), corner, mass * l1 / (l1 + l2));
@@ -113,9 +127,9 @@ void write_arm(std::ostringstream& os, const Scenario& s, int side) {
   os << "  </body>\n";
 }
 
-}  // namespace
-
-std::string PhysicsWorld::mjcf(const Scenario& s, int digits) {
+// The MJCF text: with the link capsules (inertials == nullptr: mjcf), or with the inertials of
+// a model compiled from that text in their place (lean_text).
+std::string mjcf_text(const Scenario& s, int digits, const mjModel* inertials) {
   struct Restore {
     int digits;
     ~Restore() { tl_digits = digits; }
@@ -126,7 +140,7 @@ std::string PhysicsWorld::mjcf(const Scenario& s, int digits) {
   // No scenario name in the text: the runs of a study (every variant of every attack of one
   // scene) share one compiled model (ModelCache, keyed by the text) and one acceleration bound.
   os << "<mujoco model=\"engarde\">\n"
-     << "  <compiler angle=\"radian\" inertiafromgeom=\"true\"/>\n"
+     << "  <compiler angle=\"radian\" inertiafromgeom=\"" << (inertials ? "false" : "true") << "\"/>\n"
      // Semi-implicit Euler at sim.dt / n; the servos are computed in code between
      // mj_step1 and mj_step2 (PhysicsWorld::advance).
      << "  <option timestep=\"" << num(s.sim.dt / n)
@@ -137,8 +151,8 @@ std::string PhysicsWorld::mjcf(const Scenario& s, int digits) {
      << "  <size njmax=\"64\" nconmax=\"16\" nstack=\"100000\"/>\n"
      << "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.7 1\"/></default>\n"
      << "  <worldbody>\n";
-  write_arm(os, s, 0);
-  write_arm(os, s, 1);
+  write_arm(os, s, 0, inertials);
+  write_arm(os, s, 1, inertials);
   for (size_t i = 0; i < s.scene.targets.size(); ++i)
     os << "  <site name=\"target" << i << "\" pos=\"" << vec3(s.scene.targets[i]) << "\" size=\""
        << num(s.sim.hit_radius) << "\" rgba=\"0.6 0 0.6 0.5\"/>\n";
@@ -154,6 +168,10 @@ std::string PhysicsWorld::mjcf(const Scenario& s, int digits) {
   return os.str();
 }
 
+}  // namespace
+
+std::string PhysicsWorld::mjcf(const Scenario& s, int digits) { return mjcf_text(s, digits, nullptr); }
+
 namespace {
 
 // Compiling the MJCF (mj_loadXML: parse, compile, inertias) costs about 10 ms, more than 100
@@ -165,40 +183,43 @@ class ModelCache {
   ~ModelCache() {
     for (auto& e : entries_) mj_deleteModel(e.second);
   }
-  // A new model the caller owns (mj_deleteModel), compiled from `xml` or copied from the cache.
-  mjModel* copy(const std::string& xml) {
+  // A new model the caller owns (mj_deleteModel), built by `build` or copied from the cache,
+  // where `key` identifies it.
+  mjModel* copy(const std::string& key, const std::function<mjModel*()>& build) {
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto& e : entries_)
-      if (e.first == xml) return mj_copyModel(nullptr, e.second);
-    mjModel* m = compile(xml);
+      if (e.first == key) return mj_copyModel(nullptr, e.second);
+    mjModel* m = build();
     if (entries_.size() >= kEntries) {
       mj_deleteModel(entries_.front().second);
       entries_.erase(entries_.begin());
     }
-    entries_.emplace_back(xml, m);
+    entries_.emplace_back(key, m);
     return mj_copyModel(nullptr, m);
   }
 
  private:
   static constexpr size_t kEntries = 8;
-  static mjModel* compile(const std::string& xml) {
-    // Loaded from memory through MuJoCo's virtual file system (mjVFS is ~2 MB: on the heap).
-    auto vfs = std::make_unique<mjVFS>();
-    mj_defaultVFS(vfs.get());
-    const char* name = "engarde.xml";
-    if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0)
-      throw std::runtime_error("MuJoCo: cannot make the model file in the VFS");
-    const int f = mj_findFileVFS(vfs.get(), name);
-    std::memcpy(vfs->filedata[f], xml.data(), xml.size());
-    char error[1000] = "";
-    mjModel* m = mj_loadXML(name, vfs.get(), error, sizeof error);
-    mj_deleteVFS(vfs.get());
-    if (!m) throw std::runtime_error(std::string("MuJoCo rejected the generated model: ") + error);
-    return m;
-  }
   std::mutex mutex_;
   std::vector<std::pair<std::string, mjModel*>> entries_;
 };
+
+// Loads an MJCF text; the caller owns the model.
+mjModel* compile(const std::string& xml) {
+  // Loaded from memory through MuJoCo's virtual file system (mjVFS is ~2 MB: on the heap).
+  auto vfs = std::make_unique<mjVFS>();
+  mj_defaultVFS(vfs.get());
+  const char* name = "engarde.xml";
+  if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0)
+    throw std::runtime_error("MuJoCo: cannot make the model file in the VFS");
+  const int f = mj_findFileVFS(vfs.get(), name);
+  std::memcpy(vfs->filedata[f], xml.data(), xml.size());
+  char error[1000] = "";
+  mjModel* m = mj_loadXML(name, vfs.get(), error, sizeof error);
+  mj_deleteVFS(vfs.get());
+  if (!m) throw std::runtime_error(std::string("MuJoCo rejected the generated model: ") + error);
+  return m;
+}
 
 ModelCache& model_cache() {
   static ModelCache cache;
@@ -207,8 +228,29 @@ ModelCache& model_cache() {
 
 }  // namespace
 
-PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), stepping_(stepping) {
-  m_ = model_cache().copy(mjcf(s));
+PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping, const Shortcuts& shortcuts)
+    : s_(s), stepping_(stepping), shortcuts_(shortcuts) {
+  // The lean model: the link capsules give the links' masses and inertias (MuJoCo's compiler,
+  // from the full text), and the simulated model carries those inertials and only the blades'
+  // geoms. The link capsules never collide, but mj_kinematics would place each of them at every
+  // step; the inertials are the same doubles (written exactly), so the dynamics are too.
+  const std::string xml = mjcf(s);
+  if (shortcuts.lean_model) {
+    m_ = model_cache().copy(xml + "<!-- lean -->", [&] {
+      mjModel* full = compile(xml);
+      std::string lean;
+      try {
+        lean = mjcf_text(s, 0, full);
+      } catch (...) {
+        mj_deleteModel(full);
+        throw;
+      }
+      mj_deleteModel(full);
+      return compile(lean);
+    });
+  } else {
+    m_ = model_cache().copy(xml, [&] { return compile(xml); });
+  }
   if (!m_) throw std::runtime_error("MuJoCo: cannot copy the model");
   fine_h_ = m_->opt.timestep;
   d_ = mj_makeData(m_);
@@ -276,7 +318,9 @@ void PhysicsWorld::set_contact_skip(bool on) {
 }
 
 void PhysicsWorld::set_shortcuts(const Shortcuts& c) {
+  const bool lean = shortcuts_.lean_model;  // the model is made at construction
   shortcuts_ = c;
+  shortcuts_.lean_model = lean;
   contact_skip_ = c.contact_skip && contact_skip_ok_;
   if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
   if (c.passive_off && passive_off_ok_) m_->opt.disableflags |= mjDSBL_PASSIVE;
