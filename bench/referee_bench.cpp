@@ -6,7 +6,9 @@
 //    for its limit and replay, as the first variant of an attack in a study does). Ten attacks
 //    of examples/referee.toml's generator (its seed and mix, 1 px noise, the RHE defender, the
 //    default 20 ms reaction), each run once under touch and then under physics, in thread CPU
-//    time; the counters are per run, and `ratio` is physics over touch. end_ms 150 cuts every run at 150 ms, before
+//    time; the counters are per run, `ratio` is physics over touch, and `ratio_per_sim_ms` the
+//    same per simulated millisecond (cpu_per_sim_ms: ms of CPU per simulated ms). end_ms 150
+//    cuts every run at 150 ms, before
 //    most attacks land under either referee, so both simulate about the same stretch; 0 is the
 //    whole run (touch ends at the first touch, physics goes on to the hit or sim.end); -1 cuts
 //    each physics run where its touch run ended (the same stretch, the same cycles). limit 0
@@ -78,7 +80,8 @@ void BM_Paired(benchmark::State& state) {
   o.reuse_attack_facts = false;
   o.physical_limit = state.range(1) == 1;
   o.replay_undefended = state.range(1) != 2;  // 2: the closed loop only
-  double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
+  double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0};
+  double limit[2] = {0, 0};
   // Where the time goes, per run: SQP and QP iterations, the estimator's and the controller's
   // wall time, MuJoCo steps.
   double sqp[2] = {0, 0}, qp[2] = {0, 0}, est[2] = {0, 0}, rhc[2] = {0, 0}, steps[2] = {0, 0};
@@ -103,7 +106,7 @@ void BM_Paired(benchmark::State& state) {
           est[k] += c.step.estimator.wall_time;
           rhc[k] += c.step.controller.wall_time;
         }
-        if (k == 0 && r.limit) limit += r.limit->wall_time;
+        if (r.limit) limit[k] += r.limit->wall_time;
         benchmark::DoNotOptimize(r.outcome);
       }
     }
@@ -116,7 +119,13 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_sim_ms"] = simulated[1] / n * 1e3;
   state.counters["touch_cycles"] = cycles[0] / n;
   state.counters["physics_cycles"] = cycles[1] / n;
-  state.counters["limit_wall_ms"] = limit / n * 1e3;
+  state.counters["limit_wall_ms"] = limit[0] / n * 1e3;  // the touch run's limit
+  state.counters["physics_limit_wall_ms"] = limit[1] / n * 1e3;
+  // CPU per simulated millisecond (physics runs go on after the blades meet: a longer run),
+  // and its ratio: what a millisecond of the judged world costs under each referee.
+  state.counters["touch_cpu_per_sim_ms"] = cpu[0] / (simulated[0] * 1e3) * 1e3;
+  state.counters["physics_cpu_per_sim_ms"] = cpu[1] / (simulated[1] * 1e3) * 1e3;
+  state.counters["ratio_per_sim_ms"] = (cpu[1] / simulated[1]) / (cpu[0] / simulated[0]);
   // The judged world's own time (RunResult::world_time: building it, its steps, the undefended
   // replay; wall time, so on a shared machine read it against the same run's other counters).
   state.counters["touch_wall_ms"] = wall[0] / n * 1e3;
