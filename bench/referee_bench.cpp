@@ -15,6 +15,8 @@
 //    leaves the physical limit out (a study computes it once per attack, not once per run), 2
 //    the undefended replay too: the closed loop only, what the other variants of a study's
 //    attack pay.
+//    physics_dt_us 200: the physics runs with MuJoCo steps of 0.2 ms near contact and the
+//    targets instead of 0.1 (it changes the runs: what it would save).
 //  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
 //  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone, arms apart.
 // Run: build/referee_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
@@ -75,6 +77,9 @@ void BM_Paired(benchmark::State& state) {
   const double end_ms = static_cast<double>(state.range(0));
   const std::vector<engarde::Scenario> touch = attacks(false, std::max(0.0, end_ms));
   std::vector<engarde::Scenario> physics = attacks(true, std::max(0.0, end_ms));
+  // physics_dt_us: the physics runs' fine MuJoCo step (sim.physics_dt_ms, default 100 us); a
+  // longer one changes the runs (docs/referee.md, "Cost": a decision, not a default).
+  for (engarde::Scenario& s : physics) s.sim.physics_dt = static_cast<double>(state.range(2)) * 1e-6;
   engarde::SimOptions o;
   o.record_trajectory = false;
   o.reuse_attack_facts = false;
@@ -142,8 +147,9 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
-    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}})
-    ->ArgNames({"end_ms", "limit"})
+    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}, {100}})
+    ->ArgsProduct({{0, -1}, {1, 2}, {200}})
+    ->ArgNames({"end_ms", "limit", "physics_dt_us"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();
