@@ -205,17 +205,27 @@ BENCHMARK(BM_LimitOfStudy)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 
-// The judged world alone, with MuJoCo's collision detection skipped while the blades are apart
-// (skip 1, the default) or run at every MuJoCo step (skip 0, as before): each of the ten attacks
-// against a still defender up to its hit or sim.end (the undefended replay), in thread CPU time.
+// The judged world alone: each of the ten attacks against a still defender up to its hit or
+// sim.end (the undefended replay), in thread CPU time, building the world included, with every
+// shortcut (off 0, the default; docs/referee.md, "Cost") or with one of them off: 1 collision
+// detection at every step, 2 the motion bound (the DH check only), 3 the first stage at the
+// start of a step, 4 the passive stage, 5 the lean model. None changes a state.
 void BM_World(benchmark::State& state) {
   const std::vector<engarde::Scenario> runs = attacks(true, 0);
+  engarde::PhysicsShortcuts c;
+  switch (state.range(0)) {
+    case 1: c.contact_skip = false; break;
+    case 2: c.motion_bound = false; break;
+    case 3: c.early_stage1 = false; break;
+    case 4: c.passive_off = false; break;
+    case 5: c.lean_model = false; break;
+    default: break;
+  }
   double cpu = 0, steps = 0;
   for (auto _ : state) {
     for (const engarde::Scenario& s : runs) {
       const double t0 = thread_cpu_seconds();
-      engarde::PhysicsWorld w(s);
-      w.set_contact_skip(state.range(0) == 1);
+      engarde::PhysicsWorld w(s, engarde::PhysicsWorld::Stepping::kAdaptive, c);
       for (long k = 0; k * s.sim.dt < s.sim.end; ++k)
         if (w.advance(engarde::Vec6::Zero(), s.sim.dt).hit) break;
       cpu += thread_cpu_seconds() - t0;
@@ -226,7 +236,7 @@ void BM_World(benchmark::State& state) {
   state.counters["cpu_ms_per_run"] = cpu / n * 1e3;
   state.counters["steps_per_run"] = steps / n;
 }
-BENCHMARK(BM_World)->Arg(0)->Arg(1)->ArgName("skip")->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_World)->DenseRange(0, 5)->ArgName("off")->Unit(benchmark::kMillisecond)->Iterations(3);
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));
