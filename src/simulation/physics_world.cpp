@@ -486,9 +486,10 @@ PhysicsWorld::Clearance PhysicsWorld::clearance() const {
 // can collide and MuJoCo makes a contact only when two geoms overlap (margin 0), so when the
 // blade capsules are apart at this state collision detection cannot find anything: it is
 // switched off for the stage (mjDSBL_CONTACT), which gives the same state as running it (no
-// contact either way) without its broad and narrow phases, a third of a step's cost. The gap is
-// the DH model's blades at MuJoCo's qpos (the frames agree to 1e-9 m) minus both capsules' radii,
-// with 1 um to spare. Off when the model has other colliding geoms (contact_skip_).
+// contact either way) without its broad and narrow phases, a third of a step's cost. "Apart" is
+// proven first from the joints' motion since the last kinematics (apart_by_motion, no forward
+// kinematics), else from the DH model's blades (apart_by_dh), each with 1 um to spare. Off when
+// the model has other colliding geoms (contact_skip_).
 void PhysicsWorld::stage1() {
   if (contact_skip_) {
     const bool by_motion = apart_by_motion();
