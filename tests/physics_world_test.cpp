@@ -342,7 +342,8 @@ std::vector<std::pair<Scenario, Vec6>> shortcut_cases() {
 std::pair<int, long> expect_same_states(const PhysicsWorld::Shortcuts& off) {
   int contacts = 0;
   long motion_skips = 0;
-  for (const auto& [s, ud] : shortcut_cases()) {
+  static const std::vector<std::pair<Scenario, Vec6>> cases = shortcut_cases();  // made once
+  for (const auto& [s, ud] : cases) {
     PhysicsWorld on(s), other(s, PhysicsWorld::Stepping::kAdaptive, off);
     const double dt = s.sim.dt;
     for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
