@@ -6,13 +6,17 @@
 //    for its limit and replay, as the first variant of an attack in a study does). Ten attacks
 //    of examples/referee.toml's generator (its seed and mix, 1 px noise, the RHE defender, the
 //    default 20 ms reaction), each run once under touch and then under physics, in thread CPU
-//    time; the counters are per run, and `ratio` is physics over touch. end_ms 150 cuts every run at 150 ms, before
+//    time; the counters are per run, `ratio` is physics over touch, and `ratio_per_sim_ms` the
+//    same per simulated millisecond (cpu_per_sim_ms: ms of CPU per simulated ms). end_ms 150
+//    cuts every run at 150 ms, before
 //    most attacks land under either referee, so both simulate about the same stretch; 0 is the
 //    whole run (touch ends at the first touch, physics goes on to the hit or sim.end); -1 cuts
 //    each physics run where its touch run ended (the same stretch, the same cycles). limit 0
 //    leaves the physical limit out (a study computes it once per attack, not once per run), 2
 //    the undefended replay too: the closed loop only, what the other variants of a study's
 //    attack pay.
+//    physics_dt_us 200: the physics runs with MuJoCo steps of 0.2 ms near contact and the
+//    targets instead of 0.1 (it changes the runs: what it would save).
 //  - BM_Run/<referee>/<end_ms>: Example 1 alone, the closed loop only (no replay, no limit).
 //  - BM_Step/<referee>: one 1 ms simulation step of the judged world alone, arms apart.
 // Run: build/referee_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
@@ -73,12 +77,16 @@ void BM_Paired(benchmark::State& state) {
   const double end_ms = static_cast<double>(state.range(0));
   const std::vector<engarde::Scenario> touch = attacks(false, std::max(0.0, end_ms));
   std::vector<engarde::Scenario> physics = attacks(true, std::max(0.0, end_ms));
+  // physics_dt_us: the physics runs' fine MuJoCo step (sim.physics_dt_ms, default 100 us); a
+  // longer one changes the runs (docs/referee.md, "Cost": a decision, not a default).
+  for (engarde::Scenario& s : physics) s.sim.physics_dt = static_cast<double>(state.range(2)) * 1e-6;
   engarde::SimOptions o;
   o.record_trajectory = false;
   o.reuse_attack_facts = false;
   o.physical_limit = state.range(1) == 1;
   o.replay_undefended = state.range(1) != 2;  // 2: the closed loop only
-  double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0}, limit = 0;
+  double cpu[2] = {0, 0}, simulated[2] = {0, 0}, cycles[2] = {0, 0}, world[2] = {0, 0}, wall[2] = {0, 0};
+  double limit[2] = {0, 0};
   // Where the time goes, per run: SQP and QP iterations, the estimator's and the controller's
   // wall time, MuJoCo steps.
   double sqp[2] = {0, 0}, qp[2] = {0, 0}, est[2] = {0, 0}, rhc[2] = {0, 0}, steps[2] = {0, 0};
@@ -103,7 +111,7 @@ void BM_Paired(benchmark::State& state) {
           est[k] += c.step.estimator.wall_time;
           rhc[k] += c.step.controller.wall_time;
         }
-        if (k == 0 && r.limit) limit += r.limit->wall_time;
+        if (r.limit) limit[k] += r.limit->wall_time;
         benchmark::DoNotOptimize(r.outcome);
       }
     }
@@ -116,7 +124,13 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_sim_ms"] = simulated[1] / n * 1e3;
   state.counters["touch_cycles"] = cycles[0] / n;
   state.counters["physics_cycles"] = cycles[1] / n;
-  state.counters["limit_wall_ms"] = limit / n * 1e3;
+  state.counters["limit_wall_ms"] = limit[0] / n * 1e3;  // the touch run's limit
+  state.counters["physics_limit_wall_ms"] = limit[1] / n * 1e3;
+  // CPU per simulated millisecond (physics runs go on after the blades meet: a longer run),
+  // and its ratio: what a millisecond of the judged world costs under each referee.
+  state.counters["touch_cpu_per_sim_ms"] = cpu[0] / (simulated[0] * 1e3) * 1e3;
+  state.counters["physics_cpu_per_sim_ms"] = cpu[1] / (simulated[1] * 1e3) * 1e3;
+  state.counters["ratio_per_sim_ms"] = (cpu[1] / simulated[1]) / (cpu[0] / simulated[0]);
   // The judged world's own time (RunResult::world_time: building it, its steps, the undefended
   // replay; wall time, so on a shared machine read it against the same run's other counters).
   state.counters["touch_wall_ms"] = wall[0] / n * 1e3;
@@ -133,8 +147,9 @@ void BM_Paired(benchmark::State& state) {
   state.counters["physics_mj_steps"] = steps[1] / n;
 }
 BENCHMARK(BM_Paired)
-    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}})
-    ->ArgNames({"end_ms", "limit"})
+    ->ArgsProduct({{150, 0, -1}, {1, 0, 2}, {100}})
+    ->ArgsProduct({{0, -1}, {1, 2}, {200}})
+    ->ArgNames({"end_ms", "limit", "physics_dt_us"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();
@@ -190,17 +205,27 @@ BENCHMARK(BM_LimitOfStudy)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 
-// The judged world alone, with MuJoCo's collision detection skipped while the blades are apart
-// (skip 1, the default) or run at every MuJoCo step (skip 0, as before): each of the ten attacks
-// against a still defender up to its hit or sim.end (the undefended replay), in thread CPU time.
+// The judged world alone: each of the ten attacks against a still defender up to its hit or
+// sim.end (the undefended replay), in thread CPU time, building the world included, with every
+// shortcut (off 0, the default; docs/referee.md, "Cost") or with one of them off: 1 collision
+// detection at every step, 2 the motion bound (the DH check only), 3 the first stage at the
+// start of a step, 4 the passive stage, 5 the lean model. None changes a state.
 void BM_World(benchmark::State& state) {
   const std::vector<engarde::Scenario> runs = attacks(true, 0);
+  engarde::PhysicsShortcuts c;
+  switch (state.range(0)) {
+    case 1: c.contact_skip = false; break;
+    case 2: c.motion_bound = false; break;
+    case 3: c.early_stage1 = false; break;
+    case 4: c.passive_off = false; break;
+    case 5: c.lean_model = false; break;
+    default: break;
+  }
   double cpu = 0, steps = 0;
   for (auto _ : state) {
     for (const engarde::Scenario& s : runs) {
       const double t0 = thread_cpu_seconds();
-      engarde::PhysicsWorld w(s);
-      w.set_contact_skip(state.range(0) == 1);
+      engarde::PhysicsWorld w(s, engarde::PhysicsWorld::Stepping::kAdaptive, c);
       for (long k = 0; k * s.sim.dt < s.sim.end; ++k)
         if (w.advance(engarde::Vec6::Zero(), s.sim.dt).hit) break;
       cpu += thread_cpu_seconds() - t0;
@@ -211,7 +236,7 @@ void BM_World(benchmark::State& state) {
   state.counters["cpu_ms_per_run"] = cpu / n * 1e3;
   state.counters["steps_per_run"] = steps / n;
 }
-BENCHMARK(BM_World)->Arg(0)->Arg(1)->ArgName("skip")->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_World)->DenseRange(0, 5)->ArgName("off")->Unit(benchmark::kMillisecond)->Iterations(3);
 
 void BM_Run(benchmark::State& state) {
   const engarde::Scenario s = scenario(state.range(0) == 1, static_cast<double>(state.range(1)));

@@ -5,6 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <mujoco/mujoco.h>
+
+#include <cstring>
+#include <fstream>
 #include <random>
 
 #include "engarde/io/defender_config.hpp"
@@ -46,6 +50,41 @@ TEST(PhysicsWorld, GeneratedModelCarriesTheRobotFilesMassesAndLimits) {
   EXPECT_NE(xml.find("ctrlrange=\"-11.9 11.9\""), std::string::npos) << xml;
   EXPECT_NE(xml.find("name=\"d_blade\""), std::string::npos);
   EXPECT_NE(xml.find("mass=\"0.5\""), std::string::npos);  // the sword
+}
+
+// MuJoCo's model read from a text, or nullptr.
+mjModel* compile(const std::string& xml) {
+  const std::string path = ::testing::TempDir() + "engarde_model_test.xml";
+  {
+    std::ofstream f(path);
+    f << xml;
+  }
+  char error[1000] = "";
+  mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof error);
+  EXPECT_NE(m, nullptr) << error;
+  return m;
+}
+
+// The model's numbers are written as the shortest text that reads back as the same double:
+// the compiled model is the same to the last byte as from the text with every number given
+// with 17 significant digits (as the MJCF was written before), and a scenario's name does not
+// enter it (the runs of a study share one compiled model and one acceleration bound).
+TEST(PhysicsWorld, TheGeneratedModelIsExactAndSharedByTheRunsOfAScene) {
+  const Scenario s = example1();
+  const std::string xml = PhysicsWorld::mjcf(s);
+  const std::string digits17 = PhysicsWorld::mjcf(s, 17);
+  ASSERT_NE(digits17, xml) << "some number must be written differently with 17 digits";
+  mjModel* a = compile(xml);
+  mjModel* b = compile(digits17);
+  ASSERT_TRUE(a && b);
+  ASSERT_EQ(a->nbuffer, b->nbuffer);
+  EXPECT_EQ(std::memcmp(a->buffer, b->buffer, static_cast<size_t>(a->nbuffer)), 0);
+  EXPECT_EQ(std::memcmp(&a->opt, &b->opt, sizeof a->opt), 0);
+  mj_deleteModel(a);
+  mj_deleteModel(b);
+  Scenario renamed = s;
+  renamed.name = "another run of the same scene";
+  EXPECT_EQ(PhysicsWorld::mjcf(renamed), xml);
 }
 
 // The defender's servo follows a constant command: not instantly (the arm has inertia and
@@ -277,17 +316,14 @@ TEST(PhysicsWorld, AdaptiveSteppingSeesWhatTheFineStepsSee) {
   }
 }
 
-// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
-// finds no contact there anyway, so the state must be the same to the last bit as with it on,
-// through a parry that stops the thrust, a graze, a moving defender and one generated attack of
-// each kind.
-TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+// The cases the shortcut tests below run: a parry that stops the thrust, a graze, a moving
+// defender and one generated attack of each kind against the defender sweeping its blade.
+std::vector<std::pair<Scenario, Vec6>> shortcut_cases() {
   Vec6 moving;
   moving << 0.5, -0.8, 0.6, 0.0, 1.0, 0.0;  // rad/s
   std::vector<std::pair<Scenario, Vec6>> cases = {{held_in_the_path(kDefenderPoint), Vec6::Zero()},
                                                   {held_in_the_path(1.0, 2e-3), Vec6::Zero()},
                                                   {example1(), moving}};
-  // ... and one generated attack of each kind against the defender sweeping its blade.
   AttackGeneratorOptions g;
   g.count = 4;
   g.seed = 7;
@@ -297,26 +333,83 @@ TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
     s.attack = a.segments;
     cases.emplace_back(s, moving);
   }
+  return cases;
+}
+
+// Runs every case in a world with all shortcuts (the default) and one with `off`, and asserts
+// the same state to the last bit after every step: the joints' angles, speeds and torques, the
+// blades, the events. Returns the contacts and the first world's motion skips.
+std::pair<int, long> expect_same_states(const PhysicsWorld::Shortcuts& off) {
   int contacts = 0;
+  long motion_skips = 0;
+  static const std::vector<std::pair<Scenario, Vec6>> cases = shortcut_cases();  // made once
   for (const auto& [s, ud] : cases) {
-    PhysicsWorld skip(s), full(s);
-    full.set_contact_skip(false);
+    PhysicsWorld on(s), other(s, PhysicsWorld::Stepping::kAdaptive, off);
     const double dt = s.sim.dt;
     for (long k = 0; k < std::lround(s.sim.end / dt); ++k) {
-      const PhysicsStep a = skip.advance(ud, dt), b = full.advance(ud, dt);
-      ASSERT_EQ(a.contact, b.contact) << k;
-      ASSERT_EQ(a.hit, b.hit) << k;
-      ASSERT_EQ(a.max_contact_force, b.max_contact_force) << k;
+      const PhysicsStep a = on.advance(ud, dt), b = other.advance(ud, dt);
+      EXPECT_EQ(a.contact, b.contact) << k;
+      EXPECT_EQ(a.hit, b.hit) << k;
+      EXPECT_EQ(a.max_contact_force, b.max_contact_force) << k;
       for (Side side : {Side::kDefender, Side::kAttacker}) {
-        ASSERT_EQ(skip.q(side), full.q(side)) << k;
-        ASSERT_EQ(skip.qdot(side), full.qdot(side)) << k;
+        EXPECT_EQ(on.q(side), other.q(side)) << k;
+        EXPECT_EQ(on.qdot(side), other.qdot(side)) << k;
+        EXPECT_EQ(on.torque(side), other.torque(side)) << k;
+        EXPECT_EQ(on.blade(side).tip, other.blade(side).tip) << k;
+        EXPECT_EQ(on.blade(side).base, other.blade(side).base) << k;
       }
+      if (::testing::Test::HasFailure()) return {contacts, motion_skips};
       if (a.hit) break;
     }
-    contacts += skip.contacts();
-    EXPECT_EQ(skip.coarse_steps(), full.coarse_steps());
+    contacts += on.contacts();
+    motion_skips += on.motion_skips();
+    EXPECT_EQ(on.coarse_steps(), other.coarse_steps());
+    EXPECT_EQ(on.contacts(), other.contacts());
   }
+  return {contacts, motion_skips};
+}
+
+// Collision detection is skipped while the blades are apart (PhysicsWorld::stage1): MuJoCo
+// finds no contact there anyway, so the state must be the same to the last bit as with it on.
+TEST(PhysicsWorld, SkippingCollisionsWhileTheBladesAreApartChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.contact_skip = false;
+  const auto [contacts, motion_skips] = expect_same_states(off);
   EXPECT_GE(contacts, 2) << "the cases must include contacts";
+}
+
+// "Apart" decided from the joints' motion since the last kinematics (a bound, no forward
+// kinematics) before the DH model's blades: the same states as the DH check alone, and the
+// bound decides most MuJoCo steps.
+TEST(PhysicsWorld, TheMotionBoundSkipsOnlyWhatTheDhCheckWould) {
+  PhysicsWorld::Shortcuts off;
+  off.motion_bound = false;
+  const auto [contacts, motion_skips] = expect_same_states(off);
+  EXPECT_GE(contacts, 2);
+  EXPECT_GT(motion_skips, 1000) << "the bound must decide steps, or this test checks nothing";
+}
+
+// MuJoCo's passive forces, all zero in this model, not computed: the same states.
+TEST(PhysicsWorld, NoPassiveStageChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.passive_off = false;
+  expect_same_states(off);
+}
+
+// The lean model (the links' inertials without the link capsules, which never collide): the
+// same states as the model with the capsules.
+TEST(PhysicsWorld, TheLeanModelChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.lean_model = false;
+  expect_same_states(off);
+}
+
+// The next step's first stage computed at the end of a step (instead of mj_kinematics there and
+// mj_step1 at the start of the next): the same states.
+TEST(PhysicsWorld, TheFirstStageAtTheEndOfAStepChangesNothing) {
+  PhysicsWorld::Shortcuts off;
+  off.early_stage1 = false;
+  expect_same_states(off);
 }
 
 TEST(Baselines, BlindDefenderGetsNoFrames) {

@@ -6,17 +6,16 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <mutex>
-#include <sstream>
 #include <stdexcept>
 #include <vector>
+
+#include "physics_model.hpp"
 
 namespace engarde {
 namespace {
 
 BladeSegment segment_of(const SwordPoints& p) { return {p.base, p.tip}; }
 
-constexpr const char* kPrefix[2] = {"d", "a"};
 constexpr double kSeparation = 1e-3;  // s apart before a touch counts as a new contact
 // w h of a coarse MuJoCo step. Stability asks w h <= 0.2; accuracy asks less: semi-implicit
 // Euler's error in the servo's velocity lag (time constant 1 / w) grows with w h, and at 0.2
@@ -24,176 +23,11 @@ constexpr double kSeparation = 1e-3;  // s apart before a touch counts as a new 
 // at 20 Hz) keeps them within about a millimetre.
 constexpr double kCoarseWh = 0.05;
 
-// Numbers in the MJCF with every digit a double has, so MuJoCo's frames equal the DH model's
-// to rounding (tests/physics_world_test.cpp checks 1e-9 m).
-std::string num(double v) {
-  char b[40];
-  std::snprintf(b, sizeof b, "%.17g", v);
-  return b;
-}
-std::string vec3(const Vec3& v) { return num(v.x()) + " " + num(v.y()) + " " + num(v.z()); }
-std::string quat(const Mat3& R) {
-  Eigen::Quaterniond q(R);
-  q.normalize();
-  return num(q.w()) + " " + num(q.x()) + " " + num(q.y()) + " " + num(q.z());
-}
-
-// Joint i's fixed transform from frame i-1, without the joint angle: the modified DH
-// g_i(theta) = Rx(alpha) Tx(a) Rz(offset) Tz(d) Rz(theta) (Rz(theta) and Tz(d) commute), so
-// the body frame is this transform and the MuJoCo hinge turns about its z axis.
-Pose dh_fixed(const DhRow& r) {
-  Pose g = Pose::Identity();
-  g.rotate(Eigen::AngleAxisd(r.alpha, Vec3::UnitX()));
-  g.translate(Vec3(r.a, 0, 0));
-  g.rotate(Eigen::AngleAxisd(r.theta_offset, Vec3::UnitZ()));
-  g.translate(Vec3(0, 0, r.d));
-  return g;
-}
-
-// Blades: contype/conaffinity so that only the defender's and the attacker's blade collide
-// (links and blades of one arm never do). Friction: sim.blade_friction (steel on steel).
-// solref: contact time constant sim.contact_time_ms, critically damped (MuJoCo asks for at
-// least two steps; validate() checks it).
-void write_arm(std::ostringstream& os, const Scenario& s, int side) {
-  const Arm& arm = side == 0 ? s.scene.defender : s.scene.attacker;
-  const ArmModel& m = arm.model;
-  const ArmDynamics& dyn = m.dynamics;
-  const std::string p = kPrefix[side];
-  const std::string r = num(dyn.link_radius);
-  os << "  <body name=\"" << p << "_base\" pos=\"" << vec3(arm.base.translation()) << "\" quat=\""
-     << quat(arm.base.linear()) << "\">\n";
-  for (int i = 0; i < kJoints; ++i) {
-    const Pose g = dh_fixed(m.dh[i]);
-    os << std::string(2 * i + 4, ' ') << "<body name=\"" << p << "_link" << i + 1 << "\" pos=\""
-       << vec3(g.translation()) << "\" quat=\"" << quat(g.linear()) << "\">\n";
-    const std::string in(2 * i + 6, ' ');
-    os << in << "<joint name=\"" << p << "_j" << i + 1
-       << "\" type=\"hinge\" axis=\"0 0 1\" limited=\"true\" range=\"" << num(-m.q_max[i]) << " "
-       << num(m.q_max[i]) << "\"/>\n";
-    // The link: from this joint's frame to the next one's (an L when the next row has both a
-    // and d), its mass shared by length; a sphere when the next frame coincides (the wrist).
-    Vec3 corner = Vec3::Zero(), end = Vec3::Zero();
-    if (i + 1 < kJoints) {
-      const DhRow& n = m.dh[i + 1];
-      corner = Vec3(n.a, 0, 0);
-      end = corner + n.d * Vec3(0, -std::sin(n.alpha), std::cos(n.alpha));
-    }
-    const double l1 = corner.norm(), l2 = (end - corner).norm(), mass = dyn.link_mass[i];
-    auto capsule = [&](const Vec3& a, const Vec3& b, double mk) {
-      os << in << "<geom type=\"capsule\" fromto=\"" << vec3(a) << " " << vec3(b) << "\" size=\"" << r
-         << "\" mass=\"" << num(mk) << "\"/>\n";
-    };
-    if (l1 + l2 < 1e-9) {
-      os << in << "<geom type=\"sphere\" size=\"" << r << "\" mass=\"" << num(mass) << "\"/>\n";
-    } else {
-      if (l1 > 1e-9) capsule(Vec3::Zero(), corner, mass * l1 / (l1 + l2));
-      if (l2 > 1e-9) capsule(corner, end, mass * l2 / (l1 + l2));
-    }
-    if (i + 1 == kJoints) {
-      const std::string L = num(m.sword_length);
-      os << in << "<geom name=\"" << p << "_blade\" type=\"capsule\" fromto=\"0 0 0 0 0 " << L
-         << "\" size=\"" << num(std::max(s.sim.blade_radius, 1e-4)) << "\" mass=\""
-         << num(dyn.sword_mass) << "\" contype=\"" << (side == 0 ? 1 : 2) << "\" conaffinity=\""
-         << (side == 0 ? 2 : 1)
-         << "\" condim=\"3\" friction=\"" << num(s.sim.blade_friction)
-         << " 0.005 0.0001\" solref=\"" << num(s.sim.contact_time) << " 1\"/>\n";
-      os << in << "<site name=\"" << p << "_blade_base\" pos=\"0 0 0\"/>\n";
-      os << in << "<site name=\"" << p << "_blade_tip\" pos=\"0 0 " << L << "\"/>\n";
-    }
-  }
-  for (int i = kJoints - 1; i >= 0; --i) os << std::string(2 * i + 4, ' ') << "</body>\n";
-  os << "  </body>\n";
-}
-
 }  // namespace
 
-std::string PhysicsWorld::mjcf(const Scenario& s) {
-  std::ostringstream os;
-  const int n = std::max(1, static_cast<int>(std::ceil(s.sim.dt / s.sim.physics_dt - 1e-9)));
-  os << "<mujoco model=\"engarde " << s.name << "\">\n"
-     << "  <compiler angle=\"radian\" inertiafromgeom=\"true\"/>\n"
-     // Semi-implicit Euler at sim.dt / n; the servos are computed in code between
-     // mj_step1 and mj_step2 (PhysicsWorld::advance).
-     << "  <option timestep=\"" << num(s.sim.dt / n)
-     << "\" gravity=\"0 0 -9.81\" integrator=\"Euler\"/>\n"
-     // Sizes for what can happen: the two blades touch in at most a few points (4 rows each,
-     // pyramidal friction) and the 12 joint limits; MuJoCo's default stack (10 MB for this
-     // model) would be zeroed by every mj_makeData, which cost more than the run's physics.
-     << "  <size njmax=\"64\" nconmax=\"16\" nstack=\"100000\"/>\n"
-     << "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.7 1\"/></default>\n"
-     << "  <worldbody>\n";
-  write_arm(os, s, 0);
-  write_arm(os, s, 1);
-  for (size_t i = 0; i < s.scene.targets.size(); ++i)
-    os << "  <site name=\"target" << i << "\" pos=\"" << vec3(s.scene.targets[i]) << "\" size=\""
-       << num(s.sim.hit_radius) << "\" rgba=\"0.6 0 0.6 0.5\"/>\n";
-  os << "  </worldbody>\n  <actuator>\n";
-  for (int side = 0; side < 2; ++side) {
-    const Vec6& tmax = (side == 0 ? s.scene.defender : s.scene.attacker).model.dynamics.torque_max;
-    for (int i = 0; i < kJoints; ++i)
-      os << "    <motor name=\"" << kPrefix[side] << "_m" << i + 1 << "\" joint=\"" << kPrefix[side]
-         << "_j" << i + 1 << "\" gear=\"1\" ctrllimited=\"true\" ctrlrange=\"" << num(-tmax[i]) << " "
-         << num(tmax[i]) << "\"/>\n";
-  }
-  os << "  </actuator>\n</mujoco>\n";
-  return os.str();
-}
-
-namespace {
-
-// Compiling the MJCF (mj_loadXML: parse, compile, inertias) costs about 10 ms, more than 100
-// simulated milliseconds of the world far apart; the runs of a study share a few models (the
-// variants of one scene), so each process keeps the last compiled ones, keyed by their text,
-// and every world gets its own copy (mj_copyModel, microseconds): it sets its own time step.
-class ModelCache {
- public:
-  ~ModelCache() {
-    for (auto& e : entries_) mj_deleteModel(e.second);
-  }
-  // A new model the caller owns (mj_deleteModel), compiled from `xml` or copied from the cache.
-  mjModel* copy(const std::string& xml) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (auto& e : entries_)
-      if (e.first == xml) return mj_copyModel(nullptr, e.second);
-    mjModel* m = compile(xml);
-    if (entries_.size() >= kEntries) {
-      mj_deleteModel(entries_.front().second);
-      entries_.erase(entries_.begin());
-    }
-    entries_.emplace_back(xml, m);
-    return mj_copyModel(nullptr, m);
-  }
-
- private:
-  static constexpr size_t kEntries = 8;
-  static mjModel* compile(const std::string& xml) {
-    // Loaded from memory through MuJoCo's virtual file system (mjVFS is ~2 MB: on the heap).
-    auto vfs = std::make_unique<mjVFS>();
-    mj_defaultVFS(vfs.get());
-    const char* name = "engarde.xml";
-    if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0)
-      throw std::runtime_error("MuJoCo: cannot make the model file in the VFS");
-    const int f = mj_findFileVFS(vfs.get(), name);
-    std::memcpy(vfs->filedata[f], xml.data(), xml.size());
-    char error[1000] = "";
-    mjModel* m = mj_loadXML(name, vfs.get(), error, sizeof error);
-    mj_deleteVFS(vfs.get());
-    if (!m) throw std::runtime_error(std::string("MuJoCo rejected the generated model: ") + error);
-    return m;
-  }
-  std::mutex mutex_;
-  std::vector<std::pair<std::string, mjModel*>> entries_;
-};
-
-ModelCache& model_cache() {
-  static ModelCache cache;
-  return cache;
-}
-
-}  // namespace
-
-PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), stepping_(stepping) {
-  m_ = model_cache().copy(mjcf(s));
+PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping, const Shortcuts& shortcuts)
+    : s_(s), stepping_(stepping), shortcuts_(shortcuts) {
+  m_ = physics_detail::make_model(s, shortcuts.lean_model);
   if (!m_) throw std::runtime_error("MuJoCo: cannot copy the model");
   fine_h_ = m_->opt.timestep;
   d_ = mj_makeData(m_);
@@ -202,7 +36,7 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
     throw std::runtime_error("MuJoCo: cannot allocate mjData");
   }
   for (int side = 0; side < 2; ++side) {
-    const std::string p = kPrefix[side];
+    const std::string p = physics_detail::kPrefix[side];
     blade_geom_[side] = mj_name2id(m_, mjOBJ_GEOM, (p + "_blade").c_str());
     tip_site_[side] = mj_name2id(m_, mjOBJ_SITE, (p + "_blade_tip").c_str());
     base_site_[side] = mj_name2id(m_, mjOBJ_SITE, (p + "_blade_base").c_str());
@@ -212,8 +46,28 @@ PhysicsWorld::PhysicsWorld(const Scenario& s, Stepping stepping) : s_(s), steppi
   int colliding = 0;
   for (int g = 0; g < m_->ngeom; ++g) colliding += (m_->geom_contype[g] | m_->geom_conaffinity[g]) != 0;
   contact_skip_ok_ = colliding == 2 && blade_geom_[0] >= 0 && blade_geom_[1] >= 0;
+  // MuJoCo's passive forces (joint springs and dampers, tendons, fluid) are all zero in this
+  // model: mj_passive zeroes qfrc_passive and then subtracts 0 * q and 0 * qdot, which leaves
+  // +0 for every finite state (mj_checkPos/Vel reset a state that is not), exactly what the
+  // disabled stage leaves. So it is disabled when the model has none.
+  bool passive = m_->ntendon > 0 || m_->opt.viscosity != 0 || m_->opt.density != 0;
+  for (int j = 0; j < m_->njnt; ++j) passive = passive || m_->jnt_stiffness[j] != 0;
+  for (int i = 0; i < m_->nv; ++i) passive = passive || m_->dof_damping[i] != 0;
+  passive_off_ok_ = !passive && !mjcb_passive;
   contact_skip_ = contact_skip_ok_;
   if (contact_skip_) blade_radii_ = m_->geom_size[3 * blade_geom_[0]] + m_->geom_size[3 * blade_geom_[1]];
+  // How far a blade point can be from joint i's axis: the chain of DH offsets after joint i
+  // (each frame's origin is |a| + |d| from the one before) plus the blade (joint 6 too, although
+  // it only turns the blade about its own axis).
+  for (int side = 0; side < 2; ++side) {
+    const ArmModel& am = (side == 0 ? s.scene.defender : s.scene.attacker).model;
+    for (int i = 0; i < kJoints; ++i) {
+      double r = am.sword_length;
+      for (int k = i + 1; k < kJoints; ++k) r += std::abs(am.dh[k].a) + std::abs(am.dh[k].d);
+      reach_[side * kJoints + i] = r;
+    }
+  }
+  set_shortcuts(shortcuts_);
   set_pose(s.defender_q0, s.attacker_q0);
 }
 
@@ -231,11 +85,23 @@ void PhysicsWorld::set_pose(const Vec6& qd, const Vec6& qa) {
   for (int i = 0; i < m_->nv; ++i) d_->qvel[i] = 0.0;
   mj_kinematics(m_, d_);
   stage1_done_ = false;
+  remember_gap();
 }
 
 void PhysicsWorld::set_contact_skip(bool on) {
-  contact_skip_ = on && contact_skip_ok_;
+  Shortcuts c = shortcuts_;
+  c.contact_skip = on;
+  set_shortcuts(c);
+}
+
+void PhysicsWorld::set_shortcuts(const Shortcuts& c) {
+  const bool lean = shortcuts_.lean_model;  // the model is made at construction
+  shortcuts_ = c;
+  shortcuts_.lean_model = lean;
+  contact_skip_ = c.contact_skip && contact_skip_ok_;
   if (!contact_skip_) m_->opt.disableflags &= ~mjDSBL_CONTACT;
+  if (c.passive_off && passive_off_ok_) m_->opt.disableflags |= mjDSBL_PASSIVE;
+  else m_->opt.disableflags &= ~mjDSBL_PASSIVE;
 }
 
 void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::Matrix<double, 6, 6>* M,
@@ -254,6 +120,7 @@ void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::M
     for (int j = 0; j < kJoints; ++j) (*M)(i, j) = full[static_cast<size_t>((o + i) * m_->nv + o + j)];
   }
   stage1_done_ = false;
+  remember_gap();
 }
 
 double PhysicsWorld::longest_step(double dt) const {
@@ -396,18 +263,48 @@ PhysicsWorld::Clearance PhysicsWorld::clearance() const {
 // can collide and MuJoCo makes a contact only when two geoms overlap (margin 0), so when the
 // blade capsules are apart at this state collision detection cannot find anything: it is
 // switched off for the stage (mjDSBL_CONTACT), which gives the same state as running it (no
-// contact either way) without its broad and narrow phases, a third of a step's cost. The gap is
-// the DH model's blades at MuJoCo's qpos (the frames agree to 1e-9 m) minus both capsules' radii,
-// with 1 um to spare. Off when the model has other colliding geoms (contact_skip_).
+// contact either way) without its broad and narrow phases, a third of a step's cost. "Apart" is
+// proven first from the joints' motion since the last kinematics (apart_by_motion, no forward
+// kinematics), else from the DH model's blades (apart_by_dh), each with 1 um to spare. Off when
+// the model has other colliding geoms (contact_skip_).
 void PhysicsWorld::stage1() {
   if (contact_skip_) {
-    const BladeSegment d = segment_of(sword_points(s_.scene.defender, q(Side::kDefender)));
-    const BladeSegment a = segment_of(sword_points(s_.scene.attacker, q(Side::kAttacker)));
-    const bool apart = segment_distance(a, d) > blade_radii_ + 1e-6;
+    const bool by_motion = apart_by_motion();
+    motion_skips_ += by_motion;
+    const bool apart = by_motion || apart_by_dh();
     if (apart) m_->opt.disableflags |= mjDSBL_CONTACT;
     else m_->opt.disableflags &= ~mjDSBL_CONTACT;
   }
   mj_step1(m_, d_);
+  remember_gap();
+}
+
+// The blades' gap at the last state MuJoCo computed the kinematics of (its site positions) and
+// that state's joint angles: the reference apart_by_motion() bounds the present gap from.
+void PhysicsWorld::remember_gap() {
+  if (!contact_skip_) return;
+  gap_ref_ = segment_distance(blade(Side::kAttacker), blade(Side::kDefender));
+  std::memcpy(q_ref_, d_->qpos, sizeof q_ref_);
+  gap_ref_valid_ = std::isfinite(gap_ref_);
+}
+
+// The blades are apart at d->qpos, proven from the reference: along the straight path in joint
+// space from q_ref to q, a blade point moves at most sum_i |q_i - q_ref,i| reach_i (joint i turns
+// it about an axis at most reach_i away), so the segments' distance fell by at most the sum of
+// both arms' bounds. No forward kinematics: most steps are decided here.
+bool PhysicsWorld::apart_by_motion() const {
+  if (!shortcuts_.motion_bound || !gap_ref_valid_) return false;
+  double moved = 0.0;
+  for (int j = 0; j < 2 * kJoints; ++j) moved += reach_[j] * std::abs(d_->qpos[j] - q_ref_[j]);
+  return gap_ref_ - moved > blade_radii_ + 1e-6;
+}
+
+// The blades are apart at d->qpos by the DH model's blades (the frames agree with MuJoCo's to
+// 1e-9 m), with 1 um to spare.
+bool PhysicsWorld::apart_by_dh() const {
+  const BladeSegment d = segment_of(sword_points(s_.scene.defender, q(Side::kDefender)));
+  const BladeSegment a = segment_of(sword_points(s_.scene.attacker, q(Side::kAttacker)));
+  return segment_distance(a, d) > blade_radii_ + 1e-6;
 }
 
 // One MuJoCo step of h from the state mj_step1 has just computed: servos, then integration.
@@ -458,6 +355,7 @@ bool PhysicsWorld::try_coarse(double dt) {
     stage1_done_ = true;
     return true;
   }
+  ++coarse_rejects_;
   std::memcpy(d_->qpos, p, sizeof(mjtNum) * nq);
   std::memcpy(d_->qvel, p + nq, sizeof(mjtNum) * nv);
   std::memcpy(d_->qacc_warmstart, p + nq + nv, sizeof(mjtNum) * nv);
@@ -507,7 +405,15 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
     ++fine_steps_;
     if (e.hit) break;  // the judge has decided; the caller ends the run
   }
-  mj_kinematics(m_, d_);  // sites for the state reached, so blade() matches q()
+  // MuJoCo's position and velocity stages for the state reached: its sites, so blade() matches
+  // q(), and the next step's first stage (nothing they compute depends on the next command).
+  if (shortcuts_.early_stage1) {
+    stage1();
+    stage1_done_ = true;
+  } else {
+    mj_kinematics(m_, d_);
+    remember_gap();
+  }
   return e;
 }
 
