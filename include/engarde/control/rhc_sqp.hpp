@@ -103,6 +103,10 @@ struct SqpOptions {
   /// (one QP per cycle), 40 baselines attacks in one minute: RHC thread CPU median 0.735 -> 0.595
   /// ms, the same interior-point iterations (20), 17 against 16 blocked.
   bool drop_implied_bounds = true;
+  /// Leave out of each QP the elastic row sides (blocking plane, box) that no step within the
+  /// QP's hard sides can reach (RhcSqp::drop_unreachable_sides): the same solution with fewer
+  /// sides. `Rhc` turns it off for more than one SQP iteration, as drop_implied_bounds.
+  bool drop_unreachable_sides = true;
   QpOptions qp = controller_qp_options();
   /// A QP that stopped at its iteration limit or failed numerically (its normal matrix no longer
   /// factorises) is used only when its last iterate is primal feasible to qp.primal_tol, with a
@@ -113,6 +117,23 @@ struct SqpOptions {
   bool verbose = false;  ///< print one line per iteration (debugging)
   bool IsValid(std::string* error) const;
 };
+
+/// @brief The real-time iteration's options (one QP per cycle, `controller.sqp_iterations = 1`):
+/// `o` with the QP solved to looser tolerances and no second-order correction. `Rhc` applies it
+/// when the scenario asks for one SQP iteration.
+///  - QP tolerances: mean complementarity 1e-4 (relative to 1 + |g|_inf, as before), primal
+///    residual 1e-5 (mm, rad/s), dual residual 1e-3 (relative), instead of 1e-9 / 1e-8 / 1e-8,
+///    and the acceptable level of a QP stopped short (qp_usable) no tighter than that. One QP
+///    per cycle is a step of a sequence that the next cycle, 15 ms later and from a new estimate,
+///    continues: its last digits are never used. The interior point's last iterations only
+///    shrink the complementarity from ~1e-4 to ~1e-9; at 1e-4 an active side is held to ~1e-6 mm
+///    and a loose one's multiplier is ~1e-4 of the elastic price. (acados/HPIPM run their
+///    real-time iterations' QPs at similar tolerances.)
+///  - No second-order correction: when the merit refuses the full step the line search backtracks
+///    instead of solving a second QP (5 % of the cycles had two QPs, and they were the p99).
+/// Measured (docs/performance.md, issue 19): interior-point iterations per cycle median / p99
+/// 20 / 42 -> 15 / 28 on 20 baselines attacks; blocks on 60 (oracle, rhe) 48, 35 -> 48, 39.
+SqpOptions real_time_iteration(SqpOptions o);
 
 enum class SqpStatus {
   kConverged,         ///< step and predicted decrease below their tolerances
@@ -137,6 +158,11 @@ struct SqpSummary {
   int evaluations = 0;    ///< merit evaluations in line searches
   /// QP results refused by qp_usable (their steps, or second-order corrections, not taken)
   int qp_refused = 0;
+  /// elastic row sides left out of the QPs as unreachable (drop_unreachable_sides), summed
+  int sides_left_out = 0;
+  int qp_solves = 0;  ///< QPs solved, second-order corrections included
+  /// the first QP's objective (1/2 d^T B d + grad^T d + the elastic price of its violation)
+  double qp_objective = 0.0;
   double cost = 0.0;      ///< f at the returned point
   double merit = 0.0;     ///< f + slack_weight * violation
   /// summed violation of every row and joint bound (mm, rad/s, rad; in practice the plane,
@@ -165,6 +191,8 @@ class RhcSqp {
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
   void drop_implied_bounds();
+  void step_ranges();
+  int drop_unreachable_sides();  // returns the number of sides left out
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
   // *f and *viol when a correction lowers the violation; true when x is then feasible.
   bool polish(double* x, double* f, double* viol, SqpSummary* sum);
@@ -179,9 +207,14 @@ class RhcSqp {
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
+  // The rows' bounds before drop_unreachable_sides, the QP's step bounds before
+  // drop_implied_bounds, and the step's range at each node (step_ranges).
+  std::vector<double> row_lo_, row_hi_;
+  std::vector<Vec6> step_lo_, step_hi_, range_lo_, range_hi_;
   double weight_;
   double nu_ = 0.0;  // the merit's current price of violation (<= weight_)
   double radius_ = 0.5;  // current trust radius, rad
+  int sides_left_out_ = 0;  // by the last build_qp
 };
 
 }  // namespace engarde
