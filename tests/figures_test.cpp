@@ -429,7 +429,7 @@ TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
   }
   const fs::path dir = fresh_dir("study");
   const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
-  EXPECT_EQ(files.size(), 8u);
+  EXPECT_EQ(files.size(), 10u);
   for (const auto& f : files) {
     ASSERT_TRUE(fs::exists(f)) << f;
     if (f.ends_with(".svg")) {
@@ -485,7 +485,7 @@ TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
   const fs::path dir = fresh_dir("study_empty");
   std::vector<std::string> files;
   ASSERT_NO_THROW(files = write_study_figures(spec, records, dir.string()));
-  EXPECT_EQ(files.size(), 8u);
+  EXPECT_EQ(files.size(), 10u);
   for (const auto& f : files) {
     ASSERT_TRUE(fs::exists(f)) << f;
     if (f.ends_with(".svg")) {
@@ -495,6 +495,33 @@ TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
   EXPECT_NE(slurp((dir / "error_boxes.svg").string()).find("no variant ran an estimator"), std::string::npos);
   EXPECT_NE(slurp((dir / "solve_time.svg").string()).find("no variant ran the estimator or the controller"),
             std::string::npos);
+  EXPECT_NE(slurp((dir / "meetings.svg").string()).find("the blades met in no run"), std::string::npos);
+}
+
+// figures/meetings: one point per run whose blades met (blocked or hit after the meeting), none
+// for a run that never met; the legend counts them per variant and outcome.
+TEST(StudyFigures, MeetingsPlotEveryRunWhoseBladesMet) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  StudySpec spec;
+  spec.name = "meetings";
+  spec.scenario = example("example1.toml");
+  spec.variants = {{"seer", {}}};
+  std::vector<RunRecord> records(4);
+  const Outcome outcomes[4] = {Outcome::kBlocked, Outcome::kBlocked, Outcome::kHit, Outcome::kHit};
+  for (int i = 0; i < 4; ++i) {
+    records[i].index = i;
+    RunMetrics& m = records[i].metrics;
+    m.outcome = outcomes[i];
+    m.undefended_hit_time_ms = 250.0;
+    if (i < 3) m.first_touch = TouchPoint{150.0 + 10 * i, 200.0, 700.0 + 50 * i};
+  }
+  const fs::path dir = fresh_dir("study_meetings");
+  write_study_figures(spec, records, dir.string());
+  const std::string svg = slurp((dir / "meetings.svg").string());
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_NE(svg.find("seer: blocked, 2"), std::string::npos) << svg.substr(0, 2000);
+  EXPECT_NE(svg.find("seer: hit, 1"), std::string::npos);
+  EXPECT_EQ(svg.find("the blades met in no run"), std::string::npos);
 }
 
 TEST(Replay, JsonHasEveryFrameAndTheOutcome) {

@@ -1,10 +1,12 @@
 // The figures of a study: estimation-error box plots per variant (paper Fig. 6), block rate with
-// its 95 % interval, contact-time histogram, solve times against the T_int budget.
+// its 95 % interval, contact-time histogram, where and when the blades first met, solve times
+// against the T_int budget.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
+#include <utility>
 
 #include "engarde/report/study_output.hpp"
 #include "engarde/viz/figures.hpp"
@@ -27,6 +29,9 @@ constexpr const char* kMedianColour = "#111111";
 struct VariantSamples {
   int runs = 0, valid = 0, blocked = 0;
   std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms;
+  // Where the blades first met (ms before the undefended hit, mm up the attacker's blade), in
+  // the runs blocked and in those hit after the meeting.
+  std::vector<std::pair<double, double>> met_blocked, met_hit;
 };
 
 std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<RunRecord>& records) {
@@ -48,6 +53,10 @@ std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<Run
     v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
     if (m.outcome == Outcome::kBlocked && m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     if (m.undefended_hit_time_ms) v.undefended_ms.push_back(*m.undefended_hit_time_ms);
+    if (m.first_touch && m.undefended_hit_time_ms && m.outcome != Outcome::kTimeout) {
+      const std::pair<double, double> p{*m.undefended_hit_time_ms - m.first_touch->time_ms, m.first_touch->attacker_mm};
+      (m.outcome == Outcome::kBlocked ? v.met_blocked : v.met_hit).push_back(p);
+    }
   }
   return out;
 }
@@ -202,6 +211,45 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
   return fig;
 }
 
+// Where and when the blades first met, one point per run that met: how long before the same
+// attack would have hit a still defender (x) and how far up the attacker's blade (y, its point at
+// the sword's length); filled for the runs blocked, open for those hit after the meeting
+// (docs/referee.md, "Where the blades met").
+Figure meetings(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
+  Figure fig("meetings", 1000, 620);
+  const int V = static_cast<int>(vs.size());
+  std::ostringstream b;
+  b << "set title " << quote("Where the blades first met: " + spec.name + "\nfilled: blocked; open: hit after the meeting")
+    << " font ',12'\n"
+    << "set xlabel 'first touch, ms before the attack would hit a still defender'\n"
+    << "set ylabel 'first touch, mm up the attacker''s blade from its base'\n"
+    << "set grid lc rgb '#eeeeee'; set key outside right top font ',10'\n";
+  size_t points = 0;
+  std::ostringstream plots;
+  for (int v = 0; v < V; ++v)
+    for (int k = 0; k < 2; ++k) {
+      const auto& pts = k == 0 ? vs[v].met_blocked : vs[v].met_hit;
+      if (pts.empty()) continue;
+      points += pts.size();
+      std::ostringstream d;
+      for (const auto& [x, y] : pts) d << number(x) << " " << number(y) << "\n";
+      std::string name = k == 0 ? "mb" : "mh";
+      name += std::to_string(v);
+      fig.data.push_back({name, d.str()});
+      plots << (plots.tellp() > 0 ? ", \\\n     " : "") << "$" << name << " using 1:2 with points pt "
+            << (k == 0 ? 7 : 6) << " ps 0.9 lc rgb '" << colour(v) << "' title "
+            << quote(spec.variants[v].name + (k == 0 ? ": blocked, " : ": hit, ") + std::to_string(pts.size()));
+    }
+  if (points == 0) {
+    b << "set label 10 'the blades met in no run' at graph 0.5, graph 0.5 center font ',11'\n"
+      << "set xrange [0:1]; set yrange [0:1]; unset xtics; unset ytics\nplot NaN notitle\n";
+  } else {
+    b << "set yrange [0:*]\nplot " << plots.str() << "\n";
+  }
+  fig.body = b.str();
+  return fig;
+}
+
 Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, double budget_ms) {
   Figure fig("solve_time", 1100, 600);
   const int V = static_cast<int>(vs.size());
@@ -256,7 +304,7 @@ std::vector<std::string> write_study_figures(const StudySpec& spec, const std::v
     // The study's scenario was readable when the study ran; fall back to Table I's T_int.
   }
   std::vector<std::string> written;
-  for (const Figure& f : {error_boxes(spec, vs), block_rate(spec, vs), contact_time(spec, vs),
+  for (const Figure& f : {error_boxes(spec, vs), block_rate(spec, vs), contact_time(spec, vs), meetings(spec, vs),
                           solve_time(spec, vs, budget_ms)}) {
     plot::render(f, dir);
     written.push_back(dir + "/" + f.name + ".svg");
