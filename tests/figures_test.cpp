@@ -404,12 +404,18 @@ struct Axis {
   double y(double v) const { return y0 + (v - v0) * (y1 - y0) / (v1 - v0); }
 };
 
+// A study of Example 1's scene with the given variants, for drawing made-up records.
+StudySpec figure_study(const std::string& name, const std::vector<std::string>& variants) {
+  StudySpec spec;
+  spec.name = name;
+  spec.scenario = example("example1.toml");
+  for (const std::string& v : variants) spec.variants.push_back({v, {}});
+  return spec;
+}
+
 TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
-  StudySpec spec;
-  spec.name = "synthetic";
-  spec.scenario = example("example1.toml");
-  spec.variants = {{"only", {}}};
+  const StudySpec spec = figure_study("synthetic", {"only"});
   std::vector<RunRecord> records(4);
   for (int i = 0; i < 4; ++i) {
     records[i].index = i;
@@ -471,10 +477,7 @@ TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
 // saying why they are empty (gnuplot refused a plot of no points, and no figure was written).
 TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
-  StudySpec spec;
-  spec.name = "no estimates";
-  spec.scenario = example("example1.toml");
-  spec.variants = {{"oracle", {}}, {"static", {}}};
+  const StudySpec spec = figure_study("no estimates", {"oracle", "static"});
   std::vector<RunRecord> records(4);
   for (int i = 0; i < 4; ++i) {
     records[i].index = i;
@@ -502,10 +505,7 @@ TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
 // for a run that never met; the legend counts them per variant and outcome.
 TEST(StudyFigures, MeetingsPlotEveryRunWhoseBladesMet) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
-  StudySpec spec;
-  spec.name = "meetings";
-  spec.scenario = example("example1.toml");
-  spec.variants = {{"seer", {}}};
+  const StudySpec spec = figure_study("meetings", {"seer"});
   std::vector<RunRecord> records(4);
   const Outcome outcomes[4] = {Outcome::kBlocked, Outcome::kBlocked, Outcome::kHit, Outcome::kHit};
   for (int i = 0; i < 4; ++i) {
