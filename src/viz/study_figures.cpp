@@ -20,9 +20,11 @@ using plot::Figure;
 using plot::number;
 using plot::quote;
 
-// One colour per variant (then they repeat).
-const char* kColours[] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#17becf"};
-const char* colour(int v) { return kColours[v % 7]; }
+// One colour per variant (then they repeat): ten, so that a study of up to ten variants (baselines.toml has nine) draws each in its own.
+const char* kColours[] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd",
+                          "#8c564b", "#17becf", "#e377c2", "#7f7f7f", "#bcbd22"};
+constexpr int kColourCount = sizeof kColours / sizeof kColours[0];
+const char* colour(int v) { return kColours[v % kColourCount]; }
 // Medians are drawn in this colour alone, so tests can find them in the SVG.
 constexpr const char* kMedianColour = "#111111";
 
