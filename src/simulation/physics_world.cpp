@@ -383,11 +383,9 @@ PhysicsStep PhysicsWorld::advance(const Vec6& ud, double dt) {
     const bool touch = blades_touch();
     // Separate contacts: a touch after the blades were apart for at least 1 ms (shorter gaps are
     // the contact chattering within one exchange).
-    if (touch && (!first_contact_ || t - last_touch_ > kSeparation)) ++contacts_;
+    if (touch && (!touch_last_ || t - touch_last_->time > kSeparation)) ++contacts_;
     if (touch) {
-      last_touch_ = t;
       if (!e.contact) e.contact = t;
-      if (!first_contact_) first_contact_ = t;
       touch_last_ = blade_touch(t, blade(Side::kDefender), blade(Side::kAttacker));
       if (!touch_first_) touch_first_ = touch_last_;
     }

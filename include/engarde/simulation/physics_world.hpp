@@ -109,7 +109,9 @@ class PhysicsWorld {
   Vec6 torque(Side side) const;
 
   // Totals since construction.
-  std::optional<double> first_contact() const { return first_contact_; }
+  std::optional<double> first_contact() const {
+    return touch_first_ ? std::optional<double>(touch_first_->time) : std::nullopt;
+  }
   /// separate touches: a touch after the blades were apart for at least 1 ms
   int contacts() const { return contacts_; }
   double max_contact_force() const { return max_force_; }
@@ -150,11 +152,9 @@ class PhysicsWorld {
   Vec6 qd_ref_ = Vec6::Zero();        // the defender's reference: its commands integrated
   int blade_geom_[2] = {-1, -1};
   int tip_site_[2] = {-1, -1}, base_site_[2] = {-1, -1};
-  std::optional<double> first_contact_;
   int contacts_ = 0;
-  double last_touch_ = 0.0;
   double max_force_ = 0.0;
-  std::optional<BladeTouch> touch_first_, touch_last_;  // where the blades met (first_touch())
+  std::optional<BladeTouch> touch_first_, touch_last_;  // when and where the blades met
   double fine_h_ = 0.0;            // s: the MuJoCo step of the fine sub-steps
   bool stage1_done_ = false;       // mj_step1 already computed for the current state
   bool contact_skip_ok_ = false;   // only the blades collide: collisions can be skipped while apart
