@@ -84,7 +84,7 @@ const BadInput kCases[] = {
      "frame_period_ms = 0.001", "frame_period_ms",
      "camera.frame_period_ms: T_obs / frame period = 50 ms / 0.001 ms = 50000 camera frames in a "
      "window, expected at most 1000"},
-    {"too large", "TooManyControllerSteps", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nt_disc_ms = 0.05",
+    {"too large", "TooManyControllerSteps", false, "t_disc_ms = 5", "t_disc_ms = 0.05",
      "t_disc_ms", "controller.t_disc_ms: T_con / T_disc = 2000 steps, expected at most 1000"},
     {"too large", "TooManySimulationSteps", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 1e-5",
      "dt_ms", "sim.dt_ms: sim.end / sim.dt = 400 ms / 1e-05 ms = 4e+07 simulation steps, expected at "
@@ -107,8 +107,9 @@ const BadInput kCases[] = {
      "scene.targets_m: target 0 is on the attacker's side of the blocking plane at the start"},
     {"contradictory", "BoxBoundsCrossed", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nb_min_mm = [-500.0, 700.0]",
      "b_min_mm", "controller.b_min_mm: b_min must be below b_max"},
-    {"contradictory", "TconNotMultipleOfTdisc", false, "phi2 = \"terminal\"", "phi2 = \"terminal\"\nt_disc_ms = 7.0",
-     "t_disc_ms", "controller.t_disc_ms: T_con must be a whole multiple of T_disc"},
+    {"contradictory", "TconNotMultipleOfTdisc", false, "t_disc_ms = 5", "t_disc_ms = 7.0",
+     // Example 1 gives both (the paper's Table I); the error names T_con, the key that must move.
+     "t_con_ms", "controller.t_con_ms: T_con must be a whole multiple of T_disc"},
     {"contradictory", "SimStepDoesNotDivide", false, "end_ms = 400.0", "end_ms = 400.0\ndt_ms = 3.0",
      "dt_ms", "sim.dt_ms: the simulation step must divide camera.frame_period_ms (5 ms) and "
               "controller.t_disc_ms (5 ms) (got dt = 3 ms)"},

@@ -31,8 +31,12 @@ inline const char* to_string(RhcFormulation f) { return f == RhcFormulation::kPa
 
 struct ControllerSettings {
   RhcFormulation formulation = RhcFormulation::kPaper;  ///< `controller.formulation`
-  double t_con = 100e-3;  ///< T_con, s
-  double t_disc = 5e-3;   ///< T_disc, s
+  /// T_con and T_disc, s. The defaults (13 steps of 8 ms) are beyond the paper, whose Table I
+  /// has 100 ms in 20 steps of 5 ms (Examples 1 and 2 pin those): on the baselines the same
+  /// attacks are blocked and the one-QP cycle costs about 0.6x (docs/controller.md, "The
+  /// horizon's grid").
+  double t_con = 104e-3;
+  double t_disc = 8e-3;
   double gamma1 = 1e-2, gamma2 = 1.0, gamma3 = 1e-4, gamma4 = 1e-4;  ///< docs/controller.md
   Vec2 b_min = Vec2(-0.5, 0.01);  ///< box constraint lower bound (y_d, z_d), m
   Vec2 b_max = Vec2(0.5, 0.6);    ///< box constraint upper bound (y_d, z_d), m
