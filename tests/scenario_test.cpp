@@ -60,8 +60,9 @@ TEST(Scenario, DefaultsAreTableI) {
 
 // Issue 19: a scenario that says nothing gets the product's real-time defender (the SQP's
 // real-time iteration: one QP per cycle, no cold retry, phi2 running; the RHE that uses every
-// frame) and a deterministic compute budget (each plan 1.5 ms after its cycle); Examples 1 and 2
-// pin the paper's controller and free compute instead.
+// frame) on a horizon of 13 steps of 8 ms, and a deterministic compute budget (each plan 1 ms
+// after its cycle); Examples 1 and 2 pin the paper's controller, Table I's horizon and free
+// compute instead.
 TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
   // The robot, Example 1's scene and one attack segment; nothing else.
   const std::string minimal =
@@ -77,7 +78,10 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_FALSE(s.controller.sqp_cold_retry);
     EXPECT_TRUE(s.controller.phi2_running);
     EXPECT_EQ(s.sim.compute_delay, ComputeDelay::kBudget);
-    EXPECT_DOUBLE_EQ(s.sim.compute_budget, 1.5e-3);
+    EXPECT_DOUBLE_EQ(s.sim.compute_budget, 1e-3);
+    EXPECT_DOUBLE_EQ(s.controller.t_disc, 8e-3);
+    EXPECT_DOUBLE_EQ(s.controller.t_con, 104e-3);
+    EXPECT_EQ(s.controller.steps(), 13);
     EXPECT_EQ(s.sim.referee, Referee::kPhysics);
     EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
