@@ -87,6 +87,7 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
     EXPECT_EQ(s.estimator.solver, RheSolver::kLm);
     EXPECT_EQ(s.estimator.max_iterations, 10);
+    EXPECT_DOUBLE_EQ(s.estimator.arrival_accel_noise, 10.0);
   }
   for (const char* paper : {"examples/example1.toml", "examples/example2.toml"}) {
     const Scenario s = load_scenario(paper);
@@ -94,6 +95,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_FALSE(s.controller.phi2_running) << paper;
     EXPECT_EQ(s.sim.compute_delay, ComputeDelay::kNone) << paper;
     EXPECT_EQ(s.sim.referee, Referee::kTouch) << paper;
+    EXPECT_DOUBLE_EQ(s.controller.t_disc, 5e-3) << paper;
+    EXPECT_DOUBLE_EQ(s.controller.t_con, 100e-3) << paper;
     EXPECT_EQ(s.estimator.solver, RheSolver::kCeres) << paper;
     EXPECT_EQ(s.estimator.max_iterations, 50) << paper;
   }

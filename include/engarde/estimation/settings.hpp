@@ -38,8 +38,9 @@ struct EstimatorSettings {
   RheLoss loss = RheLoss::kHuber;  ///< `estimator.loss` (arrival formulation only)
   double loss_scale_px = 3.0;      ///< `estimator.loss_scale_px`: where the loss turns robust, px
   /// `estimator.arrival_accel_noise_rad_s2`: white joint acceleration by which the arrival
-  /// cost's covariance grows between windows, rad/s^2.
-  double arrival_accel_noise = 200.0;
+  /// cost's covariance grows between windows, rad/s^2. 10 since issue 19 (was 200): under the
+  /// physics referee and the real-time controller it blocks more and errs less (docs/estimator.md).
+  double arrival_accel_noise = 10.0;
   /// `estimator.pixel_weights`: "confidence" (default) takes each point's pixel noise as sigma
   /// over its confidence (SwordPixels, docs/estimator.md); "equal" gives every point sigma.
   bool weigh_confidence = true;
