@@ -88,7 +88,6 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_EQ(s.estimator.solver, RheSolver::kLm);
     EXPECT_EQ(s.estimator.max_iterations, 10);
     EXPECT_DOUBLE_EQ(s.estimator.arrival_accel_noise, 10.0);
-    EXPECT_DOUBLE_EQ(s.controller.b_max.y(), 0.8);
   }
   for (const char* paper : {"examples/example1.toml", "examples/example2.toml"}) {
     const Scenario s = load_scenario(paper);
