@@ -32,7 +32,7 @@ inline const char* to_string(RhcFormulation f) { return f == RhcFormulation::kPa
 struct ControllerSettings {
   RhcFormulation formulation = RhcFormulation::kPaper;  ///< `controller.formulation`
   /// T_con and T_disc, s. The defaults (13 steps of 8 ms) are beyond the paper, whose Table I
-  /// has 100 ms in 20 steps of 5 ms (Examples 1 and 2 pin those): on the baselines the same
+  /// has 100 ms in 20 steps of 5 ms (Examples 1 and 2 pin those): on the baselines as many
   /// attacks are blocked and the one-QP cycle costs about 0.6x (docs/controller.md, "The
   /// horizon's grid").
   double t_con = 104e-3;

@@ -56,7 +56,7 @@ struct SimSettings {
   ComputeDelay compute_delay = ComputeDelay::kBudget;  ///< `sim.compute_delay`
   /// `sim.compute_budget_ms`: with compute_delay = kBudget every plan takes effect this long
   /// after its cycle's time, rounded up to the dt grid, s. 1 ms: the default cycle's CPU time is
-  /// 0.38 / 0.62 / 0.87 ms median / p99 / max on a 2-core machine (`engarde bench`), so with the
+  /// 0.37 / 0.62 / 0.78 ms median / p99 / max on a 2-core machine (`engarde bench`), so with the
   /// 1 ms simulation step the budget and the measured delay apply every plan at the same step.
   double compute_budget = 1e-3;
   Referee referee = Referee::kPhysics;  ///< `sim.referee`
