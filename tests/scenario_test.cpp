@@ -60,9 +60,9 @@ TEST(Scenario, DefaultsAreTableI) {
 
 // Issue 19: a scenario that says nothing gets the product's real-time defender (the SQP's
 // real-time iteration: one QP per cycle, no cold retry, phi2 running; the RHE that uses every
-// frame) on a horizon of 13 steps of 8 ms, and a deterministic compute budget (each plan 1 ms
-// after its cycle); Examples 1 and 2 pin the paper's controller, Table I's horizon and free
-// compute instead.
+// frame) on a horizon of 13 steps of 8 ms with the box reaching 800 mm along the blade, and a deterministic compute budget (each plan 1 ms
+// after its cycle); Examples 1 and 2 pin the paper's controller, Table I's horizon, the paper's
+// box and free compute instead.
 TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
   // The robot, Example 1's scene and one attack segment; nothing else.
   const std::string minimal =
@@ -82,6 +82,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_DOUBLE_EQ(s.controller.t_disc, 8e-3);
     EXPECT_DOUBLE_EQ(s.controller.t_con, 104e-3);
     EXPECT_EQ(s.controller.steps(), 13);
+    EXPECT_DOUBLE_EQ(s.controller.b_max.y(), 0.8);
+    EXPECT_DOUBLE_EQ(s.controller.b_max.x(), 0.5);
     EXPECT_EQ(s.sim.referee, Referee::kPhysics);
     EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
