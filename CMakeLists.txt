@@ -125,7 +125,7 @@ if(ENGARDE_BUILD_TESTS)
   set(ENGARDE_TEST_COSTS rhc_closed_loop_test=56 scene_test=31 rhc_test=28 contact_test=22
     estimator_test=22 study_interrupt_test=21 study_test=20 property_test=20 physical_limit_test=18
     frame_renderer_test=18 faults_test=18 simulator_test=14 rhc_sqp_test=13 bench_command_test=10
-    rhe_test=10)
+    rhe_test=10 baselines_test=7)
   # One executable per tests/<part>_test.cpp, named after it, so a part's tests build alone.
   file(GLOB ENGARDE_TESTS CONFIGURE_DEPENDS tests/*_test.cpp)
   foreach(src ${ENGARDE_TESTS})
