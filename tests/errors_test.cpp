@@ -70,6 +70,8 @@ const BadInput kCases[] = {
      "q_max_deg", "q_max_deg[0]: expected a number > 0, got -180"},
     {"out of range", "SpeedLimitZero", true, "450.0, 720.0]", "450.0, 0.0]", "qdot_max_deg_s",
      "qdot_max_deg_s[5]: expected a number > 0, got 0"},
+    {"out of range", "BoxSlackWeightZero", false, "box_slack_weight = 1000", "box_slack_weight = 0",
+     "box_slack_weight", "controller.box_slack_weight: expected a number > 0, got 0"},
     {"out of range", "FramePeriodZero", false, "frame_period_ms = 5.0", "frame_period_ms = 0.0",
      "frame_period_ms", "camera.frame_period_ms: expected a number > 0, got 0"},
     {"out of range", "DropoutNotAProbability", false, "seed = 1", "seed = 1\ndropout = 1.5",

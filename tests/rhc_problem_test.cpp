@@ -334,6 +334,42 @@ TEST(RhcProblem, CommandRateIsTheFirstCommandsChangeFromTheExecutedOne) {
   EXPECT_NEAR(p.terms(x.data()).rate, 0.0, 1e-12);
 }
 
+// controller.box_slack_weight: in the recovery solve a box row's slack costs box_slack_weight
+// per mm and a blocking-plane row's slack_weight; the cost gradient says the same.
+TEST(RhcProblem, BoxSlacksArePricedByTheirOwnWeight) {
+  ControllerSettings s = example1().controller;
+  s.slack_weight = 1000.0;
+  s.box_slack_weight = 7.0;
+  RhcProblem p(example1().scene, s);
+  RhcInput in;
+  in.q_defender = example1().defender_q0;
+  in.q_attacker = example1().attacker_q0;
+  p.set_state(in);
+  p.set_slack(true);
+  std::vector<double> x(p.num_variables()), grad(p.num_variables());
+  p.x_from_commands(std::vector<Vec6>(p.steps(), Vec6::Constant(0.3)), x.data());
+  std::fill(x.begin() + p.first_slack(), x.end(), 0.0);
+  double f0 = 0.0;
+  ASSERT_TRUE(p.cost(x.data(), &f0));
+  ASSERT_TRUE(p.cost_gradient(x.data(), grad.data()));
+  const int nt = p.num_targets(), per_node = 2 + nt + 8;
+  int box = 0, plane = 0;
+  for (int i = p.first_slack(); i < p.num_variables(); ++i) {
+    const bool is_box = (i - p.first_slack()) % per_node >= 2 + nt;
+    std::vector<double> y = x;
+    y[i] = 2.0;  // mm
+    double f = 0.0;
+    ASSERT_TRUE(p.cost(y.data(), &f));
+    const double price = is_box ? 7.0 : 1000.0;
+    EXPECT_NEAR(f - f0, 2.0 * price, 1e-9 * price) << "slack " << i;
+    EXPECT_DOUBLE_EQ(grad[i], price) << "slack " << i;
+    EXPECT_DOUBLE_EQ(p.slack_price(i), price) << "slack " << i;
+    (is_box ? box : plane) += 1;
+  }
+  EXPECT_EQ(box, 8 * p.steps());             // two-sided rows for tip and base, y and z
+  EXPECT_EQ(plane, (2 + nt) * p.steps());    // the attacker's two ends and every target
+}
+
 // The parry formulation's meeting term (controller.formulation = "parry"): its gradient alone
 // (every other gamma 0), with the push off the line, and the Hessian with every term on.
 ControllerSettings parry(double gamma_meet, double push) {

@@ -500,6 +500,39 @@ TEST(RhcSqp, InfeasibleStopGivesUpAfterItsIterations) {
   EXPECT_LE(full.violation, 1e-6);
 }
 
+// controller.box_slack_weight in the SQP: 100 ms into Example 1's thrust, with the defender
+// still at Theta_0, no plan keeps the attacker's sword in front of the blade and the targets
+// behind it, so the QP is an elastic one. Priced at a hundredth of the plane's, the box gives
+// way first: after one iteration (the real-time iteration's) the plan violates the plane rows
+// less and the box rows more than with both priced alike. Measured (mm, summed over the
+// nodes): plane 824 -> 792, box 0 -> 40.8. Seen failing with the box price left out of the
+// QP's weights (the same plan twice).
+TEST(RhcSqp, ACheaperBoxGivesWayBeforeThePlane) {
+  const auto violations = [](double box_weight) {
+    const Scenario sc = load_scenario("examples/example1.toml", {{"controller.box_slack_weight", std::to_string(box_weight)}});
+    const RhcInput in = oracle_input(sc, 0.1, sc.defender_q0);
+    RhcProblem problem(sc.scene, with_solver(sc.controller, RhcSolver::kSqp));
+    problem.set_state(in);
+    SqpOptions o;
+    o.max_iterations = 1;
+    RhcSqp sqp(&problem, o);
+    const int n = problem.num_variables(), m = problem.num_constraints();
+    std::vector<double> x(n), lambda(m, 0.0), g(m), xl(n), xu(n), gl(m), gu(m);
+    problem.x_from_commands(std::vector<Vec6>(problem.steps(), Vec6::Zero()), x.data());
+    sqp.solve(x.data(), lambda.data(), ThreadCpuClock::now() + std::chrono::seconds(10));
+    problem.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+    problem.constraints(x.data(), g.data());
+    std::map<RhcRow, double> v;
+    for (int r = 0; r < m; ++r) v[problem.row_kind(r)] += std::max(0.0, gl[r] - g[r]) + std::max(0.0, g[r] - gu[r]);
+    return std::array<double, 2>{v[RhcRow::kPlaneSword] + v[RhcRow::kPlaneTarget], v[RhcRow::kBox]};
+  };
+  const auto alike = violations(1000.0), cheaper = violations(10.0);
+  std::printf("plane / box violation after one iteration: %.3g / %.3g mm (box priced alike), "
+              "%.3g / %.3g mm (box at a hundredth)\n", alike[0], alike[1], cheaper[0], cheaper[1]);
+  EXPECT_LT(cheaper[0], alike[0] - 10.0);
+  EXPECT_GT(cheaper[1], alike[1] + 10.0);
+}
+
 // A QP whose factorisation broke down, or that stopped at its iteration limit, at a nearly optimal
 // iterate is used; one that stopped far from it, or on a non-finite value, is not.
 TEST(SqpOptions, QpFailureUsableOnlyAtTheAcceptableLevel) {

@@ -60,7 +60,8 @@ TEST(Scenario, DefaultsAreTableI) {
 
 // Issue 19: a scenario that says nothing gets the product's real-time defender (the SQP's
 // real-time iteration: one QP per cycle, no cold retry, phi2 running; the RHE that uses every
-// frame) on a horizon of 13 steps of 8 ms with the box reaching 800 mm along the blade, and a deterministic compute budget (each plan 1 ms
+// frame) on a horizon of 13 steps of 8 ms with the box reaching 800 mm along the blade and its
+// slacks priced at 100 per mm, and a deterministic compute budget (each plan 1 ms
 // after its cycle); Examples 1 and 2 pin the paper's controller, Table I's horizon, the paper's
 // box and free compute instead.
 TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
@@ -84,6 +85,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_EQ(s.controller.steps(), 13);
     EXPECT_DOUBLE_EQ(s.controller.b_max.y(), 0.8);
     EXPECT_DOUBLE_EQ(s.controller.b_max.x(), 0.5);
+    EXPECT_DOUBLE_EQ(s.controller.box_slack_weight, 100.0);
+    EXPECT_DOUBLE_EQ(s.controller.slack_weight, 1000.0);
     EXPECT_EQ(s.sim.referee, Referee::kPhysics);
     EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
@@ -100,6 +103,7 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_DOUBLE_EQ(s.controller.t_disc, 5e-3) << paper;
     EXPECT_DOUBLE_EQ(s.controller.t_con, 100e-3) << paper;
     EXPECT_DOUBLE_EQ(s.controller.b_max.y(), 0.6) << paper;
+    EXPECT_DOUBLE_EQ(s.controller.box_slack_weight, s.controller.slack_weight) << paper;
     EXPECT_EQ(s.estimator.solver, RheSolver::kCeres) << paper;
     EXPECT_EQ(s.estimator.max_iterations, 50) << paper;
   }

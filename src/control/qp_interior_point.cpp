@@ -446,10 +446,12 @@ QpSummary BlockTridiagonalQp::solve(const QpOptions& o) {
   std::fill(elastic.begin(), elastic.end(), 0.0);
   for (int p = 0; p < ne_; ++p) elastic[src_[p]] += sig_[p];
   sum.elastic_sum = 0.0;
+  sum.elastic_cost = 0.0;
   for (int r = 0; r < m; ++r) {
     sum.elastic_sum += elastic[r];
-    sum.objective += rows[r].weight * elastic[r];
+    sum.elastic_cost += rows[r].weight * elastic[r];
   }
+  sum.objective += sum.elastic_cost;
   sum.objective += quadratic_objective();
   for (int p = 0; p < n_; ++p) warm_lam_[orig_[p]] = lam_[p];
   for (int p = 0; p < ne_; ++p) warm_sig_[orig_[p]] = sig_[p];

@@ -265,8 +265,8 @@ bool RhcProblem::cost(const double* x, double* f) {
   const RhcCostTerms t = terms(x, false);
   *f = settings_.gamma1 * t.epigraph + settings_.gamma2 * t.phi2 + settings_.gamma3 * t.phi3 +
        settings_.gamma4 * t.effort + settings_.gamma_meet * t.meet +
-       settings_.gamma_orient * t.orient + settings_.gamma_rate * t.rate +
-       settings_.slack_weight * t.slack;
+       settings_.gamma_orient * t.orient + settings_.gamma_rate * t.rate;
+  for (int i = first_slack(); i < n_; ++i) *f += slack_price(i) * x[i];
   return true;
 }
 
@@ -363,7 +363,7 @@ bool RhcProblem::cost_gradient(const double* x, double* grad) {
     }
   // gamma1 phi1 through its epigraph variable.
   grad[s_index()] = s.gamma1;
-  for (int i = first_slack(); i < n_; ++i) grad[i] = s.slack_weight;
+  for (int i = first_slack(); i < n_; ++i) grad[i] = slack_price(i);
   return true;
 }
 

@@ -108,6 +108,9 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
     elastic_row_[r] = k == RhcRow::kPlaneSword || k == RhcRow::kPlaneTarget || k == RhcRow::kBox;
     merit_row_[r] = elastic_row_[r] || k == RhcRow::kEpigraph;
   }
+  price_.assign(m_, 1.0);
+  for (int r = 0; r < m_; ++r)
+    if (p_->row_kind(r) == RhcRow::kBox) price_[r] = problem->settings().box_slack_weight / weight_;
   jac_.assign(nnz, 0.0);
   hes_.assign(p_->nnz_hessian(), 0.0);
   grad_.assign(n_, 0.0);
@@ -133,15 +136,24 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
 // rows and the joint bounds are linear and hard in the QP, so a step keeps them to the QP's
 // primal tolerance, but a QP result is only that accurate: they are in the merit, so that the
 // line search refuses a step that breaks them like any other.
-double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol) {
+double RhcSqp::merit(const double* x, bool* ok, double* f, double* viol, double* priced) {
   *ok = p_->cost(x, f);
   if (!*ok) return kInf;
   p_->constraints(x, g_.data());
-  double v = 0.0;
-  for (int r = 0; r < m_; ++r) v += std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
-  for (int i = 0; i < 6 * N_; ++i) v += std::max(0.0, xl_[i] - x[i]) + std::max(0.0, x[i] - xu_[i]);
+  double v = 0.0, pv = 0.0;
+  for (int r = 0; r < m_; ++r) {
+    const double vr = std::max(0.0, gl_[r] - g_[r]) + std::max(0.0, g_[r] - gu_[r]);
+    v += vr;
+    pv += price_[r] * vr;
+  }
+  for (int i = 0; i < 6 * N_; ++i) {
+    const double vi = std::max(0.0, xl_[i] - x[i]) + std::max(0.0, x[i] - xu_[i]);
+    v += vi;
+    pv += vi;
+  }
   *viol = v;
-  return *f + nu_ * v;
+  *priced = pv;
+  return *f + nu_ * pv;
 }
 
 // A QP's result is taken only when its residuals meet a tolerance. Solved: the QP's own
@@ -188,7 +200,7 @@ void RhcSqp::build_qp(const double* x) {
     R.c = 0.0;
     R.lo = gl_[r] <= -kInf ? -kInf : gl_[r] - g_[r];
     R.hi = gu_[r] >= kInf ? kInf : gu_[r] - g_[r];
-    R.weight = elastic_row_[r] ? weight_ : 0.0;
+    R.weight = elastic_row_[r] ? weight_ * price_[r] : 0.0;
   }
   const int nnz = static_cast<int>(jac_.size());
   for (int e = 0; e < nnz; ++e) {
@@ -335,7 +347,7 @@ int RhcSqp::drop_unreachable_sides() {
   return dropped;
 }
 
-bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
+bool RhcSqp::polish(double* x, double* f, double* viol, double* priced, SqpSummary* sum) {
   // The rows' second-order error at x_q + d, g(x_q + d) - g(x_q) - J d, is what the QP's
   // linearisation missed; shifting the QP's rows by it and taking the shifted solution's
   // first-order change (shift_rows) is a second-order correction without a second QP. Each
@@ -354,8 +366,8 @@ bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
       for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] - d_[6 * k + j] + qp_.x[k][j];
     xt_[is] = x[is] - d_[is] + qp_.s;
     bool ok = false;
-    double f_t = 0.0, viol_t = 0.0;
-    merit(xt_.data(), &ok, &f_t, &viol_t);
+    double f_t = 0.0, viol_t = 0.0, priced_t = 0.0;
+    merit(xt_.data(), &ok, &f_t, &viol_t, &priced_t);
     ++sum->evaluations;
     if (opt_.verbose) std::printf("    polish %d: f %.8g viol %.3g\n", step, f_t, viol_t);
     if (!ok || !(viol_t < *viol)) return false;
@@ -374,6 +386,7 @@ bool RhcSqp::polish(double* x, double* f, double* viol, SqpSummary* sum) {
     for (int r = 0; r < m_; ++r) jd_[r] = merit_row_[r] ? qp_.row_value(r) : 0.0;
     *f = f_t;
     *viol = viol_t;
+    *priced = priced_t;
     if (viol_t <= opt_.feasibility_tol) return true;
   }
   return false;
@@ -385,8 +398,8 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
   p_->bounds(xl_.data(), xu_.data(), gl_.data(), gu_.data());
   nu_ = opt_.adaptive_penalty ? opt_.initial_penalty : weight_;
   bool ok = false;
-  double f = 0.0, viol = 0.0;
-  double phi = merit(x, &ok, &f, &viol);
+  double f = 0.0, viol = 0.0, priced = 0.0;
+  double phi = merit(x, &ok, &f, &viol, &priced);
   if (!ok) {
     sum.status = SqpStatus::kEvaluationFailed;
     return sum;
@@ -410,7 +423,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     past_v[past % past_v.size()] = vi;
     ++past;
   };
-  remember(f, viol);
+  remember(f, priced);
   for (int it = 0; it < opt_.max_iterations; ++it) {
     if (opt_.infeasible_stop_after > 0 && it >= opt_.infeasible_stop_after &&
         viol > opt_.infeasible_stop_violation) {
@@ -452,7 +465,8 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     for (int r = 0; r < m_; ++r) jd_[r] = merit_row_[r] ? qp_.row_value(r) : 0.0;
     // Predicted decrease of the merit by the QP model (>= 0: d = 0 is feasible for the QP).
     const double quad = qp_.quadratic_objective();
-    double lin_viol = qs.elastic_sum;
+    // The QP model's priced violation after the step: its elastic cost at the elastic price.
+    const double lin_priced = qs.elastic_cost / weight_;
     for (int r = 0; r < m_; ++r) lam_qp_[r] = -qp_.y[r];  // IPOPT's sign convention
     if (opt_.adaptive_penalty) {
       // The merit's price of violation: just above the largest multiplier of a merit row (then
@@ -460,15 +474,15 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
       // large enough that the model predicts a decrease; never above the QP's elastic price.
       double need = 0.0;
       for (int r = 0; r < m_; ++r)
-        if (merit_row_[r]) need = std::max(need, std::abs(lam_qp_[r]));
+        if (merit_row_[r]) need = std::max(need, std::abs(lam_qp_[r]) / price_[r]);
       need *= opt_.penalty_margin;
-      if (viol - lin_viol > 0.0 && quad > 0.0) need = std::max(need, 2.0 * quad / (viol - lin_viol));
+      if (priced - lin_priced > 0.0 && quad > 0.0) need = std::max(need, 2.0 * quad / (priced - lin_priced));
       if (need > nu_) {
         nu_ = std::min(weight_, need);
-        phi = f + nu_ * viol;
+        phi = f + nu_ * priced;
       }
     }
-    const double pred = -quad + nu_ * (viol - lin_viol);
+    const double pred = -quad + nu_ * (priced - lin_priced);
     double dmax = 0.0;
     for (int k = 0; k < N_; ++k) dmax = std::max(dmax, qp_.x[k].lpNorm<Eigen::Infinity>());
     // A negligible predicted decrease ends the solve, unless the plan still violates a row that
@@ -501,11 +515,11 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     d_[p_->s_index()] = qp_.s;
     double alpha = 1.0;
     bool accepted = false, corrected = false;
-    double f_t = 0.0, viol_t = 0.0, phi_t = 0.0;
+    double f_t = 0.0, viol_t = 0.0, priced_t = 0.0, phi_t = 0.0;
     for (int bt = 0; bt <= opt_.max_backtracks; ++bt) {
       for (int i = 0; i < n_; ++i) xt_[i] = x[i] + alpha * d_[i];
       bool ok_t = false;
-      phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
+      phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t, &priced_t);
       ++sum.evaluations;
       if (ok_t && phi_ref - phi_t >= opt_.armijo * alpha * pred) {
         accepted = true;
@@ -533,7 +547,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
           for (int k = 0; k < N_; ++k)
             for (int j = 0; j < 6; ++j) xt_[6 * k + j] = x[6 * k + j] + qp_.x[k][j];
           xt_[p_->s_index()] = x[p_->s_index()] + qp_.s;
-          phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t);
+          phi_t = merit(xt_.data(), &ok_t, &f_t, &viol_t, &priced_t);
           ++sum.evaluations;
           if (opt_.verbose) std::printf("    corrected: f %.6g viol %.4g\n", f_t, viol_t);
           if (ok_t && phi_ref - phi_t >= opt_.armijo * pred) {
@@ -570,17 +584,18 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
     const double f_before = f;
     f = f_t;
     viol = viol_t;
+    priced = priced_t;
     // The polish, once the cost has settled. (Not also on the last iteration: a warm run made
     // feasible there skips the cold retry, which found the better plan more often; measured.)
     if (opt_.polish_steps > 0 && alpha == 1.0 && !corrected && viol > opt_.feasibility_tol &&
         dmax <= opt_.polish_max_step &&
         std::abs(f - f_before) <= opt_.polish_cost_change * (1.0 + std::abs(f_before)) &&
-        polish(x, &f, &viol, &sum)) {
+        polish(x, &f, &viol, &priced, &sum)) {
       sum.status = SqpStatus::kConverged;
       break;
     }
-    phi = f + nu_ * viol;
-    remember(f, viol);
+    phi = f + nu_ * priced;
+    remember(f, priced);
     if (alpha * dmax <= opt_.step_tol && viol <= opt_.feasibility_tol) {
       sum.status = SqpStatus::kConverged;
       break;
@@ -588,7 +603,7 @@ SqpSummary RhcSqp::solve(double* x, double* lambda, ThreadCpuClock::time_point d
   }
   sum.cost = f;
   // Reported with the elastic price, so that two runs (warm and cold) compare on one scale.
-  sum.merit = f + weight_ * viol;
+  sum.merit = f + weight_ * priced;
   sum.violation = viol;
   sum.max_violation = p_->max_violation(x);
   return sum;

@@ -212,6 +212,7 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
   k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);
+  k.box_slack_weight = number(c, ks, "controller", "box_slack_weight", k.box_slack_weight, 1.0, kPositive);
   k.phi2_running = choice(c, ks, "controller", "phi2", k.phi2_running ? "running" : "terminal",
                           {"terminal", "running"}) == "running";
   k.gamma_meet = number(c, ks, "controller", "gamma_meet", k.gamma_meet, 1.0, kNonNegative);

@@ -70,6 +70,7 @@ struct QpSummary {
   double objective = 0.0;     ///< 1/2 x^T H x + g^T x + sum w sigma
   double primal_residual = 0.0, dual_residual = 0.0, complementarity = 0.0;
   double elastic_sum = 0.0;   ///< sum of the elastic violations sigma at the solution
+  double elastic_cost = 0.0;  ///< sum of each row's weight times its elastic violation
   /// |g|_inf: the relative tests take the dual residual over 1 + |g| and the complementarity
   /// against complementarity_tol (1 + |g|).
   double gradient_norm = 0.0;

@@ -82,6 +82,12 @@ class RhcProblem {
   int s_index() const { return 6 * N_; }
   int first_slack() const { return 6 * N_ + 1; }
   RhcRow row_kind(int row) const { return row_kind_[row]; }
+  /// @brief The recovery solve's L1 price per mm of slack variable i (>= first_slack()):
+  /// settings.box_slack_weight for a box row's slack, settings.slack_weight for the others.
+  double slack_price(int i) const {
+    const int local = (i - first_slack()) % slacks_per_node_;
+    return local >= 2 + num_targets() ? settings_.box_slack_weight : settings_.slack_weight;
+  }
 
   /// @brief Variable and row bounds (IPOPT's convention, +-1e19 for none).
   void bounds(double* x_l, double* x_u, double* g_l, double* g_u) const;

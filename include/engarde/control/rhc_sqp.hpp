@@ -187,7 +187,9 @@ class RhcSqp {
   SqpOptions& options() { return opt_; }
 
  private:
-  double merit(const double* x, bool* ok, double* f, double* viol);
+  // f + nu * (priced violation); *viol the plain violation (mm, rad: feasibility tests), *priced
+  // each row's violation times its price relative to the slack weight (price_).
+  double merit(const double* x, bool* ok, double* f, double* viol, double* priced);
   void build_qp(const double* x);
   void regularise(Mat6* B, double floor) const;
   void drop_implied_bounds();
@@ -195,7 +197,7 @@ class RhcSqp {
   int drop_unreachable_sides();  // returns the number of sides left out
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
   // *f and *viol when a correction lowers the violation; true when x is then feasible.
-  bool polish(double* x, double* f, double* viol, SqpSummary* sum);
+  bool polish(double* x, double* f, double* viol, double* priced, SqpSummary* sum);
 
   RhcProblem* p_;
   SqpOptions opt_;
@@ -207,6 +209,9 @@ class RhcSqp {
   std::vector<double> jac_, hes_, grad_, g_, gl_, gu_, xl_, xu_, xt_, lam_qp_, d_, g0_, jd_;
   std::vector<double> shift_, shift_total_;  // polish: row shifts, this step's and summed
   std::vector<bool> elastic_row_, merit_row_;
+  // A merit row's price of violation relative to weight_: box rows box_slack_weight /
+  // slack_weight, every other row 1 (the QP's elastic weight is weight_ times it).
+  std::vector<double> price_;
   // The rows' bounds before drop_unreachable_sides, the QP's step bounds before
   // drop_implied_bounds, and the step's range at each node (step_ranges).
   std::vector<double> row_lo_, row_hi_;

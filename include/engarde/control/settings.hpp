@@ -75,7 +75,14 @@ struct ControllerSettings {
   double gamma_rate = 300.0;
   int max_iterations = 100;
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
-  double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve
+  double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve, per mm
+  /// `controller.box_slack_weight` (beyond the paper): L1 penalty per mm on the box rows' slacks
+  /// in the recovery solve, instead of slack_weight. The blocking plane (the targets behind the
+  /// defender's blade, the attacker's sword in front) is what defends; the box only says where
+  /// along the blade a block can hold. When a plan cannot keep both, a small box weight lets it
+  /// give up the box first (docs/controller.md, "Infeasibility and failure"). slack_weight
+  /// prices both alike, as before (Examples 1 and 2 pin that).
+  double box_slack_weight = 100.0;
   /// `controller.solver`: "sqp" (the default) or "ipopt" (the paper's, a reference).
   /// The defaults are the real-time iteration (issue 19, docs/performance.md): the SQP, one
   /// QP per cycle, no cold retry, phi2 running. The converged SQP is sqp_iterations = 20 with
