@@ -132,7 +132,8 @@ RhcSqp::RhcSqp(RhcProblem* problem, const SqpOptions& options)
   jd_.assign(m_, 0.0);
 }
 
-// Exact L1 merit: f + nu * (violation of every row and of the joint bounds), nu <= w. The speed
+// Exact L1 merit: f + nu * (violation of every row, times the row's price price_ (the box rows'
+// box_slack_weight / slack_weight, 1 for the others), and of the joint bounds), nu <= w. The speed
 // rows and the joint bounds are linear and hard in the QP, so a step keeps them to the QP's
 // primal tolerance, but a QP result is only that accurate: they are in the merit, so that the
 // line search refuses a step that breaks them like any other.

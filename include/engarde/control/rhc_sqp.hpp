@@ -196,7 +196,7 @@ class RhcSqp {
   void step_ranges();
   int drop_unreachable_sides();  // returns the number of sides left out
   // The polish of an accepted full step x = x_q + d (options above); g_ holds g(x). Updates x,
-  // *f and *viol when a correction lowers the violation; true when x is then feasible.
+  // *f, *viol and *priced when a correction lowers the violation; true when x is then feasible.
   bool polish(double* x, double* f, double* viol, double* priced, SqpSummary* sum);
 
   RhcProblem* p_;
