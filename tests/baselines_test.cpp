@@ -15,7 +15,8 @@ namespace engarde {
 namespace {
 
 // The first 20 attacks, the four variants that decide SPEC 6.2 (measured 2026-12-17 with gcc
-// Release: static 0, blind 0, random 1, rhe 18 of 20; the bounds leave room for another
+// Release, with the box's slacks at 100 per mm: static 0, blind 0, random 1, rhe 19 of 20 (18
+// with them at 1000); the bounds leave room for another
 // compiler's rounding, which moves a few runs at the physical edge).
 std::map<std::string, int> blocked_of_first_attacks(int attacks) {
   const std::string path = std::string(ENGARDE_SOURCE_DIR) + "/examples/baselines.toml";
@@ -47,7 +48,7 @@ TEST(Baselines, OnTheShippedStudyTheDefendersThatDoNotSeeLose) {
     SCOPED_TRACE(baseline);
     EXPECT_LE(blocked.at(baseline), n / 10);  // SPEC 6.2: at most 10 %
   }
-  // The defender that sees blocks most of them (18 of 20 measured), many times each baseline.
+  // The defender that sees blocks most of them (19 of 20 measured), many times each baseline.
   EXPECT_GE(blocked.at("rhe"), 12);
   const int best_baseline = std::max({blocked.at("static"), blocked.at("blind"), blocked.at("random")});
   EXPECT_GE(blocked.at("rhe"), 4 * std::max(best_baseline, 1));
