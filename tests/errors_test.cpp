@@ -72,6 +72,9 @@ const BadInput kCases[] = {
      "qdot_max_deg_s[5]: expected a number > 0, got 0"},
     {"out of range", "BoxSlackWeightZero", false, "box_slack_weight = 1000", "box_slack_weight = 0",
      "box_slack_weight", "controller.box_slack_weight: expected a number > 0, got 0"},
+    {"out of range", "CommandAccelNegative", false, "command_accel_max_deg_s2 = [0, 0, 0, 0, 0, 0]",
+     "command_accel_max_deg_s2 = [0, 0, -1, 0, 0, 0]", "command_accel_max_deg_s2",
+     "defender.command_accel_max_deg_s2[2]: expected a number >= 0, got -1"},
     {"out of range", "FramePeriodZero", false, "frame_period_ms = 5.0", "frame_period_ms = 0.0",
      "frame_period_ms", "camera.frame_period_ms: expected a number > 0, got 0"},
     {"out of range", "DropoutNotAProbability", false, "seed = 1", "seed = 1\ndropout = 1.5",
@@ -123,7 +126,7 @@ const BadInput kCases[] = {
     {"contradictory", "LatencyOffTheSimulationGrid", false, "seed = 1", "seed = 1\nlatency_ms = 2.5",
      "latency_ms", "camera.latency_ms: must be a whole multiple of the simulation step sim.dt_ms = 1 ms "
                    "(got 2.5 ms)"},
-    {"contradictory", "TintLongerThanTcon", false, "[sim]", "[defender]\nt_int_ms = 150.0\n\n[sim]",
+    {"contradictory", "TintLongerThanTcon", false, "[defender]", "[defender]\nt_int_ms = 150.0",
      "t_int_ms", "defender.t_int_ms: T_int (150 ms) must not exceed T_con (100 ms)"},
     {"contradictory", "AttackSegmentsOutOfOrder", false, "qdot_deg_s = [-21.0, -210.0, -400.0, 345.0, -63.0, 0.0]",
      "qdot_deg_s = [-21.0, -210.0, -400.0, 345.0, -63.0, 0.0]\n\n[[attack]]\nfrom_ms = 0.0\n"

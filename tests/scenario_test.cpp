@@ -87,6 +87,8 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_DOUBLE_EQ(s.controller.b_max.x(), 0.5);
     EXPECT_DOUBLE_EQ(s.controller.box_slack_weight, 100.0);
     EXPECT_DOUBLE_EQ(s.controller.slack_weight, 1000.0);
+    for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(s.defender.command_accel_max[i], 4500.0 * kDegToRad) << i;
+    for (int i = 3; i < 6; ++i) EXPECT_EQ(s.defender.command_accel_max[i], 0.0) << i;
     EXPECT_EQ(s.sim.referee, Referee::kPhysics);
     EXPECT_EQ(s.estimator.kind, EstimatorKind::kRhe);
     EXPECT_EQ(s.estimator.formulation, RheFormulation::kArrival);
@@ -104,6 +106,7 @@ TEST(Scenario, SayingNothingGetsTheRealTimeDefender) {
     EXPECT_DOUBLE_EQ(s.controller.t_con, 100e-3) << paper;
     EXPECT_DOUBLE_EQ(s.controller.b_max.y(), 0.6) << paper;
     EXPECT_DOUBLE_EQ(s.controller.box_slack_weight, s.controller.slack_weight) << paper;
+    EXPECT_EQ(s.defender.command_accel_max, Vec6::Zero()) << paper;
     EXPECT_EQ(s.estimator.solver, RheSolver::kCeres) << paper;
     EXPECT_EQ(s.estimator.max_iterations, 50) << paper;
   }

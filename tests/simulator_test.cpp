@@ -131,7 +131,7 @@ TEST(Simulator, TrajectoryCsvHasOneRowPerStep) {
 // cycle's time plus the budget, rounded up to sim.dt, and the plan before it until then. The
 // oracle on Example 1 under the touch referee (kinematic arms, the attack exactly the script) is
 // replayed here by a Defender of its own, fed the run's recorded joint angles: every step's
-// command must be the one command_at gives with the plan taking effect at that time, and
+// command must be the one send() gives with the plan taking effect at that time, and
 // taking effect one step earlier must not give the run's commands.
 long replay_mismatches(const Scenario& s, const RunResult& r, long effect_steps) {
   Defender d(defender_config(s));
@@ -152,7 +152,7 @@ long replay_mismatches(const Scenario& s, const RunResult& r, long effect_steps)
       d.step(t, r.trajectory[k].qd, {}, &truth);
       d.take_effect_at((k + effect_steps) * dt);
     }
-    mismatches += r.trajectory[k].ud != d.command_at(t + 0.5 * dt);
+    mismatches += r.trajectory[k].ud != d.send(t, dt);
   }
   return mismatches;
 }

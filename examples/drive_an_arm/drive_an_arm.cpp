@@ -10,7 +10,7 @@
 // attacker through the library's pinhole model. Replace them with your drivers.
 //
 // The loop is synchronous: the servo ticks wait while a cycle solves. On an arm, run the cycle in
-// a thread of its own and keep sending command_at() of the last plan, and pick a controller
+// a thread of its own and keep sending send() of the last plan, and pick a controller
 // that fits T_int: `controller.solver = "sqp"` takes ~2 ms a cycle, IPOPT ~50 ms
 // (docs/performance.md).
 //
@@ -79,8 +79,9 @@ int main(int argc, char** argv) {
       for (int i = 0; i < 6; ++i) std::printf(" %+.3f", r.command[i]);
       std::printf("\n");
     }
-    // Every servo tick: send the current plan's command to the arm (stand-in: integrate it).
-    const engarde::Vec6 u = defender.command_at(t + 0.5 * servo_dt);
+    // Every servo tick: send the current plan's command, its rate limited as the scenario says
+    // (defender.command_accel_max_deg_s2), to the arm (stand-in: integrate it).
+    const engarde::Vec6 u = defender.send(t, servo_dt);
     for (int i = 0; i < 6; ++i) {
       if (!std::isfinite(u[i]) || std::abs(u[i]) > arm.qdot_max[i] * (1 + 1e-9)) ++bad_commands;
       q[i] += servo_dt * u[i];

@@ -16,6 +16,7 @@ struct Defender::Impl {
   // Copy-assigned into the same capacity every cycle: no allocation once warm.
   Plan previous;
   double effective_from = 0.0;  // s, when the last step's plan takes effect
+  Vec6 sent = Vec6::Zero();     // the last command send() gave the arm, rad/s
   // Random mode: one draw per cycle, held for T_int. Seeded from defender.seed and camera.seed
   // (a study advances the latter per attack), so each attack has its own sequence.
   Plan random_plan;
@@ -34,13 +35,13 @@ Defender::~Defender() = default;
 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const Frame> frames,
                                    const AttackerEstimate* truth) {
-  return step(t, q_own, command_at(t), frames, truth);
+  return step(t, q_own, impl_->sent, frames, truth);
 }
 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot_own,
                                    std::span<const Frame> frames, const AttackerEstimate* truth) {
   Impl& m = *impl_;
-  const Vec6 u_now = command_at(t);  // the command being executed, before this cycle replaces anything
+  const Vec6 u_now = m.sent;  // the command the arm is executing (the last send())
   DefenderStep& r = m.last;
   // The plan in effect until this step's takes effect (an empty plan before the first).
   if (r.planned) m.previous = m.rhc.plan();
@@ -100,6 +101,18 @@ Vec6 Defender::command_at(double t) const {
   }
   return u;
 }
+
+Vec6 Defender::send(double t, double dt) {
+  Impl& m = *impl_;
+  Vec6 u = command_at(t + 0.5 * dt);  // finite and within the speed limits
+  const Vec6& a = m.s.defender.command_accel_max;
+  for (int i = 0; i < kJoints; ++i)
+    if (a[i] > 0.0) u[i] = std::clamp(u[i], m.sent[i] - a[i] * dt, m.sent[i] + a[i] * dt);
+  m.sent = u;
+  return u;
+}
+
+const Vec6& Defender::sent() const { return impl_->sent; }
 
 const Plan& Defender::plan() const {
   if (impl_->s.defender.mode == DefenderMode::kStatic) return impl_->idle;

@@ -243,6 +243,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
     if (mode == to_string(m)) s.defender.mode = m;
   s.defender.t_int = number(c, ds, "defender", "t_int_ms", s.defender.t_int, 1e-3, kPositive);
   s.defender.seed = static_cast<unsigned>(integer(c, ds, "defender", "seed", 1, 0, 2147483647));
+  s.defender.command_accel_max = vec<6>(c, ds, "defender", "command_accel_max_deg_s2",
+                                        s.defender.command_accel_max, kDegToRad, kNonNegative);
 
   // Attack script.
   if (auto n = take(c, root, "", "attack")) {

@@ -89,7 +89,9 @@ std::string describe(const Scenario& s) {
      << std::defaultfloat << k.gamma_rate << ", slack weights " << k.slack_weight << " / box "
      << k.box_slack_weight << std::fixed << "\n";
   os << "defender   mode " << to_string(s.defender.mode) << ", T_int "
-     << s.defender.t_int * 1e3 << " ms, seed " << s.defender.seed << "\n";
+     << s.defender.t_int * 1e3 << " ms, seed " << s.defender.seed << ", command accel max ["
+     << std::defaultfloat << (s.defender.command_accel_max * kRadToDeg).transpose() << std::fixed
+     << "] deg/s^2 (0: not limited)\n";
   os << "attack     " << s.attack.size() << " segment(s)\n";
   for (const auto& a : s.attack)
     os << "  from " << a.from * 1e3 << " ms  qdot_deg_s [" << (a.qdot * kRadToDeg).transpose()
@@ -239,7 +241,8 @@ std::string to_toml(const Scenario& s) {
      << "\nsqp_iterations = " << k.sqp_iterations
      << "\nsqp_retry = \"" << (k.sqp_cold_retry ? "cold" : "none") << "\"\n";
   os << "\n[defender]\nmode = \"" << to_string(s.defender.mode)
-     << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\nseed = " << s.defender.seed << "\n";
+     << "\"\nt_int_ms = " << num(s.defender.t_int * 1e3) << "\nseed = " << s.defender.seed
+     << "\ncommand_accel_max_deg_s2 = " << arr(s.defender.command_accel_max, kRadToDeg) << "\n";
   os << "\n[sim]\nend_ms = " << num(s.sim.end * 1e3) << "\ndt_ms = " << num(s.sim.dt * 1e3)
      << "\nblade_radius_mm = " << num(s.sim.blade_radius * 1e3)
      << "\nhit_radius_mm = " << num(s.sim.hit_radius * 1e3) << "\ncompute_delay = \""

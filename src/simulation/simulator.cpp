@@ -266,10 +266,10 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
       }
     }
 
-    // The arm follows what a real arm would be sent (Defender::command_at), held over the step;
+    // The arm follows what a real arm would be sent (Defender::send), held over the step;
     // before the reaction time nothing is sent, whatever the mode (the step that starts at or
     // after it is the first that moves).
-    const Vec6 sent = t + 1e-9 < reaction ? Vec6::Zero() : defender.command_at(t + 0.5 * dt);
+    const Vec6 sent = t + 1e-9 < reaction ? Vec6::Zero() : defender.send(t, dt);
     const Vec6 ud = at_end_stops(model, qd, sent, dt, &r.limit_violations);
     if (o.record_trajectory) {
       row.qd = qd;

@@ -11,7 +11,7 @@
 ///   c.defender.t_int = 15e-3;           // s between cycles; c.estimator, c.controller: tuning
 ///   engarde::Defender d(c);
 ///   every T_int:  const auto& r = d.step(t, q_own, new_frames);
-///   every servo tick: send d.command_at(t_now) to the arm.
+///   every servo tick of dt:  send d.send(t_now, dt) to the arm.
 ///
 /// From a scenario file, `engarde::defender_config(scenario)` (io/defender_config.hpp) fills it.
 /// It holds the estimator and the controller and knows nothing of the simulator.
@@ -68,6 +68,14 @@ class Defender {
   /// @brief The joint velocity command at time t (s), rad/s: the plan in effect at t, finite and
   /// clamped to the arm's speed limits (zero in static mode or before a plan).
   Vec6 command_at(double t) const;
+  /// @brief The command to send to the arm for the servo tick [t, t + dt) (s), rad/s:
+  /// command_at(t + dt / 2) with each joint's change from the last command sent limited to
+  /// `defender.command_accel_max` times dt (a joint with 0 is not limited). Call it once per
+  /// tick, in time order, and send the arm exactly what it returns: the next cycle plans from
+  /// it (RhcInput::u_applied). Finite and within the speed limits.
+  Vec6 send(double t, double dt);
+  /// @brief The last command send() returned, rad/s (zero before the first).
+  const Vec6& sent() const;
   /// @brief The plan of the last step (in effect from its step time or take_effect_at's time).
   const Plan& plan() const;
   const Estimator& estimator() const;

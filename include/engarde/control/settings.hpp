@@ -113,6 +113,14 @@ struct DefenderSettings {
   /// `defender.seed`: seeds the random mode's draws together with camera.seed (which a study
   /// advances per attack), so every attack gets its own sequence and a scenario its own result.
   unsigned seed = 1;
+  /// `defender.command_accel_max_deg_s2` (beyond the paper; docs/controller.md, "The command
+  /// sent to the arm"): the most each joint's sent velocity command may change per second,
+  /// rad/s^2; 0 leaves that joint's command as the plan has it. The default limits the shoulder
+  /// and elbow (joints 1-3) to 4500 deg/s^2: under the physics referee their fast changes of
+  /// speed take the wrist's torque (the coupling of the mass matrix), and the servo, which
+  /// scales the whole arm to its weakest joint, then moves every joint slowly.
+  Vec6 command_accel_max =
+      (Vec6() << 4500.0, 4500.0, 4500.0, 0.0, 0.0, 0.0).finished() * kDegToRad;
 };
 
 }  // namespace engarde
