@@ -14,9 +14,9 @@
 namespace engarde {
 namespace {
 
-// The first 20 attacks, the four variants that decide SPEC 6.2 (measured 2026-12-17 with gcc
-// Release, with the box's slacks at 100 per mm: static 0, blind 0, random 1, rhe 19 of 20 (18
-// with them at 1000); the bounds leave room for another
+// The first 20 attacks, the four variants that decide SPEC 6.2 (measured 2026-12-18 with gcc
+// Release and session 16's defaults: static 0, blind 0, random 0, rhe 19 of 20; with the box's
+// slacks at 1000 per mm 18, without the sent command's limit random 1); the bounds leave room for another
 // compiler's rounding, which moves a few runs at the physical edge).
 std::map<std::string, int> blocked_of_first_attacks(int attacks) {
   const std::string path = std::string(ENGARDE_SOURCE_DIR) + "/examples/baselines.toml";
