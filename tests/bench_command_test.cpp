@@ -96,7 +96,7 @@ TEST(BenchCommand, ListsEveryMissOfTheOneQpController) {
 
 // --out DIR: bench.json holds the table's counts, cycles.csv one row per replayed cycle whose
 // `within` column agrees with them and with the row's own cost and violation columns, and the
-// two figures are drawn. The one-QP controller on one attack, which is cheap (every
+// two figures are drawn, and the replay is the closed loop's. The one-QP controller on one attack, which is cheap (every
 // compared cycle a miss, so the within-1 % count itself is 0: the per-row check carries it).
 TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   test::ScratchDir dir("bench");
@@ -120,6 +120,10 @@ TEST(BenchCommand, OutWritesTheTableTheCyclesAndTheFigures) {
   EXPECT_EQ(j.at("controller").get<std::string>(), "sqp");
   EXPECT_GT(j.at("cycle_ms").at("p99").get<double>(), 0.0);
   EXPECT_GE(j.at("ratio_ipopt_cold").at("median").get<double>(), 1.0);
+  // The replay solves the closed loop's own problems: the same estimates, and the same first
+  // command from the same command being executed (DefenderStep::applied).
+  EXPECT_EQ(j.at("replay_mismatch_rad").get<double>(), 0.0);
+  EXPECT_EQ(j.at("replay_command_mismatch_rad_s").get<double>(), 0.0);
 
   std::istringstream csv(test::read_text(out / "cycles.csv"));
   std::string line;

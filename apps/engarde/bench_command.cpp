@@ -135,7 +135,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
   int cycles = 0, compared = 0, within = 0, blocked = 0, blocked_measured = 0, hits = 0;
   int blocked_free = 0, overruns = 0, loop_cycles = 0;  // compute_delay = "none"; budget overruns
   int optimal = 0, suboptimal = 0, slack = 0, shifted = 0, stopped = 0, qp_refused = 0;
-  double worst_violation = 0.0, replay_mismatch = 0.0;
+  double worst_violation = 0.0, replay_mismatch = 0.0, replay_command_mismatch = 0.0;
   std::vector<BenchCycle> records;
   const auto t_all = Clock::now();
   for (size_t ri = 0; ri < runs.size(); ++ri) {
@@ -232,10 +232,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       in.q_defender = r.trajectory[k].qd;
       in.q_attacker = e.q;
       in.qdot_attacker = e.qdot;
-      // The command being executed, as the Defender gives it (controller.gamma_rate): the
-      // replayed controller's previous plan at t, zero before its first (Plan::command_at).
-      // The measured velocity (the parry formulation's funnel) is not recorded, so stays zero.
-      in.u_applied = controller.plan().command_at(t).cwiseMax(-umax).cwiseMin(umax);
+      // The command being executed, as the Defender gave it (controller.gamma_rate): the last
+      // one it sent the arm before the cycle (DefenderStep::applied). The measured velocity
+      // (the parry formulation's funnel) is not recorded, so stays zero.
+      in.u_applied = r.cycles[c].step.applied;
       a0 = alloc_counter::count();
       c1 = thread_cpu();
       t1 = Clock::now();
@@ -243,6 +243,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
       const double t_rhc = since(t1);
       const double cpu_rhc = thread_cpu() - c1;
       allocs_rhc.add(static_cast<double>(alloc_counter::count() - a0));
+      // The same problem as the closed loop's: the same first command (rad/s).
+      const Vec6 u_first = controller.plan().command_at(t).cwiseMax(-umax).cwiseMin(umax);
+      replay_command_mismatch =
+          std::max(replay_command_mismatch, (u_first - r.cycles[c].step.command).cwiseAbs().maxCoeff());
       if (sqp_reference) {
         t1 = Clock::now();
         sqp_reference->solve(in, &qs);
@@ -419,8 +423,10 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
                   100.0 * blocked_free / n, 100.0 * (blocked_measured - blocked_free) / n);
     out += buf;
   }
-  std::snprintf(buf, sizeof(buf), "  replay check: largest estimate difference from the closed loop %.2g rad\n",
-                replay_mismatch);
+  std::snprintf(buf, sizeof(buf),
+                "  replay check: largest estimate difference from the closed loop %.2g rad, first "
+                "command %.2g rad/s\n",
+                replay_mismatch, replay_command_mismatch);
   out += buf;
   std::snprintf(buf, sizeof(buf), "  total %.1f s\n", since(t_all));
   out += buf;
@@ -453,6 +459,7 @@ int bench_command(const std::string& path, const std::vector<Override>& sets, co
         {"blocked", blocked},
         {"hit", hits},
         {"replay_mismatch_rad", replay_mismatch},
+        {"replay_command_mismatch_rad_s", replay_command_mismatch},
         {"seconds", since(t_all)}};
     if (sqp) j["qp_iterations"] = dist(qp_iters);
     if (o.measured_delay) {

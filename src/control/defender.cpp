@@ -48,6 +48,7 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot
   m.effective_from = t;
   r = DefenderStep{};
   r.time = t;
+  r.applied = u_now;
   if (m.s.defender.mode == DefenderMode::kStatic) return r;  // holds guard, never plans
   if (m.s.defender.mode == DefenderMode::kRandom) {
     // Uniform in [-qdot_max, qdot_max] per joint, held until the next cycle.

@@ -39,6 +39,9 @@ struct DefenderConfig {
 struct DefenderStep {
   double time = 0.0;
   Vec6 command = Vec6::Zero();  ///< joint velocity command at `time`, rad/s
+  /// The command the arm was executing when the cycle began (the last send()), rad/s: what
+  /// the plan's command rate priced (RhcInput::u_applied)
+  Vec6 applied = Vec6::Zero();
   AttackerEstimate estimate;    ///< what the controller planned against
   EstimatorSummary estimator;
   RhcSummary controller;
