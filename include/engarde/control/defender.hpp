@@ -58,7 +58,7 @@ class Defender {
   const DefenderStep& step(double t, const Vec6& q_own, std::span<const Frame> frames,
                            const AttackerEstimate* truth = nullptr);
   /// @brief The same with the arm's measured joint velocities (rad/s), which the controller's
-  /// "parry" formulation plans from. Without them the command in effect at t stands in for
+  /// "parry" formulation plans from. Without them the last command sent (sent()) stands in for
   /// them (exact for an arm that follows its commands at once).
   const DefenderStep& step(double t, const Vec6& q_own, const Vec6& qdot_own,
                            std::span<const Frame> frames, const AttackerEstimate* truth = nullptr);
