@@ -140,6 +140,49 @@ TEST(StudyOutput, SummarySaysWhereTheBladesLastMetInTheRunsHitAfterMeeting) {
   EXPECT_DOUBLE_EQ(h.at("last_touch_attacker_mm").at("max").get<double>(), 700.0);
 }
 
+// SPEC 6.2: a variant whose defender does not see (its mode set by the study or the variant,
+// the last setting winning) and blocks more than 10 % of the attacks is flagged in the table and
+// in summary.json; a baseline at the bound, and a defender that sees, are not.
+TEST(StudyOutput, ABaselineThatBlocksMoreThanTenPercentIsFlagged) {
+  StudySpec spec;
+  spec.name = "bounds";
+  spec.set = {{"defender.mode", "\"random\""}};
+  const std::vector<std::pair<std::string, std::vector<Override>>> variants = {
+      {"blind", {{"defender.mode", "\"blind\""}}},
+      {"static", {{"defender.mode", "\"static\""}}},
+      {"rhe", {{"defender.mode", "\"rhc\""}}},
+      {"random", {}}};
+  const int blocked[] = {3, 1, 9, 2};  // of 10 each
+  std::vector<RunRecord> records;
+  for (size_t v = 0; v < variants.size(); ++v) {
+    spec.variants.push_back({variants[v].first, variants[v].second});
+    for (int a = 0; a < 10; ++a) {
+      RunRecord r;
+      r.index = static_cast<int>(records.size());
+      r.attack = a;
+      r.variant = static_cast<int>(v);
+      r.metrics.outcome = a < blocked[v] ? Outcome::kBlocked : Outcome::kHit;
+      records.push_back(r);
+    }
+  }
+  const std::string table = study_report(spec, records, 40);
+  EXPECT_NE(table.find("warning: a blind defender blocks 30% of these attacks"), std::string::npos) << table;
+  EXPECT_NE(table.find("warning: a random defender blocks 20% of these attacks"), std::string::npos) << table;
+  size_t warnings = 0;
+  for (size_t at = table.find("warning:"); at != std::string::npos; at = table.find("warning:", at + 1)) ++warnings;
+  EXPECT_EQ(warnings, 2u) << table;
+
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 40, false));
+  const nlohmann::json& v = j.at("variants");
+  EXPECT_EQ(v.at(0).at("baseline").at("mode"), "blind");
+  EXPECT_TRUE(v.at(0).at("baseline").at("blocks_too_many").get<bool>());
+  EXPECT_EQ(v.at(1).at("baseline").at("mode"), "static");
+  EXPECT_FALSE(v.at(1).at("baseline").at("blocks_too_many").get<bool>());  // 10 %: at the bound
+  EXPECT_FALSE(v.at(2).contains("baseline"));  // the variant's rhc overrides the study's random
+  EXPECT_EQ(v.at(3).at("baseline").at("mode"), "random");  // the study's setting
+  EXPECT_TRUE(v.at(3).at("baseline").at("blocks_too_many").get<bool>());
+}
+
 // runs.csv: one row per record under a header, every count in its named column.
 TEST(StudyOutput, RunsCsvHasACountPerColumn) {
   const StudySpec spec = small_study();

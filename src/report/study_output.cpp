@@ -1,5 +1,6 @@
 #include "engarde/report/study_output.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -158,6 +159,29 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
   return t;
 }
 
+// SPEC 6.2: a defender that does not see (defender.mode "static", "blind" or "random", set by
+// the study or the variant; the last setting wins) must block at most this share of a study's
+// attacks, or the attacks or the referee are too easy.
+constexpr double kBaselineBound = 0.10;
+
+// The baseline mode a variant's overrides give it, "" for a defender that sees (or a mode left to
+// the base scenario, which the report does not read).
+std::string baseline_mode(const StudySpec& spec, const StudyVariant& variant) {
+  std::string mode;
+  for (const auto* set : {&spec.set, &variant.set})
+    for (const Override& o : *set)
+      if (o.key == "defender.mode") {
+        mode = o.value;
+        mode.erase(std::remove(mode.begin(), mode.end(), '"'), mode.end());
+      }
+  return mode == "static" || mode == "blind" || mode == "random" ? mode : "";
+}
+
+bool baseline_blocks_too_many(const VariantTotals& v) {
+  const int valid = v.runs - v.failed_runs;
+  return valid > 0 && v.blocked > kBaselineBound * valid;
+}
+
 }  // namespace
 
 std::pair<double, double> wilson95(int k, int n) {
@@ -275,6 +299,10 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"camera", camera_json(v)},
         {"limit_violations", v.sum.limit_violations},
     });
+    // A baseline (SPEC 6.2) says what it is and whether it stayed within its bound.
+    if (const std::string mode = baseline_mode(spec, spec.variants[i]); !mode.empty())
+      variants.back()["baseline"] = {{"mode", mode}, {"bound", kBaselineBound},
+                                     {"blocks_too_many", baseline_blocks_too_many(v)}};
   }
   json j = {{"study", spec.name}, {"scenario", spec.scenario}, {"runs_total", total_runs},
             {"runs_finished", records.size()}, {"interrupted", interrupted},
@@ -324,6 +352,15 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                   med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
                   v.sum.rhc_shifted + v.sum.rhc_stopped, v.sum.compute_overruns);
     os << line;
+    if (!baseline_mode(spec, spec.variants[i]).empty() && baseline_blocks_too_many(v)) {
+      std::snprintf(line, sizeof line,
+                    "    warning: a %s defender blocks %.0f%% of these attacks, more than the %.0f%% a "
+                    "defender that does not see may (SPEC 6.2): the attacks or the referee are too easy "
+                    "for this defence (docs/referee.md, \"Limits of the model\")\n",
+                    baseline_mode(spec, spec.variants[i]).c_str(), 100.0 * v.blocked / valid,
+                    100 * kBaselineBound);
+      os << line;
+    }
     if (v.failed_runs) os << "    " << v.failed_runs << " runs failed (see runs.csv)\n";
     if (v.sum.est_with_data > 0) {
       std::snprintf(line, sizeof line,
