@@ -352,12 +352,12 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                   med(v.tip_err), med(v.visible), med(v.cycle), v.cycle.empty() ? NAN : percentile(v.cycle, 99),
                   v.sum.rhc_shifted + v.sum.rhc_stopped, v.sum.compute_overruns);
     os << line;
-    if (!baseline_mode(spec, spec.variants[i]).empty() && baseline_blocks_too_many(v)) {
+    if (const std::string mode = baseline_mode(spec, spec.variants[i]); !mode.empty() && baseline_blocks_too_many(v)) {
       std::snprintf(line, sizeof line,
                     "    warning: a %s defender blocks %.0f%% of these attacks, more than the %.0f%% a "
                     "defender that does not see may (SPEC 6.2): the attacks or the referee are too easy "
                     "for this defence (docs/referee.md, \"Limits of the model\")\n",
-                    baseline_mode(spec, spec.variants[i]).c_str(), 100.0 * v.blocked / valid,
+                    mode.c_str(), 100.0 * v.blocked / valid,
                     100 * kBaselineBound);
       os << line;
     }
