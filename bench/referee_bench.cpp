@@ -157,11 +157,13 @@ BENCHMARK(BM_Paired)
 // The physical limit alone (docs/limit.md) of the first N attacks of referee.toml under its
 // referee (physics), without running any defender: how many are blockable, the median earliest
 // block, and the acceleration bound it assumed (the first attack's). range(1) = 0
-// assumes the velocity limits only, as before the acceleration bound.
+// assumes the velocity limits only, as before the acceleration bound; 1 the joint-by-joint
+// acceleration box alone, as before the coupled bound; 2 both (the default).
 void BM_LimitOfStudy(benchmark::State& state) {
   const std::vector<engarde::Scenario> runs = attacks(true, 0, static_cast<int>(state.range(0)));
   engarde::PhysicalLimitOptions o;
-  o.acceleration = state.range(1) == 1;
+  o.acceleration = state.range(1) >= 1;
+  o.coupled = state.range(1) == 2;
   int blockable = 0;
   double evaluations = 0, solves = 0, accel_cpu = 0;
   std::vector<double> earliest;
@@ -200,7 +202,7 @@ void BM_LimitOfStudy(benchmark::State& state) {
       state.counters[(k == 0 ? "first_qddot_" : "last_qddot_") + std::to_string(i + 1)] = accel.qddot[k][i];
 }
 BENCHMARK(BM_LimitOfStudy)
-    ->ArgsProduct({{10, 200}, {0, 1}})
+    ->ArgsProduct({{10, 200}, {0, 1, 2}})
     ->ArgNames({"attacks", "acceleration"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);

@@ -228,9 +228,12 @@ TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
   ASSERT_FALSE(b.reach.empty());
   EXPECT_GT(b.servo_rate, 0.0);
   EXPECT_LT(b.displacement(0, 0.010, m), 0.75 * m.qdot_max[0] * 0.010);
+  const CoupledBound c = limit_coupling(s, end, o);
+  ASSERT_TRUE(c.active());
   std::mt19937 rng(test::test_seed());
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   double tightest = 0.0;  // the largest share of the bound a joint used
+  double coupled_tightest = 0.0;  // ... of the coupled bound a coordinate of p used
   for (int pattern = 0; pattern < 6; ++pattern) {
     PhysicsWorld w(s);
     Vec6 cmd = Vec6::Zero();
@@ -248,8 +251,16 @@ TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
         ASSERT_LE(moved, bound + 1e-9) << "joint " << i + 1 << " at " << 1e3 * (t + dt) << " ms, pattern " << pattern;
         if (bound > 1e-3) tightest = std::max(tightest, moved / bound);
       }
+      ASSERT_TRUE(c.contains(s.defender_q0, q, t + dt - r))
+          << "coupled bound, at " << 1e3 * (t + dt) << " ms, pattern " << pattern;
+      const Vec6 p = c.m0 * (q - s.defender_q0);
+      for (int j = 0; j < 6; ++j)
+        if (const double R = c.p.displacement(j, t + dt - r, c.speed); R > 1e-6)
+          coupled_tightest = std::max(coupled_tightest, std::abs(p[j]) / R);
     }
   }
+  std::printf("the arms used at most %.1f %% of the coupled bound's reach\n", 100 * coupled_tightest);
+  EXPECT_GT(coupled_tightest, 0.3);  // a bound the arms come near, not one far outside them
   std::printf("the arms used at most %.1f %% of the reach the limit allows; J1's reach against the "
               "velocity limits' after 5 / 10 / 20 / 40 ms of moving: %.2f / %.2f / %.2f / %.2f\n",
               100 * tightest, b.displacement(0, 0.005, m) / (m.qdot_max[0] * 0.005),
@@ -403,6 +414,39 @@ TEST(PhysicalLimit, NoDefenderMovesBeforeTheReactionTime) {
         EXPECT_GT(moved_after, 0.0) << to_string(mode) << ": never moved";
     }
   }
+}
+
+// The coupled bound holds every pose the closed loop gives: for one attack of each kind and
+// every defender mode under the physics referee, the defender's joint angles up to the first
+// contact (a contact force is outside the bound's premise) stay within it at every step.
+TEST(PhysicalLimit, SimulatedDefendersStayWithinTheCoupledBound) {
+  int rows = 0;
+  double tightest = 0.0;
+  for (Scenario s : one_attack_of_each_kind(Referee::kPhysics)) {
+    for (DefenderMode mode : kAllModes) {
+      s.defender.mode = mode;
+      SimOptions so;
+      so.physical_limit = false;
+      const RunResult r = simulate(s, so);
+      PhysicalLimitOptions o;
+      o.reaction = r.reaction;
+      const CoupledBound c = limit_coupling(s, s.sim.end, o);
+      ASSERT_TRUE(c.active());
+      for (const TrajectoryRow& row : r.trajectory) {
+        if (r.contact_time && row.t >= *r.contact_time) break;
+        ++rows;
+        ASSERT_TRUE(c.contains(s.defender_q0, row.qd, row.t - r.reaction))
+            << to_string(mode) << " at " << row.t * 1e3 << " ms";
+        const Vec6 p = c.m0 * (row.qd - s.defender_q0);
+        for (int j = 0; j < 6; ++j)
+          if (const double R = c.p.displacement(j, row.t - r.reaction, c.speed); R > 1e-6)
+            tightest = std::max(tightest, std::abs(p[j]) / R);
+      }
+    }
+  }
+  std::printf("%d steps, the closed loops used at most %.1f %% of the coupled bound\n", rows,
+              100 * tightest);
+  EXPECT_GT(rows, 1000);
 }
 
 // The bound must hold: with the reaction time the simulator enforces, no defender of any mode

@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 
 #include "engarde/simulation/physics_world.hpp"
+#include "limit_costs.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -16,45 +17,14 @@
 namespace engarde {
 namespace {
 
-constexpr int kFree = 5;  // joints 1-5 move the blade; joint 6 spins it on its own axis
+using limit_costs::BladeGapCost;
+using limit_costs::CoupledGapCost;
+using limit_costs::kFree;
 
 BladeSegment blade_of(const Arm& arm, const Vec6& q) {
   const SwordPoints p = sword_points(arm, q);
   return {p.base, p.tip};
 }
-
-// The distance between a point of the defender's blade and a point of the attacker's:
-// r(q, s, w) = (base_d + s (tip_d - base_d))(q) - (base_a + w (tip_a - base_a)).
-// Minimising |r|^2 over q in the box and s, w in [0, 1] is the closest the blades can come: a
-// smooth bound-constrained least-squares problem although the segment distance itself is not.
-class BladeGapCost final : public ceres::SizedCostFunction<3, kFree + 2> {
- public:
-  BladeGapCost(const Arm& defender, const BladeSegment& attacker, const double& q6)
-      : arm_(defender), att_(attacker), q6_(q6) {}
-  bool Evaluate(double const* const* x, double* r, double** jac) const override {
-    Vec6 q;
-    for (int i = 0; i < kFree; ++i) q[i] = x[0][i];
-    q[5] = q6_;
-    const double s = x[0][kFree], w = x[0][kFree + 1];
-    const SwordPoints p = sword_points(arm_, q);
-    const Vec3 pd = p.base + s * (p.tip - p.base);
-    const Vec3 pa = att_.base + w * (att_.tip - att_.base);
-    Eigen::Map<Vec3> residual(r);
-    residual = pd - pa;
-    if (jac && jac[0]) {
-      Eigen::Map<Eigen::Matrix<double, 3, kFree + 2, Eigen::RowMajor>> J(jac[0]);
-      J.leftCols<kFree>() = ((1 - s) * p.d_base + s * p.d_tip).leftCols<kFree>();
-      J.col(kFree) = p.tip - p.base;
-      J.col(kFree + 1) = -(att_.tip - att_.base);
-    }
-    return true;
-  }
-
- private:
-  const Arm& arm_;
-  const BladeSegment& att_;
-  const double& q6_;
-};
 
 // Ends a local solve as soon as the blades are close enough: feasibility is all f(t) needs then.
 class StopBelow final : public ceres::IterationCallback {
@@ -148,11 +118,95 @@ class ReachSolver {
   ceres::Solver::Options options_;
 };
 
+// The coupled bound's f(t), as ReachSolver's: one Ceres problem re-solved with changing bounds.
+class CoupledReachSolver {
+ public:
+  CoupledReachSolver(const Arm& defender, const CoupledBound& bound, const Vec6& q0)
+      : arm_(defender), bound_(bound), q0_(q0), stop_(half_sq_) {
+    problem_.AddResidualBlock(new CoupledGapCost(arm_, att_, q0_, bound_.m0_inv, lo_, hi_), nullptr, x_);
+    options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    options_.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+    options_.max_num_iterations = 15;
+    options_.function_tolerance = 1e-8;
+    options_.gradient_tolerance = 1e-12;
+    options_.parameter_tolerance = 1e-8;
+    options_.num_threads = 1;
+    options_.logging_type = ceres::SILENT;
+    options_.minimizer_progress_to_stdout = false;
+    options_.callbacks.push_back(&stop_);
+  }
+
+  // The closest approach with p within its reach after moving time `tau` and q about in
+  // [lo, hi]; `starts` are poses (projected into p's reach), tried in order.
+  ClosestReach solve(double tau, const Vec6& lo, const Vec6& hi, const BladeSegment& attacker,
+                     const std::vector<Vec6>& starts, int random_starts, std::mt19937_64& rng,
+                     double stop_below) {
+    att_ = attacker;
+    lo_ = lo, hi_ = hi;
+    half_sq_ = stop_below > 0 ? 0.5 * stop_below * stop_below : -1.0;
+    Vec6 R;
+    for (int j = 0; j < kJoints; ++j) {
+      R[j] = bound_.p.displacement(j, tau, bound_.speed);
+      problem_.SetParameterLowerBound(x_, j, -R[j]);
+      problem_.SetParameterUpperBound(x_, j, std::max(R[j], -R[j] + 1e-12));
+    }
+    for (int i = kJoints; i < kJoints + 2; ++i) {
+      problem_.SetParameterLowerBound(x_, i, 0.0);
+      problem_.SetParameterUpperBound(x_, i, 1.0);
+    }
+    ClosestReach best;
+    best.distance = INFINITY;
+    auto pose = [&](const Vec6& p) { return Vec6(q0_ + bound_.m0_inv * p); };
+    auto consider = [&](const Vec6& p) {
+      const Vec6 q = pose(p);
+      const double d = segment_distance(blade_of(arm_, q), att_);
+      if (d < best.distance) best.distance = d, best.q = q;
+    };
+    auto run_from = [&](const Vec6& p_start) {
+      const Vec6 p = p_start.cwiseMax(-R).cwiseMin(R);
+      double s = 0, w = 0;
+      segment_distance(blade_of(arm_, pose(p)), att_, &s, &w);
+      for (int j = 0; j < kJoints; ++j) x_[j] = p[j];
+      x_[kJoints] = s;
+      x_[kJoints + 1] = w;
+      consider(p);
+      if (best.distance <= stop_below) return;
+      ceres::Solver::Summary summary;
+      ceres::Solve(options_, &problem_, &summary);
+      ++best.solves;
+      consider(Eigen::Map<const Vec6>(x_));
+    };
+    for (const Vec6& q : starts) {
+      if (best.distance <= stop_below) break;
+      run_from(bound_.m0 * (q - q0_));
+    }
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    for (int k = 0; k < random_starts && best.distance > stop_below; ++k) {
+      Vec6 p;
+      for (int j = 0; j < kJoints; ++j) p[j] = u(rng) * R[j];
+      run_from(p);
+    }
+    return best;
+  }
+
+ private:
+  const Arm& arm_;
+  const CoupledBound& bound_;
+  const Vec6& q0_;
+  BladeSegment att_;
+  Vec6 lo_ = Vec6::Zero(), hi_ = Vec6::Zero();
+  double half_sq_ = -1.0;
+  double x_[kJoints + 2] = {0};
+  StopBelow stop_;
+  ceres::Problem problem_;
+  ceres::Solver::Options options_;
+};
+
 }  // namespace
 
 double default_reaction_time(const Scenario& s) { return s.reaction_time(); }
 
-void AccelerationBound::tabulate(const ArmModel& m, double horizon) {
+void AccelerationBound::tabulate(const Vec6& speed, double horizon) {
   reach.clear();
   if (qddot.empty() && servo_rate <= 0) return;
   const long n = static_cast<long>(std::ceil((horizon + lead) / step)) + 2;
@@ -164,7 +218,7 @@ void AccelerationBound::tabulate(const ArmModel& m, double horizon) {
     const double tau = k * step - lead;  // moving time at the start of this grid step
     while (stretch + 1 < until.size() && tau >= until[stretch]) ++stretch;
     for (int i = 0; i < kJoints; ++i) {
-      const double V = m.qdot_max[i];
+      const double V = speed[i];
       double rate = INFINITY;
       if (!qddot.empty()) rate = qddot[stretch][i];
       if (servo_rate > 0 && tau < servo_until) rate = std::min(rate, servo_rate * (V - psi[i]));
@@ -175,9 +229,9 @@ void AccelerationBound::tabulate(const ArmModel& m, double horizon) {
   }
 }
 
-double AccelerationBound::displacement(int i, double tau, const ArmModel& m) const {
+double AccelerationBound::displacement(int i, double tau, const Vec6& speed) const {
   if (tau <= 0) return 0.0;
-  const double V = m.qdot_max[i];
+  const double V = speed[i];
   if (reach.empty()) return V * tau;
   const double x = (tau + lead) / step;
   const size_t k = static_cast<size_t>(std::ceil(x));  // the table is increasing: round up
@@ -196,10 +250,108 @@ void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction,
   (*lo)[5] = (*hi)[5] = q0[5];
 }
 
+namespace {
+
 // The stretches of moving time over which the physics bound holds one acceleration (s): short
 // ones first, where the box is small and the bound tight (the earliest blocks come 10-30 ms
 // after the reaction), then doubling up to sim.end.
 constexpr double kFirstStretch = 0.005;
+
+// The physics referee's two bounds, untabulated: they depend on the world, Theta_0, the servo,
+// sim.end and the reaction, not on the attack, so they are computed once per process for them
+// (a study's attacks share them) from one set of samples, and only the tables are made per run.
+struct PhysicsBounds {
+  AccelerationBound box;
+  CoupledBound coupled;
+};
+
+PhysicsBounds physics_bounds(const Scenario& s, const PhysicalLimitOptions& o) {
+  const ArmModel& m = s.scene.defender.model;
+  char num[64];
+  std::string key = PhysicsWorld::mjcf(s);
+  for (double v : {s.sim.end, s.sim.dt, s.sim.servo_hz, o.reaction, o.acceleration_margin,
+                   static_cast<double>(o.acceleration_samples), static_cast<double>(o.seed)}) {
+    std::snprintf(num, sizeof num, "%.17g,", v);
+    key += num;
+  }
+  for (int i = 0; i < kJoints; ++i) std::snprintf(num, sizeof num, "%.17g,", s.defender_q0[i]), key += num;
+  static std::mutex mutex;
+  static std::map<std::string, PhysicsBounds> known;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = known.find(key);
+    if (it != known.end()) return it->second;
+  }
+  PhysicsBounds out;
+  AccelerationBound& box = out.box;
+  CoupledBound& coupled = out.coupled;
+  PhysicsWorld world(s, PhysicsWorld::Stepping::kFine);
+  std::mt19937_64 rng(o.seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const Vec6& tmax = m.dynamics.torque_max;
+  // Stretches up to sim.end, which no horizon passes.
+  const double last = std::max(s.sim.end - o.reaction, kFirstStretch);
+  // The servo's velocity loop, for MuJoCo's longest step h (semi-implicit Euler: the speed
+  // after k steps is V (1 - (1 - w h)^k), as fast as the continuous loop at -ln(1 - w h) / h,
+  // and each step moves at its end speed: the table is led by h).
+  const double h = world.longest_step(s.sim.dt);
+  const double w = 2.0 * kPi * s.sim.servo_hz;
+  const bool servo = w * h < 1.0;
+  if (servo) box.servo_rate = -std::log(1.0 - w * h) / h, box.lead = h;
+  coupled.p.lead = h;  // each step moves at its end speed (no servo term: see CoupledBound)
+  bool servo_holds = servo;
+  Mat6 M;
+  Vec6 bias;
+  world.dynamics(Side::kDefender, s.defender_q0, Vec6::Zero(), &M, &bias);
+  coupled.m0 = M;
+  coupled.m0_inv = M.inverse();
+  coupled.speed = M.cwiseAbs() * m.qdot_max;
+  Vec6 bound = Vec6::Zero(), pbound = Vec6::Zero();
+  double start = 0.0;
+  for (double until = kFirstStretch;; until = std::min(2 * until, last)) {
+    // Every pose the defender can have by then lies in the velocity-limited box (joint 6 too:
+    // it turns the wrist's inertia when the blade is not symmetric about its axis), and while
+    // the servo loop holds its speeds are within V (1 - exp(-w (until + h))).
+    const Vec6 lo = (s.defender_q0 - m.qdot_max * until).cwiseMax(-m.q_max);
+    const Vec6 hi = (s.defender_q0 + m.qdot_max * until).cwiseMin(m.q_max);
+    const double share = servo_holds ? 1.0 - std::exp(-box.servo_rate * (until + h)) : 1.0;
+    double bias_share = 0.0;  // the largest |bias_j| / torque_max_j in this stretch
+    for (int k = 0; k <= o.acceleration_samples; ++k) {
+      Vec6 q = s.defender_q0, qdot = Vec6::Zero();  // the first sample: the guard, at rest
+      if (k > 0)
+        for (int i = 0; i < kJoints; ++i) {
+          q[i] = lo[i] + u(rng) * (hi[i] - lo[i]);
+          qdot[i] = (2 * u(rng) - 1) * share * m.qdot_max[i];
+        }
+      world.dynamics(Side::kDefender, q, qdot, &M, &bias);
+      const Mat6 Minv = M.inverse();
+      bound = bound.cwiseMax(o.acceleration_margin * (Minv.cwiseAbs() * tmax + (Minv * bias).cwiseAbs()));
+      const Mat6 T = coupled.m0 * Minv;  // p'' = M0 qddot = T (tau - bias)
+      pbound = pbound.cwiseMax(o.acceleration_margin * (T.cwiseAbs() * tmax + (T * bias).cwiseAbs()));
+      bias_share = std::max(bias_share, bias.cwiseAbs().cwiseQuotient(tmax).maxCoeff());
+    }
+    // The servo asks s w (v - qdot) with s in [0, 1] only while the bias forces alone are within
+    // the torque limits (else a torque clips and the arm goes where the clipped torque sends it).
+    if (servo_holds && bias_share * o.acceleration_margin >= 1.0) {
+      servo_holds = false;
+      box.servo_until = start;
+    }
+    box.bias_share = std::max(box.bias_share, bias_share);
+    box.until.push_back(until);
+    box.qddot.push_back(bound);
+    coupled.p.until.push_back(until);
+    coupled.p.qddot.push_back(pbound);
+    start = until;
+    if (until >= last) break;
+  }
+  if (servo_holds) box.servo_until = INFINITY;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (known.size() >= 16) known.clear();
+  known.emplace(key, out);
+  return out;
+}
+
+}  // namespace
 
 AccelerationBound limit_acceleration(const Scenario& s, double horizon, const PhysicalLimitOptions& o) {
   const ArmModel& m = s.scene.defender.model;
@@ -213,86 +365,25 @@ AccelerationBound limit_acceleration(const Scenario& s, double horizon, const Ph
     }
     return out;
   }
-  // The bound depends on the world, Theta_0, the servo, sim.end and the reaction, not on the
-  // attack: it is computed once per process for them (a study's attacks share it) and only
-  // the table is made per run, up to its horizon.
-  char num[64];
-  std::string key = PhysicsWorld::mjcf(s);
-  for (double v : {s.sim.end, s.sim.dt, s.sim.servo_hz, o.reaction, o.acceleration_margin,
-                   static_cast<double>(o.acceleration_samples), static_cast<double>(o.seed)}) {
-    std::snprintf(num, sizeof num, "%.17g,", v);
-    key += num;
-  }
-  for (int i = 0; i < kJoints; ++i) std::snprintf(num, sizeof num, "%.17g,", s.defender_q0[i]), key += num;
-  static std::mutex mutex;
-  static std::map<std::string, AccelerationBound> known;
-  {
-    std::lock_guard<std::mutex> lock(mutex);
-    auto it = known.find(key);
-    if (it != known.end()) {
-      out = it->second;
-      out.tabulate(m, horizon - o.reaction);
-      return out;
-    }
-  }
-  PhysicsWorld world(s, PhysicsWorld::Stepping::kFine);
-  std::mt19937_64 rng(o.seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  const Vec6& tmax = m.dynamics.torque_max;
-  // Stretches up to sim.end, which no horizon passes.
-  const double last = std::max(s.sim.end - o.reaction, kFirstStretch);
-  // The servo's velocity loop, for MuJoCo's longest step h (semi-implicit Euler: the speed
-  // after k steps is V (1 - (1 - w h)^k), as fast as the continuous loop at -ln(1 - w h) / h,
-  // and each step moves at its end speed: the table is led by h).
-  const double h = world.longest_step(s.sim.dt);
-  const double w = 2.0 * kPi * s.sim.servo_hz;
-  const bool servo = w * h < 1.0;
-  if (servo) out.servo_rate = -std::log(1.0 - w * h) / h, out.lead = h;
-  bool servo_holds = servo;
-  Vec6 bound = Vec6::Zero();
-  Eigen::Matrix<double, 6, 6> M;
-  Vec6 bias;
-  double start = 0.0;
-  for (double until = kFirstStretch;; until = std::min(2 * until, last)) {
-    // Every pose the defender can have by then lies in the velocity-limited box (joint 6 too:
-    // it turns the wrist's inertia when the blade is not symmetric about its axis), and while
-    // the servo loop holds its speeds are within V (1 - exp(-w (until + h))).
-    const Vec6 lo = (s.defender_q0 - m.qdot_max * until).cwiseMax(-m.q_max);
-    const Vec6 hi = (s.defender_q0 + m.qdot_max * until).cwiseMin(m.q_max);
-    const double share = servo_holds ? 1.0 - std::exp(-out.servo_rate * (until + h)) : 1.0;
-    double bias_share = 0.0;  // the largest |bias_j| / torque_max_j in this stretch
-    for (int k = 0; k <= o.acceleration_samples; ++k) {
-      Vec6 q = s.defender_q0, qdot = Vec6::Zero();  // the first sample: the guard, at rest
-      if (k > 0)
-        for (int i = 0; i < kJoints; ++i) {
-          q[i] = lo[i] + u(rng) * (hi[i] - lo[i]);
-          qdot[i] = (2 * u(rng) - 1) * share * m.qdot_max[i];
-        }
-      world.dynamics(Side::kDefender, q, qdot, &M, &bias);
-      const Eigen::Matrix<double, 6, 6> Minv = M.inverse();
-      bound = bound.cwiseMax(o.acceleration_margin * (Minv.cwiseAbs() * tmax + (Minv * bias).cwiseAbs()));
-      bias_share = std::max(bias_share, bias.cwiseAbs().cwiseQuotient(tmax).maxCoeff());
-    }
-    // The servo asks s w (v - qdot) with s in [0, 1] only while the bias forces alone are within
-    // the torque limits (else a torque clips and the arm goes where the clipped torque sends it).
-    if (servo_holds && bias_share * o.acceleration_margin >= 1.0) {
-      servo_holds = false;
-      out.servo_until = start;
-    }
-    out.bias_share = std::max(out.bias_share, bias_share);
-    out.until.push_back(until);
-    out.qddot.push_back(bound);
-    start = until;
-    if (until >= last) break;
-  }
-  if (servo_holds) out.servo_until = INFINITY;
-  {
-    std::lock_guard<std::mutex> lock(mutex);
-    if (known.size() >= 16) known.clear();
-    known.emplace(key, out);
-  }
+  out = physics_bounds(s, o).box;
   out.tabulate(m, horizon - o.reaction);
   return out;
+}
+
+CoupledBound limit_coupling(const Scenario& s, double horizon, const PhysicalLimitOptions& o) {
+  if (!o.acceleration || !o.coupled || s.sim.referee == Referee::kTouch) return {};
+  CoupledBound out = physics_bounds(s, o).coupled;
+  out.p.tabulate(out.speed, horizon - o.reaction);
+  return out;
+}
+
+bool CoupledBound::contains(const Vec6& q0, const Vec6& q, double tau, double tol) const {
+  const Vec6 pq = m0 * (q - q0);
+  for (int j = 0; j < kJoints; ++j) {
+    const double r = p.displacement(j, tau, speed);
+    if (std::abs(pq[j]) > r * (1 + tol) + tol) return false;
+  }
+  return true;
 }
 
 double blade_speed_bound(const ArmModel& m, const Vec6& u_abs) {
@@ -332,17 +423,31 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
   for (const AttackSegment& seg : s.attack) ua = ua.cwiseMax(seg.qdot.cwiseAbs());
   const double L = blade_speed_bound(att.model, ua) + blade_speed_bound(def.model, def.model.qdot_max) + 1e-6;
 
+  out.coupled = limit_coupling(s, out.horizon, o);
   ReachSolver solver(def);
+  CoupledReachSolver coupled(def, out.coupled, s.defender_q0);
   std::mt19937_64 rng(o.seed);
-  Vec6 warm = s.defender_q0, lo, hi;
+  Vec6 warm = s.defender_q0, coupled_warm = s.defender_q0, lo, hi;
+  std::vector<Vec6> starts;
   double t = std::max(0.0, o.reaction);
   double clear = t;  // f > threshold is proven on [reaction, clear)
   while (out.evaluations < 200000) {  // a finite L ends it long before; never loop forever
     reachable_box(def.model, s.defender_q0, t, o.reaction, &lo, &hi, &out.acceleration);
-    const ClosestReach c =
-        solver.solve(lo, hi, blade_of(att, s.attacker_q(t)), &warm, o.random_starts, rng, threshold);
+    const BladeSegment attacker = blade_of(att, s.attacker_q(t));
+    ClosestReach c = solver.solve(lo, hi, attacker, &warm, o.random_starts, rng, threshold);
     ++out.evaluations;
     out.local_solves += c.solves;
+    warm = c.q;
+    if (out.coupled.active()) {
+      // Each bound holds every pose the arm can have, so the closer of the two approaches is
+      // no closer than the arm can come: f(t) is the larger, and its witness the coupled one's.
+      starts = {coupled_warm, c.q, s.defender_q0};
+      const ClosestReach k = coupled.solve(t - o.reaction, lo, hi, attacker, starts,
+                                           o.random_starts, rng, threshold);
+      out.local_solves += k.solves;
+      coupled_warm = k.q;
+      if (k.distance > c.distance || c.distance <= threshold) c = k;
+    }
     if (c.distance <= threshold) {
       out.blockable = true;
       out.earliest_block = std::min(clear, t);
@@ -352,7 +457,6 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
       break;
     }
     if (t >= out.horizon) break;  // the hit instant itself was the last chance
-    warm = c.q;
     // |f'| <= L, so f stays above the threshold for (f - threshold) / L more.
     clear = t + (c.distance - threshold) / L;
     if (clear > out.horizon) break;

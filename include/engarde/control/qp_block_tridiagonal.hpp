@@ -27,7 +27,6 @@
 
 namespace engarde {
 
-using Mat6 = Eigen::Matrix<double, 6, 6>;
 
 enum class QpStatus {
   kSolved,            ///< residuals and complementarity below the tolerances

@@ -14,6 +14,7 @@ using Mat3 = Eigen::Matrix3d;
 using Mat23 = Eigen::Matrix<double, 2, 3>;
 using Mat26 = Eigen::Matrix<double, 2, 6>;
 using Mat36 = Eigen::Matrix<double, 3, 6>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Pose = Eigen::Isometry3d;
 
 inline constexpr int kJoints = 6;

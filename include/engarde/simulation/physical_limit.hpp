@@ -14,6 +14,9 @@
 ///   B(t) = [q0 - D(t - t_r), q0 + D(t - t_r)]  intersected with  [-q_max, q_max]
 /// (and only there; D = qdot_max tau without an acceleration limit). A block is possible at t when
 ///   f(t) = min_{q in B(t)} dist(blade_d(q), blade_a(t)) <= 2 * blade radius.
+/// Under the physics referee the poses must also lie in the coupled bound (CoupledBound: the
+/// joints cannot all have their largest accelerations at once), and f(t) is the larger of the
+/// two minima, each over a set that holds every pose the arm can have.
 /// The earliest such t is found by conservative advancement: |f'| is bounded by the attacker's
 /// blade speed plus the fastest any defender blade point can move, so after evaluating f(t) the
 /// interval [t, t + (f(t) - 2r) / L] is proven clear. Each f(t) is a small bound-constrained
@@ -44,9 +47,32 @@ struct AccelerationBound {
   double step = 1e-4;          ///< s: the table's grid
   std::vector<Vec6> reach;     ///< rad: reach[k] bounds the displacement after k * step - lead
   /// @brief How far joint i can have moved after moving time `tau` (s), rad.
-  double displacement(int i, double tau, const ArmModel& m) const;
+  double displacement(int i, double tau, const ArmModel& m) const { return displacement(i, tau, m.qdot_max); }
+  /// @brief The same for coordinates whose speeds are bounded by `speed` (CoupledBound).
+  double displacement(int i, double tau, const Vec6& speed) const;
   /// @brief Fill `reach` up to moving time `horizon` (s) for the arm's speed limits.
-  void tabulate(const ArmModel& m, double horizon);
+  void tabulate(const ArmModel& m, double horizon) { tabulate(m.qdot_max, horizon); }
+  void tabulate(const Vec6& speed, double horizon);
+};
+
+/// @brief The limit's second, coupled bound (physics referee; docs/limit.md, "The coupled
+/// bound"): on p = M0 (q - q0), M0 the defender's mass matrix at Theta_0, instead of on each
+/// joint alone. The box above bounds each joint by the most the torques of all joints together
+/// can accelerate it, as if every joint could take that most at once; they cannot (J3's 339
+/// rad/s^2 needs the other joints' torques to whip it, which moves them too). Along a trajectory
+/// with no contact, p'' = M0 M(q)^-1 (tau - bias) and p' = M0 qdot, so
+///   |p''_j| <= sum_k |(M0 M^-1)_jk| tau_max_k + |(M0 M^-1 bias)_j|  and  |p'_j| <= (|M0| qdot_max)_j,
+/// sampled per stretch as the box's bound is (the same poses and speeds, the same margin). Near
+/// the guard M0 M^-1 is about the identity, so p_j moves at most as torque j alone could push it:
+/// the reachable poses lie in a parallelotope of q, much smaller than the box that bounds it.
+struct CoupledBound {
+  Mat6 m0 = Mat6::Identity();      ///< the defender's mass matrix at Theta_0, kg m^2
+  Mat6 m0_inv = Mat6::Identity();  ///< its inverse
+  Vec6 speed = Vec6::Zero();       ///< (|M0| qdot_max)_j, the most |p'_j| can be
+  AccelerationBound p;             ///< p's reach: qddot is the bound on |p''| (no servo term)
+  bool active() const { return !p.reach.empty(); }
+  /// @brief Whether q lies within the bound `tau` s after the reaction (tol relative).
+  bool contains(const Vec6& q0, const Vec6& q, double tau, double tol = 1e-9) const;
 };
 
 struct PhysicalLimitOptions {
@@ -59,6 +85,9 @@ struct PhysicalLimitOptions {
   bool acceleration = true;
   int acceleration_samples = 200;  ///< poses per stretch at which the physics bound samples the dynamics
   double acceleration_margin = 1.25;  ///< the sampled bound times this (poses between samples)
+  /// With `acceleration`, under the physics referee: also bound p = M0 (q - q0) (CoupledBound),
+  /// and take f(t) as the larger of the two bounds' closest approaches. Off: the box alone.
+  bool coupled = true;
 };
 
 /// @brief The reaction time of a scenario: `sim.reaction_ms`, unset one camera frame period
@@ -80,6 +109,7 @@ struct PhysicalLimit {
   Vec6 witness_q = Vec6::Zero();
   double witness_distance = 0.0;  ///< between the blade axes at the witness, m (<= 2 r)
   AccelerationBound acceleration;  ///< what the box assumed (limit_acceleration)
+  CoupledBound coupled;            ///< what the coupled bound assumed (limit_coupling; inactive: none)
   int evaluations = 0;   ///< times at which f(t) was solved
   int local_solves = 0;  ///< Ceres solves over all starts
   double wall_time = 0.0;  ///< s
@@ -114,6 +144,12 @@ void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction,
 ///    arm's speed changes in steps held over sim.dt); none when unset.
 /// None (velocity limits only) when o.acceleration is off.
 AccelerationBound limit_acceleration(const Scenario& s, double horizon, const PhysicalLimitOptions& o);
+
+/// @brief limit_coupling(s, horizon, o): the coupled bound (CoupledBound) of the defender of
+/// `s`, from the same samples of the dynamics as limit_acceleration's (computed once for both),
+/// tabulated up to `horizon` (s). Inactive under the touch referee or with o.acceleration or
+/// o.coupled off.
+CoupledBound limit_coupling(const Scenario& s, double horizon, const PhysicalLimitOptions& o);
 
 /// @brief The closest the defender's blade can come to `attacker` with q in [lo, hi]: a
 /// multi-start bound-constrained solve (what f(t) evaluates). `warm` (optional) is tried first.
