@@ -416,6 +416,44 @@ TEST(PhysicalLimit, NoDefenderMovesBeforeTheReactionTime) {
   }
 }
 
+// The attack the limit assumes is where the referee moves it before any contact: under touch its
+// script; under physics the undefended replay's, which every closed loop reproduces up to its
+// first contact (the defender cannot reach the attacker before the blades meet), and which is not
+// the script (the attacker's servo lags it).
+TEST(PhysicalLimit, TheAttackerPathIsTheRefereesBeforeAnyContact) {
+  const std::vector<Scenario> touch = one_attack_of_each_kind(Referee::kTouch);
+  const AttackerPath scripted = attacker_path(touch[0], 0.2);
+  EXPECT_TRUE(scripted.q.empty());
+  EXPECT_EQ(scripted.at(touch[0], 0.1), touch[0].attacker_q(0.1));
+  double lag = 0.0, worst = 0.0;
+  int rows = 0;
+  for (Scenario s : one_attack_of_each_kind(Referee::kPhysics)) {
+    const AttackerPath path = attacker_path(s, s.sim.end);
+    ASSERT_FALSE(path.q.empty());
+    EXPECT_DOUBLE_EQ(path.dt, s.sim.dt);
+    for (DefenderMode mode : {DefenderMode::kRhc, DefenderMode::kBlind, DefenderMode::kRandom}) {
+      s.defender.mode = mode;
+      SimOptions so;
+      so.physical_limit = false;
+      const RunResult r = simulate(s, so);
+      for (const TrajectoryRow& row : r.trajectory) {
+        if (r.contact_time && row.t >= *r.contact_time) break;
+        ++rows;
+        // Equal up to the adaptive steps' integration error (the step sizes follow both arms).
+        const double off = (row.qa - path.at(s, row.t)).cwiseAbs().maxCoeff();
+        ASSERT_LE(off, 1e-3) << to_string(mode) << " at " << row.t * 1e3 << " ms";
+        worst = std::max(worst, off);
+        lag = std::max(lag, (row.qa - s.attacker_q(row.t)).cwiseAbs().maxCoeff());
+        for (int j = 0; j < 6; ++j) EXPECT_LE(std::abs(row.ua[j]), 1.001 * path.speed[j] + 1e-6);
+      }
+    }
+  }
+  std::printf("%d steps; the attacker lags its script by up to %.3f rad, and is within %.1e rad of "
+              "the replay\n", rows, lag, worst);
+  EXPECT_GT(rows, 500);
+  EXPECT_GT(lag, 0.01);  // the script alone would put the attack elsewhere
+}
+
 // The coupled bound holds every pose the closed loop gives: for one attack of each kind and
 // every defender mode under the physics referee, the defender's joint angles up to the first
 // contact (a contact force is outside the bound's premise) stay within it at every step.
@@ -479,11 +517,13 @@ TEST(PhysicalLimit, NoSimulatedDefenderMeetsTheBladeBeforeTheLimit) {
 // The same over a whole study as `engarde study` runs it (two workers): a small generated study
 // of every mode (the real-time SQP) under the physics referee with the default reaction time; for every run the
 // first contact comes no earlier than that run's limit.earliest_block_ms.
-TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
+// A small generated study of every mode (the real-time SQP) under the physics referee with the
+// default reaction time.
+StudySpec limit_study() {
   std::vector<std::pair<std::string, std::vector<std::string>>> variants;
   for (DefenderMode mode : kAllModes)
     variants.push_back({to_string(mode), {std::string("defender.mode=\"") + to_string(mode) + "\""}});
-  const StudySpec spec = test::study_from_text(R"(name = "limit"
+  return test::study_from_text(R"(name = "limit"
 scenario = "example1.toml"
 set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
        "controller.sqp_iterations=1", "controller.sqp_retry=\"none\"", "sim.hit_radius_mm=50",
@@ -497,6 +537,10 @@ hit_max_ms = 300
 mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
 guard_clearance_mm = 80
 )" + test::variant_tables(variants));
+}
+
+TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {
+  const StudySpec spec = limit_study();
   const std::vector<StudyRun> runs = expand_study(spec);
   ASSERT_EQ(runs.size(), 30u);
   StudyOptions opt;

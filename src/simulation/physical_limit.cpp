@@ -252,10 +252,17 @@ void reachable_box(const ArmModel& m, const Vec6& q0, double t, double reaction,
 
 namespace {
 
-// The stretches of moving time over which the physics bound holds one acceleration (s): short
-// ones first, where the box is small and the bound tight (the earliest blocks come 10-30 ms
-// after the reaction), then doubling up to sim.end.
+// The stretches of moving time over which the physics bounds hold one acceleration (s): each
+// bound is sampled over the poses and speeds the velocity limits allow by the stretch's end, so
+// short stretches give tight bounds. Steps of kFirstStretch up to kEvenStretches of moving time,
+// where the earliest blocks come (with doubling stretches the coupled bound's J1 was 3.2 times
+// larger over 40-80 ms than over 20-40 ms), then doubling up to sim.end. Measured on the
+// baselines: the median earliest block 70.5 ms with doubling from 5 ms, 73.5 ms with these.
 constexpr double kFirstStretch = 0.005;
+constexpr double kEvenStretches = 0.100;
+double next_stretch(double until) {
+  return until + 1e-12 < kEvenStretches ? until + kFirstStretch : 2 * until;
+}
 
 // The physics referee's two bounds, untabulated: they depend on the world, Theta_0, the servo,
 // sim.end and the reaction, not on the attack, so they are computed once per process for them
@@ -308,7 +315,7 @@ PhysicsBounds physics_bounds(const Scenario& s, const PhysicalLimitOptions& o) {
   coupled.speed = M.cwiseAbs() * m.qdot_max;
   Vec6 bound = Vec6::Zero(), pbound = Vec6::Zero();
   double start = 0.0;
-  for (double until = kFirstStretch;; until = std::min(2 * until, last)) {
+  for (double until = kFirstStretch;; until = std::min(next_stretch(until), last)) {
     // Every pose the defender can have by then lies in the velocity-limited box (joint 6 too:
     // it turns the wrist's inertia when the blade is not symmetric about its axis), and while
     // the servo loop holds its speeds are within V (1 - exp(-w (until + h))).
@@ -407,6 +414,32 @@ ClosestReach closest_reach(const Arm& defender, const Vec6& lo, const Vec6& hi,
   return solver.solve(lo, hi, attacker, warm, random_starts, rng, stop_below);
 }
 
+AttackerPath attacker_path(const Scenario& s, double horizon) {
+  AttackerPath out;
+  for (const AttackSegment& seg : s.attack) out.speed = out.speed.cwiseMax(seg.qdot.cwiseAbs());
+  if (s.sim.referee != Referee::kPhysics) return out;
+  out.dt = s.sim.dt;
+  out.speed.setZero();
+  PhysicsWorld world(s);
+  out.q.push_back(world.q(Side::kAttacker));
+  for (long k = 0; k * out.dt <= horizon; ++k) {
+    world.advance(Vec6::Zero(), out.dt);  // the defender holds its guard
+    out.q.push_back(world.q(Side::kAttacker));
+    out.speed = out.speed.cwiseMax(world.qdot(Side::kAttacker).cwiseAbs())
+                    .cwiseMax((out.q.back() - out.q[out.q.size() - 2]).cwiseAbs() / out.dt);
+  }
+  return out;
+}
+
+Vec6 AttackerPath::at(const Scenario& s, double t) const {
+  if (q.empty()) return s.attacker_q(t);
+  const double x = std::max(0.0, t / dt);
+  const size_t k = static_cast<size_t>(x);
+  if (k + 1 >= q.size()) return q.back();
+  const double f = x - static_cast<double>(k);
+  return (1 - f) * q[k] + f * q[k + 1];
+}
+
 PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
                              const PhysicalLimitOptions& o) {
   using Clock = std::chrono::steady_clock;
@@ -417,11 +450,17 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
   const double threshold = 2.0 * s.sim.blade_radius;
   out.horizon = hit_time ? *hit_time : s.sim.end;
   out.acceleration = limit_acceleration(s, out.horizon, o);
-  // Lipschitz constant of f(t): the attacker's blade (fastest joint speeds of its script) plus
-  // the fastest any defender's blade can move within the speed limits.
-  Vec6 ua = Vec6::Zero();
-  for (const AttackSegment& seg : s.attack) ua = ua.cwiseMax(seg.qdot.cwiseAbs());
-  const double L = blade_speed_bound(att.model, ua) + blade_speed_bound(def.model, def.model.qdot_max) + 1e-6;
+  // Where the attacker's blade is. Touch: its script. Physics: its servo follows the script only
+  // as its torques allow (a generated attack's arm lags it by up to 0.15 rad), and before the
+  // blades meet nothing the defender does reaches it (the two arms are separate trees), so it
+  // moves as in the undefended replay: recorded every sim.dt, linear in between (the chord of a
+  // 1 ms step is within a_max dt^2 / 8, some 1e-4 rad, of the arc). After the replay's own first
+  // contact the path is the still guard's, but the still guard meets the blade there, so the
+  // search never goes past it.
+  const AttackerPath path = attacker_path(s, out.horizon);
+  // Lipschitz constant of f(t): the attacker's blade (its fastest joint speeds: the script's, or
+  // the replay's) plus the fastest any defender's blade can move within the speed limits.
+  const double L = blade_speed_bound(att.model, path.speed) + blade_speed_bound(def.model, def.model.qdot_max) + 1e-6;
 
   out.coupled = limit_coupling(s, out.horizon, o);
   ReachSolver solver(def);
@@ -433,7 +472,7 @@ PhysicalLimit physical_limit(const Scenario& s, std::optional<double> hit_time,
   double clear = t;  // f > threshold is proven on [reaction, clear)
   while (out.evaluations < 200000) {  // a finite L ends it long before; never loop forever
     reachable_box(def.model, s.defender_q0, t, o.reaction, &lo, &hi, &out.acceleration);
-    const BladeSegment attacker = blade_of(att, s.attacker_q(t));
+    const BladeSegment attacker = blade_of(att, path.at(s, t));
     ClosestReach c = solver.solve(lo, hi, attacker, &warm, o.random_starts, rng, threshold);
     ++out.evaluations;
     out.local_solves += c.solves;

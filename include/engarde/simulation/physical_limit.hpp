@@ -3,7 +3,8 @@
 /// @brief The physical limit of a defence (SPEC 6.4, docs/limit.md): the earliest time at which
 /// ANY defender with the arm's joint-position, speed and acceleration limits (the referee's arm),
 /// starting from Theta_0 after a reaction time and knowing the whole attack in advance, could put
-/// its blade on the attacker's blade before the attacker's blade reaches a target.
+/// its blade on the attacker's blade before the attacker's blade reaches a target. The attack is
+/// where the referee moves it before any contact (AttackerPath).
 ///
 /// Model. The defender stands still at Theta_0 until the reaction time t_r, then moves each joint
 /// independently at up to qdot_max_i, changing its speed at up to an acceleration A_i
@@ -162,6 +163,18 @@ struct ClosestReach {
 ClosestReach closest_reach(const Arm& defender, const Vec6& lo, const Vec6& hi,
                            const BladeSegment& attacker, const Vec6* warm, int random_starts,
                            unsigned seed, double stop_below = 0.0);
+
+/// @brief The attacker's joint angles over time as the limit assumes them: under the touch
+/// referee its script; under physics the undefended replay's (its servo lags the script as its
+/// torques allow, and nothing the defender does reaches it before the blades meet).
+struct AttackerPath {
+  double dt = 0.0;         ///< s between samples (sim.dt; physics only)
+  std::vector<Vec6> q;     ///< rad, at 0, dt, 2 dt, ... past the horizon (physics only)
+  Vec6 speed = Vec6::Zero();  ///< rad/s: the fastest each joint moves (script or replay)
+  /// @brief Joint angles at t: the script's, or the samples' linear interpolation.
+  Vec6 at(const Scenario& s, double t) const;
+};
+AttackerPath attacker_path(const Scenario& s, double horizon);
 
 /// @brief A bound on how fast any point of an arm's blade can move, m/s, when joint i turns at
 /// |u_i|: sum over joints 1-5 of |u_i| times the farthest a blade point can be from o_i.
