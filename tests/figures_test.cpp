@@ -524,6 +524,31 @@ TEST(StudyFigures, MeetingsPlotEveryRunWhoseBladesMet) {
   EXPECT_EQ(svg.find("the blades met in no run"), std::string::npos);
 }
 
+// figures/contact_time: the contacts of the blocked runs, the undefended hits, and the physical
+// limit's earliest block when the runs have one (not when none has).
+TEST(StudyFigures, ContactTimeDrawsThePhysicalLimitWhenTheRunsHaveOne) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const StudySpec spec = figure_study("contacts", {"seer"});
+  for (bool with_limit : {true, false}) {
+    std::vector<RunRecord> records(3);
+    for (int i = 0; i < 3; ++i) {
+      records[i].index = i;
+      RunMetrics& m = records[i].metrics;
+      m.outcome = Outcome::kBlocked;
+      m.contact_time_ms = 150.0 + 10 * i;
+      m.undefended_hit_time_ms = 250.0;
+      if (with_limit) m.limit_earliest_block_ms = 70.0 + i;
+    }
+    const fs::path dir = fresh_dir(with_limit ? "study_limit" : "study_no_limit");
+    write_study_figures(spec, records, dir.string());
+    const std::string svg = slurp((dir / "contact_time.svg").string());
+    EXPECT_TRUE(well_formed(svg));
+    EXPECT_NE(svg.find("seer: 3 blocked"), std::string::npos);
+    EXPECT_NE(svg.find("would hit an undefended target"), std::string::npos);
+    EXPECT_EQ(svg.find("(physical limit)") != std::string::npos, with_limit) << (with_limit ? "with" : "without");
+  }
+}
+
 TEST(Replay, JsonHasEveryFrameAndTheOutcome) {
   const Scenario s = load_scenario(example("example1.toml"));
   const RunResult r = synthetic_run(s, 0.145);

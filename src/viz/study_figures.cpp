@@ -30,7 +30,7 @@ constexpr const char* kMedianColour = "#111111";
 
 struct VariantSamples {
   int runs = 0, valid = 0, blocked = 0;
-  std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms;
+  std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms, limit_ms;
   // Where the blades first met (ms before the undefended hit, mm up the attacker's blade), in
   // the runs blocked and in those hit after the meeting.
   std::vector<std::pair<double, double>> met_blocked, met_hit;
@@ -55,6 +55,7 @@ std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<Run
     v.cycle.insert(v.cycle.end(), m.cycle_samples_ms.begin(), m.cycle_samples_ms.end());
     if (m.outcome == Outcome::kBlocked && m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     if (m.undefended_hit_time_ms) v.undefended_ms.push_back(*m.undefended_hit_time_ms);
+    if (m.limit_earliest_block_ms) v.limit_ms.push_back(*m.limit_earliest_block_ms);
     if (m.first_touch && m.undefended_hit_time_ms && m.outcome != Outcome::kTimeout) {
       const std::pair<double, double> p{*m.undefended_hit_time_ms - m.first_touch->time_ms, m.first_touch->attacker_mm};
       (m.outcome == Outcome::kBlocked ? v.met_blocked : v.met_hit).push_back(p);
@@ -183,32 +184,47 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
     for (double t : v.undefended_ms) t_max = std::max(t_max, t);
   }
   const int bins = static_cast<int>(std::ceil(t_max / bin)) + 1;
+  int tallest = 1;  // the largest count of a bin, for the y axis's ticks
   auto histogram = [&](const std::vector<double>& xs, double offset) {
     std::vector<int> c(bins, 0);
     for (double t : xs) ++c[std::clamp(static_cast<int>(t / bin), 0, bins - 1)];
+    for (int n : c) tallest = std::max(tallest, n);
     std::ostringstream os;
     for (int i = 0; i < bins; ++i) os << (i + 0.5) * bin + offset << " " << c[i] << "\n";
     return os.str();
   };
+  // Every variant faces the same attacks: the first variant's undefended hits and limits suffice.
+  const std::string undefended = histogram(vs.empty() ? std::vector<double>{} : vs[0].undefended_ms, 0.0);
+  const std::string limit = histogram(vs.empty() ? std::vector<double>{} : vs[0].limit_ms, 0.0);
+  std::vector<std::string> bars(V);
+  for (int v = 0; v < V; ++v) {
+    const double offset = (v - 0.5 * (V - 1)) * 0.8 * bin / V;
+    bars[v] = histogram(vs[v].contact_ms, offset);
+  }
   std::ostringstream b;
   b << "set title " << quote("Contact time of the blocked attacks: " + spec.name + " (bins of 10 ms)") << " font ',13'\n"
     << "set xlabel 'time from the start of the attack (ms)'; set ylabel 'attacks'; set grid ytics lc rgb '#eeeeee'\n"
-    << "set xrange [0:" << bins * bin << "]; set yrange [0:*]; set ytics 1; set key top left font ',10'\n"
+    // Head room over the tallest bin for the key, which would otherwise sit on the bars.
+    << "set xrange [0:" << bins * bin << "]; set yrange [0:" << std::ceil(1.8 * tallest) << "]; set ytics "
+    << std::max(1, (tallest + 9) / 10) << "; set key top right font ',10'\n"
     << "set style fill solid 0.5; set boxwidth " << 0.8 * bin / V << " absolute\n"
     << "plot ";
-  std::vector<double> undefended;
   for (int v = 0; v < V; ++v) {
-    const double offset = (v - 0.5 * (V - 1)) * 0.8 * bin / V;
     // (Appended, not inserted: GCC 12 -O3 warns of a false overlap in "h" + to_string(v).)
     std::string name = "h";
     name += std::to_string(v);
-    fig.data.push_back({name, histogram(vs[v].contact_ms, offset)});
+    fig.data.push_back({name, bars[v]});
     b << "$h" << v << " using 1:2 with boxes lc rgb '" << colour(v) << "' title "
       << quote(spec.variants[v].name + ": " + std::to_string(vs[v].contact_ms.size()) + " blocked") << ", \\\n     ";
   }
-  // Every variant faces the same attacks: the first variant's undefended hit times suffice.
-  fig.data.push_back({"und", histogram(vs.empty() ? std::vector<double>{} : vs[0].undefended_ms, 0.0)});
-  b << "$und using ($1-" << 0.5 * bin << "):2 with steps lw 2 dt 2 lc rgb '#555555' title 'when the attack would hit an undefended target'\n";
+  fig.data.push_back({"und", undefended});
+  b << "$und using ($1-" << 0.5 * bin << "):2 with steps lw 2 dt 2 lc rgb '#555555' title 'when the attack would hit an undefended target'";
+  if (!vs.empty() && !vs[0].limit_ms.empty()) {
+    fig.data.push_back({"lim", limit});
+    b << ", \\\n     $lim using ($1-" << 0.5 * bin << "):2 with steps lw 2 dt 3 lc rgb '#000000' title "
+      << quote("the earliest any defender could meet the blade (physical limit)");
+  }
+  b << "\n";
   fig.body = b.str();
   return fig;
 }
