@@ -122,6 +122,40 @@ TEST(PhysicsWorld, ServoTracksAConstantVelocityWithinItsTorqueLimits) {
   EXPECT_LT((w.q(Side::kAttacker) - s.attacker_q0).cwiseAbs().maxCoeff(), 1e-6);
 }
 
+// servo_scale reports the scale the servo then applies: after a fine step from the state it was
+// asked in, the joint it names is exactly at its torque limit (the scale is what put it there)
+// and none is beyond; at rest with no command nothing is scaled down; once the arm runs at the
+// commanded speed it is not scaled down either.
+TEST(PhysicsWorld, ServoScaleIsTheOneTheServoApplies) {
+  Scenario s = example1();
+  s.attack.clear();
+  PhysicsWorld w(s, PhysicsWorld::Stepping::kFine);
+  const Vec6& tmax = s.scene.defender.model.dynamics.torque_max;
+  const ServoScale still = w.servo_scale(Side::kDefender);
+  EXPECT_EQ(still.scale, 1.0);
+  EXPECT_EQ(still.joint, -1);
+  const Vec6 u = (Vec6() << 1.0, -0.8, 1.2, 2.0, -1.5, 3.0).finished();
+  const double h = s.sim.physics_dt;
+  int scaled = 0;
+  for (int k = 0; 2 * k * h < 0.5; ++k) {
+    w.advance(u, h);  // one MuJoCo step, with the command of the scale asked below
+    const ServoScale sc = w.servo_scale(Side::kDefender);
+    ASSERT_GE(sc.scale, 0.0);
+    ASSERT_LE(sc.scale, 1.0);
+    w.advance(u, h);
+    const Vec6 tau = w.torque(Side::kDefender);
+    if (sc.joint >= 0) {
+      ++scaled;
+      ASSERT_LT(sc.scale, 1.0);
+      EXPECT_NEAR(std::abs(tau[sc.joint]), tmax[sc.joint], 1e-9 * tmax[sc.joint]) << "step " << k;
+    }
+  }
+  EXPECT_GT(scaled, 10);  // the start-up asks more than the torques give
+  const ServoScale settled = w.servo_scale(Side::kDefender);
+  EXPECT_EQ(settled.joint, -1);
+  EXPECT_EQ(settled.scale, 1.0);
+}
+
 // The attacker's servo lags its script at the start (inertia, torque limits) and then pulls
 // back onto it: Example 1's attack at half speed (at full speed joint 3 runs at its speed limit
 // and cannot make up the lag).

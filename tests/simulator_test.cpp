@@ -81,6 +81,46 @@ TEST(Simulator, ClosedLoopBlocksExample2WithinBounds) {
   EXPECT_GT((r.trajectory.back().qd - s.defender_q0).norm(), 0.05);
 }
 
+// Under physics every step from the reaction to the first contact records the defender servo's
+// scale, and the run's metrics and summary report it: the median among the recorded scales, the
+// share scaled down, and the joint (1-6) that set it most; under touch there is no servo.
+TEST(Simulator, PhysicsRunsReportTheDefenderServosScale) {
+  Scenario s = test::example1();
+  s.sim.referee = Referee::kPhysics;
+  s.sim.reaction = 0.020;
+  s.controller.solver = RhcSolver::kSqp;
+  s.controller.sqp_iterations = 1;
+  s.controller.sqp_cold_retry = false;
+  SimOptions so;
+  so.physical_limit = false;
+  const RunResult r = simulate(s, so);
+  ASSERT_FALSE(r.servo_scales.empty());
+  const double end = r.contact_time ? *r.contact_time : r.end_time;
+  EXPECT_NEAR(static_cast<double>(r.servo_scales.size()), (end - 0.020) / s.sim.dt, 2.0);
+  const RunMetrics m = compute_metrics(r);
+  ASSERT_TRUE(m.servo_scale_median.has_value());
+  std::vector<double> scales;
+  int scaled = 0;
+  for (const ServoScale& sc : r.servo_scales) scales.push_back(sc.scale), scaled += sc.joint >= 0;
+  std::nth_element(scales.begin(), scales.begin() + scales.size() / 2, scales.end());
+  EXPECT_GE(*m.servo_scale_median, *std::min_element(scales.begin(), scales.end()));
+  EXPECT_LE(*m.servo_scale_median, 1.0);
+  EXPECT_NEAR(m.servo_scaled_share, static_cast<double>(scaled) / r.servo_scales.size(), 1e-12);
+  EXPECT_GT(m.servo_scaled_share, 0.5);  // the closed loop asks more than the torques give
+  EXPECT_GE(m.servo_limiting_joint, 1);
+  EXPECT_LE(m.servo_limiting_joint, 6);
+  EXPECT_GT(m.servo_limiting_share, 0.0);
+  EXPECT_NE(run_report(s, m).find("defender servo"), std::string::npos);
+  EXPECT_NE(summary_json(s, m).find("\"scale_median\""), std::string::npos);
+  Scenario touch = test::example1();
+  const RunResult rt = simulate(touch, so);
+  EXPECT_TRUE(rt.servo_scales.empty());
+  const RunMetrics mt = compute_metrics(rt);
+  EXPECT_FALSE(mt.servo_scale_median.has_value());
+  EXPECT_NE(summary_json(touch, mt).find("\"servo\": null"), std::string::npos);
+  EXPECT_EQ(run_report(touch, mt).find("defender servo"), std::string::npos);
+}
+
 TEST(Simulator, SameSeedSameSummary) {
   const std::vector<Override> o = {{"camera.noise_px", "1"}, {"camera.dropout", "0.2"}, {"sim.end_ms", "120"}};
   const Scenario s = load_scenario("examples/example1.toml", o);

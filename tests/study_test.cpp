@@ -101,6 +101,10 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.metrics.last_touch = TouchPoint{180.25, 90.5, 610.0};
   r.metrics.tip_error_samples_mm = {1.0, 2.0, 4.0};
   r.metrics.joint_error_samples_deg[2] = {0.5};
+  r.metrics.servo_scale_median = 0.0625;
+  r.metrics.servo_scaled_share = 0.75;
+  r.metrics.servo_limiting_joint = 5;
+  r.metrics.servo_limiting_share = 0.5;
   RunRecord back;
   std::string err;
   ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
@@ -112,6 +116,10 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_EQ(back.metrics.last_touch->time_ms, 180.25);
   EXPECT_EQ(back.metrics.last_touch->attacker_mm, 610.0);
   EXPECT_DOUBLE_EQ(back.metrics.tip_error_mm.median, 2.0);
+  EXPECT_EQ(back.metrics.servo_scale_median, 0.0625);
+  EXPECT_EQ(back.metrics.servo_scaled_share, 0.75);
+  EXPECT_EQ(back.metrics.servo_limiting_joint, 5);
+  EXPECT_EQ(back.metrics.servo_limiting_share, 0.5);
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;

@@ -49,6 +49,11 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
         {"last_touch", touch_point(m.last_touch)}}},
       {"hit_time_ms", opt(m.hit_time_ms)},
       {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
+      {"servo", m.servo_scale_median ? json{{"scale_median", *m.servo_scale_median},
+                                            {"scaled_share", m.servo_scaled_share},
+                                            {"limiting_joint", m.servo_limiting_joint},
+                                            {"limiting_share", m.servo_limiting_share}}
+                                     : json(nullptr)},
       {"limit", m.limit_computed ? json{{"blockable", m.limit_blockable},
                                         {"earliest_block_ms", opt(m.limit_earliest_block_ms)},
                                         {"reaction_ms", m.limit_reaction_ms},
@@ -184,6 +189,15 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
       std::snprintf(line, sizeof line, "  %-28s %s\n", "where they last met", where(*m.last_touch).c_str());
       os << line;
     }
+  }
+  if (m.servo_scale_median) {
+    // The referee's servo scales the whole arm to its weakest joint (docs/referee.md).
+    std::snprintf(line, sizeof line,
+                  "  %-28s scaled down in %.0f%% of the steps before the blades met, to a median %.2f of "
+                  "the acceleration asked; joint %d set it in %.0f%% of those\n",
+                  "defender servo", 100 * m.servo_scaled_share, *m.servo_scale_median,
+                  m.servo_limiting_joint, 100 * m.servo_limiting_share);
+    os << line;
   }
   std::snprintf(line, sizeof line, "  %-28s %s\n", "hit time", t(m.hit_time_ms).c_str());
   os << line;

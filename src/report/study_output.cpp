@@ -25,6 +25,7 @@ struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
   int blades_met = 0;  ///< runs in which the blades touched at least once
   std::vector<double> contact_force;
+  std::vector<double> servo_scale;  // each physics run's median servo scale before the blades met
   /// Runs hit after the blades met, and where the blades last met in them (mm from each
   /// blade's base): how the attacker's blade got past (docs/referee.md).
   int hit_after_meeting = 0;
@@ -132,6 +133,7 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.undefended_hits += m.undefended_hit_time_ms.has_value();
     v.blades_met += m.contact_time_ms.has_value();
     if (m.referee == Referee::kPhysics && m.contacts > 0) v.contact_force.push_back(m.max_contact_force_n);
+    if (m.servo_scale_median) v.servo_scale.push_back(*m.servo_scale_median);
     if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     if (m.outcome == Outcome::kHit && m.last_touch) {
       ++v.hit_after_meeting;
@@ -202,7 +204,8 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "cycle_ms_median,cycle_ms_p99,rhc_ok,rhc_suboptimal,rhc_slack,rhc_shifted,rhc_stopped,estimator_predicted,"
         "estimator_failed,estimator_diverged,camera_frames_rendered,camera_frames_blurred,"
         "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
-        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,error\n";
+        "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,"
+        "servo_scale_median,servo_limiting_joint,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   auto field = [](const std::optional<TouchPoint>& p, double TouchPoint::*f) -> std::optional<double> {
     if (!p) return std::nullopt;
@@ -232,7 +235,8 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.camera_blurred << "," << m.camera_points_in_view << "," << camera_detected_fraction(m) << ","
        << m.camera_error_px.median << "," << m.camera_error_px.p99 << "," << m.camera_missed << ","
        << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << m.compute_overruns << ","
-       << err << "\n";
+       << o(m.servo_scale_median) << "," << (m.servo_limiting_joint > 0 ? std::to_string(m.servo_limiting_joint) : "")
+       << "," << err << "\n";
   }
   return os.str();
 }
@@ -277,6 +281,7 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
          }()},
         {"contact_time_ms", spread(v.contact_ms)},
         {"max_contact_force_n", spread(v.contact_force)},
+        {"servo_scale_median", spread(v.servo_scale)},
         {"hit_after_meeting", {{"runs", v.hit_after_meeting},
                                {"last_touch_defender_mm", spread(v.passed_defender_mm)},
                                {"last_touch_attacker_mm", spread(v.passed_attacker_mm)}}},

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include "engarde/vision/marker_segmenter.hpp"
 
@@ -50,6 +51,22 @@ RunMetrics compute_metrics(const RunResult& r) {
   m.referee = r.referee;
   m.contacts = r.contacts;
   m.max_contact_force_n = r.max_contact_force;
+  if (!r.servo_scales.empty()) {
+    std::vector<double> scale;
+    int counts[kJoints] = {0};
+    for (const ServoScale& sc : r.servo_scales) {
+      scale.push_back(sc.scale);
+      if (sc.joint >= 0) ++counts[sc.joint];
+    }
+    m.servo_scale_median = percentile(scale, 50);
+    const int scaled = std::accumulate(counts, counts + kJoints, 0);
+    m.servo_scaled_share = static_cast<double>(scaled) / static_cast<double>(scale.size());
+    const int* most = std::max_element(counts, counts + kJoints);
+    if (*most > 0) {
+      m.servo_limiting_joint = static_cast<int>(most - counts) + 1;
+      m.servo_limiting_share = static_cast<double>(*most) / scaled;
+    }
+  }
   auto ms = [](const std::optional<double>& t) -> std::optional<double> {
     if (!t) return std::nullopt;
     return *t * 1e3;

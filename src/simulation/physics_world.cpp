@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #include "physics_model.hpp"
@@ -177,10 +178,11 @@ int PhysicsWorld::substeps(double dt) const {
 //    the coupling throwing the others), then clipped to the limits.
 // The servo does not know the contact forces: a pushed blade gives way while the torques are
 // saturated, and comes back when they are not.
-void PhysicsWorld::servo_torques() {
-  const double w = 2.0 * kPi * s_.sim.servo_hz, t = d_->time, h = m_->opt.timestep;
+static_assert(std::is_same_v<mjtNum, double>, "servo_demand's arrays are MuJoCo's");
+
+void PhysicsWorld::servo_demand(double* acc, double* tau) const {
+  const double w = 2.0 * kPi * s_.sim.servo_hz, t = d_->time;
   const Vec6 qa_ref = s_.attacker_q(t), ua_ref = s_.attack_qdot(t);
-  mjtNum acc[2 * kJoints], tau[2 * kJoints];
   for (int side = 0; side < 2; ++side) {
     const Vec6& vmax = (side == 0 ? s_.scene.defender : s_.scene.attacker).model.qdot_max;
     for (int i = 0; i < kJoints; ++i) {
@@ -192,16 +194,36 @@ void PhysicsWorld::servo_torques() {
     }
   }
   mj_mulM(m_, d_, tau, acc);  // the arms are separate trees: M is block diagonal
+}
+
+ServoScale PhysicsWorld::torque_scale(int side, const double* tau) const {
+  const Vec6& tmax = (side == 0 ? s_.scene.defender : s_.scene.attacker).model.dynamics.torque_max;
+  ServoScale out;
+  for (int i = 0; i < kJoints; ++i) {
+    const int j = side * kJoints + i;
+    const double b = d_->qfrc_bias[j], ma = tau[j];
+    // b + scale * ma within [-tmax, tmax]
+    double s = 1.0;
+    if (ma > 0) s = std::max(0.0, (tmax[i] - b) / ma);
+    if (ma < 0) s = std::max(0.0, (-tmax[i] - b) / ma);
+    if (s < out.scale) out.scale = s, out.joint = i;
+  }
+  return out;
+}
+
+ServoScale PhysicsWorld::servo_scale(Side side) const {
+  mjtNum acc[2 * kJoints], tau[2 * kJoints];
+  servo_demand(acc, tau);
+  return torque_scale(static_cast<int>(side), tau);
+}
+
+void PhysicsWorld::servo_torques() {
+  const double h = m_->opt.timestep;
+  mjtNum acc[2 * kJoints], tau[2 * kJoints];
+  servo_demand(acc, tau);
   for (int side = 0; side < 2; ++side) {
     const Vec6& tmax = (side == 0 ? s_.scene.defender : s_.scene.attacker).model.dynamics.torque_max;
-    double scale = 1.0;
-    for (int i = 0; i < kJoints; ++i) {
-      const int j = side * kJoints + i;
-      const double b = d_->qfrc_bias[j], ma = tau[j];
-      // b + scale * ma within [-tmax, tmax]
-      if (ma > 0) scale = std::min(scale, std::max(0.0, (tmax[i] - b) / ma));
-      if (ma < 0) scale = std::min(scale, std::max(0.0, (-tmax[i] - b) / ma));
-    }
+    const double scale = torque_scale(side, tau).scale;
     for (int i = 0; i < kJoints; ++i) {
       const int j = side * kJoints + i;
       d_->ctrl[j] = std::clamp(d_->qfrc_bias[j] + scale * tau[j], -tmax[i], tmax[i]);

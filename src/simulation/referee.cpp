@@ -100,6 +100,9 @@ class PhysicsReferee final : public RefereeWorld {
   std::optional<BladeTouch> first_touch() const override { return world_.first_touch(); }
   std::optional<BladeTouch> last_touch() const override { return world_.last_touch(); }
   long physics_steps() const override { return world_.coarse_steps() + world_.fine_steps(); }
+  std::optional<ServoScale> defender_servo_scale() const override {
+    return world_.servo_scale(Side::kDefender);
+  }
 
   RefereeStep advance(const Vec6& ud, double /*t*/, double dt) override {
     const PhysicsStep p = world_.advance(ud, dt);

@@ -25,6 +25,8 @@ std::string record_to_json_line(const RunRecord& r) {
             {"outcome", to_string(m.outcome)}, {"contact_time_ms", opt(m.contact_time_ms)},
             {"referee", m.referee == Referee::kTouch ? "touch" : "physics"},
             {"contacts", m.contacts}, {"max_contact_force_n", m.max_contact_force_n},
+            {"servo_scale_median", opt(m.servo_scale_median)}, {"servo_scaled_share", m.servo_scaled_share},
+            {"servo_limiting_joint", m.servo_limiting_joint}, {"servo_limiting_share", m.servo_limiting_share},
             {"hit_time_ms", opt(m.hit_time_ms)}, {"undefended_hit_time_ms", opt(m.undefended_hit_time_ms)},
             {"visible_fraction", m.visible_fraction}, {"tip_visible_fraction", m.tip_visible_fraction},
             {"base_visible_fraction", m.base_visible_fraction}, {"frames", m.frames},
@@ -73,6 +75,11 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.referee = j.value("referee", std::string("touch")) == "touch" ? Referee::kTouch : Referee::kPhysics;
     m.contacts = j.value("contacts", m.contact_time_ms ? 1 : 0);
     m.max_contact_force_n = j.value("max_contact_force_n", 0.0);
+    // Added in session 17: older lines have no servo record.
+    if (j.contains("servo_scale_median")) m.servo_scale_median = opt_from(j.at("servo_scale_median"));
+    m.servo_scaled_share = j.value("servo_scaled_share", 0.0);
+    m.servo_limiting_joint = j.value("servo_limiting_joint", 0);
+    m.servo_limiting_share = j.value("servo_limiting_share", 0.0);
     m.hit_time_ms = opt_from(j.at("hit_time_ms"));
     m.undefended_hit_time_ms = opt_from(j.at("undefended_hit_time_ms"));
     m.visible_fraction = j.at("visible_fraction");

@@ -296,6 +296,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     world_start = Clock::now();
     const RefereeStep e = world->advance(ud, t, dt);
     r.world_time += std::chrono::duration<double>(Clock::now() - world_start).count();
+    if (t + 1e-9 >= reaction && !r.contact_time && !e.contact)
+      if (const std::optional<ServoScale> sc = world->defender_servo_scale()) r.servo_scales.push_back(*sc);
     if (e.contact && !r.contact_time) r.contact_time = e.contact;
     if (e.contact && world->touch_ends_run()) {
       r.outcome = Outcome::kBlocked;

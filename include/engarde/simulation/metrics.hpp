@@ -44,6 +44,13 @@ struct RunMetrics {
   std::optional<double> limit_earliest_block_ms;
   double limit_reaction_ms = 0.0, limit_wall_ms = 0.0;
   int limit_evaluations = 0;
+  /// Physics: the defender servo's scale from the reaction to the first contact
+  /// (RunResult::servo_scales): its median, the share of those steps scaled below 1, and the joint
+  /// (1-6) that set the scale in most of them with its share of them. Nothing / 0 under touch.
+  std::optional<double> servo_scale_median;
+  double servo_scaled_share = 0.0;
+  int servo_limiting_joint = 0;
+  double servo_limiting_share = 0.0;
   double visible_fraction = 0.0;            ///< frames with both tip and base seen
   double tip_visible_fraction = 0.0, base_visible_fraction = 0.0;
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;

@@ -13,6 +13,7 @@
 
 #include "engarde/io/scenario.hpp"
 #include "engarde/simulation/contact.hpp"
+#include "engarde/simulation/referee.hpp"
 
 struct mjModel_;
 struct mjData_;
@@ -107,6 +108,9 @@ class PhysicsWorld {
   BladeSegment blade(Side side) const;
   /// @brief Torque each servo applied in the last substep, N m (within the torque limits).
   Vec6 torque(Side side) const;
+  /// @brief The scale the servo of `side` gives its acceleration asked for in the current state
+  /// with the last command (what servo_torques computes next, up to the command it is given).
+  ServoScale servo_scale(Side side) const;
 
   // Totals since construction.
   std::optional<double> first_contact() const {
@@ -141,6 +145,10 @@ class PhysicsWorld {
   void integrate(double h);
   bool try_coarse(double dt);
   void servo_torques();
+  // The servos' acceleration asked for, both arms (rad/s^2, 12), and the torques M acc (12).
+  void servo_demand(double* acc, double* tau) const;
+  // The largest s in [0, 1] that keeps bias + s tau within one arm's torque limits.
+  ServoScale torque_scale(int side, const double* tau) const;
   bool blades_touch() const;
   double blade_force() const;
 

@@ -15,6 +15,15 @@
 
 namespace engarde {
 
+/// @brief How the servo of one arm would scale its torques now (docs/referee.md, the servos):
+/// `scale` in [0, 1] is the share of the acceleration asked that the torque limits let through,
+/// the same for every joint; `joint` (0-5) is the one whose limit set it, -1 when nothing is
+/// scaled down.
+struct ServoScale {
+  double scale = 1.0;
+  int joint = -1;
+};
+
 /// @brief What happened during one step of the judged world.
 struct RefereeStep {
   std::optional<double> contact;   ///< the blades touched at this time, s
@@ -46,6 +55,9 @@ class RefereeWorld {
   virtual std::optional<BladeTouch> last_touch() const = 0;
   /// MuJoCo steps taken (coarse and fine) since the start; 0 under touch (no MuJoCo).
   virtual long physics_steps() const { return 0; }
+  /// @brief How the defender's servo scales the acceleration its command asks for now (physics
+  /// only; the touch referee's arm follows its command at once).
+  virtual std::optional<ServoScale> defender_servo_scale() const { return std::nullopt; }
 };
 
 /// @brief The referee `s.sim.referee` names, with both arms at Theta_0 at time 0.

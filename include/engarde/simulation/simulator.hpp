@@ -15,6 +15,7 @@
 #include "engarde/simulation/camera_sensor.hpp"
 #include "engarde/simulation/contact.hpp"
 #include "engarde/simulation/physical_limit.hpp"
+#include "engarde/simulation/referee.hpp"
 
 namespace engarde {
 
@@ -71,6 +72,10 @@ struct RunResult {
   /// undefended replay when this run made it (the referee's own cost; bench/referee_bench).
   double world_time = 0.0;
   long physics_steps = 0;  ///< MuJoCo steps of the run's judged world (0 under touch)
+  /// Physics: how the defender's servo scaled the acceleration its command asked for, after
+  /// each step from the reaction up to the first contact (docs/referee.md, "The servo's scale");
+  /// empty under touch.
+  std::vector<ServoScale> servo_scales;
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
   /// sim.compute_delay = "budget": cycles whose wall time exceeded sim.compute_budget_ms (the
   /// plan still took effect at the budget: the run assumed compute this machine did not give)
