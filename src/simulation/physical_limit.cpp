@@ -38,22 +38,30 @@ class StopBelow final : public ceres::IterationCallback {
   const double& half_sq_;
 };
 
+// The local solves of f(t), both bounds': Levenberg-Marquardt with bounds, dense normal
+// Cholesky, at most 15 iterations, ended early by `stop` once the blades are close enough.
+ceres::Solver::Options local_solve_options(StopBelow* stop) {
+  ceres::Solver::Options o;
+  o.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  o.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  o.max_num_iterations = 15;
+  o.function_tolerance = 1e-8;
+  o.gradient_tolerance = 1e-12;
+  o.parameter_tolerance = 1e-8;
+  o.num_threads = 1;
+  o.logging_type = ceres::SILENT;
+  o.minimizer_progress_to_stdout = false;
+  o.callbacks.push_back(stop);
+  return o;
+}
+
 // One Ceres problem built once and re-solved from many starts with changing bounds.
 class ReachSolver {
  public:
   explicit ReachSolver(const Arm& defender)
       : arm_(defender), cost_(new BladeGapCost(arm_, att_, q6_)), stop_(half_sq_) {
     problem_.AddResidualBlock(cost_, nullptr, x_);
-    options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-    options_.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-    options_.max_num_iterations = 15;
-    options_.function_tolerance = 1e-8;
-    options_.gradient_tolerance = 1e-12;
-    options_.parameter_tolerance = 1e-8;
-    options_.num_threads = 1;
-    options_.logging_type = ceres::SILENT;
-    options_.minimizer_progress_to_stdout = false;
-    options_.callbacks.push_back(&stop_);
+    options_ = local_solve_options(&stop_);
   }
 
   ClosestReach solve(const Vec6& lo, const Vec6& hi, const BladeSegment& attacker, const Vec6* warm,
@@ -124,16 +132,7 @@ class CoupledReachSolver {
   CoupledReachSolver(const Arm& defender, const CoupledBound& bound, const Vec6& q0)
       : arm_(defender), bound_(bound), q0_(q0), stop_(half_sq_) {
     problem_.AddResidualBlock(new CoupledGapCost(arm_, att_, q0_, bound_.m0_inv, lo_, hi_), nullptr, x_);
-    options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-    options_.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-    options_.max_num_iterations = 15;
-    options_.function_tolerance = 1e-8;
-    options_.gradient_tolerance = 1e-12;
-    options_.parameter_tolerance = 1e-8;
-    options_.num_threads = 1;
-    options_.logging_type = ceres::SILENT;
-    options_.minimizer_progress_to_stdout = false;
-    options_.callbacks.push_back(&stop_);
+    options_ = local_solve_options(&stop_);
   }
 
   // The closest approach with p within its reach after moving time `tau` and q about in
