@@ -148,6 +148,33 @@ TEST(StudyOutput, SummarySaysWhereTheBladesLastMetInTheRunsHitAfterMeeting) {
   EXPECT_DOUBLE_EQ(h.at("last_touch_attacker_mm").at("max").get<double>(), 700.0);
 }
 
+// The defender servo's scale per variant: summary.json's servo_scale_median spreads the runs'
+// medians, the table's line gives their median and the joint that set the scale in most runs;
+// a variant with no physics run (no scale) has neither.
+TEST(StudyOutput, TheDefenderServosScaleIsSummedUpPerVariant) {
+  StudySpec spec = small_study();
+  std::vector<RunRecord> records(4);
+  const double scale[3] = {0.04, 0.05, 0.2};
+  const int joint[3] = {5, 5, 3};
+  for (int k = 0; k < 4; ++k) {
+    records[k].index = k;
+    records[k].attack = k;
+    records[k].variant = k < 3 ? 0 : 1;
+    records[k].metrics.outcome = Outcome::kHit;
+    if (k < 3) records[k].metrics.servo_scale_median = scale[k], records[k].metrics.servo_limiting_joint = joint[k];
+  }
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 4, false));
+  EXPECT_EQ(j.at("variants").at(0).at("servo_scale_median").at("count"), 3);
+  EXPECT_DOUBLE_EQ(j.at("variants").at(0).at("servo_scale_median").at("median").get<double>(), 0.05);
+  EXPECT_TRUE(j.at("variants").at(1).at("servo_scale_median").is_null());
+  const std::string table = study_report(spec, records, 4);
+  EXPECT_NE(table.find("defender servo: a median 0.050 of the acceleration asked before the blades met; "
+                       "joint 5 set it in 2 of 3 runs"),
+            std::string::npos)
+      << table;
+  EXPECT_EQ(table.find("defender servo", table.find("defender servo") + 1), std::string::npos);
+}
+
 // SPEC 6.2: a variant whose defender does not see (its mode set by the study or the variant,
 // the last setting winning) and blocks more than 10 % of the attacks is flagged in the table and
 // in summary.json; a baseline at the bound, and a defender that sees, are not.

@@ -26,6 +26,7 @@ struct VariantTotals {
   int blades_met = 0;  ///< runs in which the blades touched at least once
   std::vector<double> contact_force;
   std::vector<double> servo_scale;  // each physics run's median servo scale before the blades met
+  std::array<int, kJoints> servo_joint{};  // runs in which each joint set the scale most often
   /// Runs hit after the blades met, and where the blades last met in them (mm from each
   /// blade's base): how the attacker's blade got past (docs/referee.md).
   int hit_after_meeting = 0;
@@ -134,6 +135,7 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     v.blades_met += m.contact_time_ms.has_value();
     if (m.referee == Referee::kPhysics && m.contacts > 0) v.contact_force.push_back(m.max_contact_force_n);
     if (m.servo_scale_median) v.servo_scale.push_back(*m.servo_scale_median);
+    if (m.servo_limiting_joint > 0) ++v.servo_joint[m.servo_limiting_joint - 1];
     if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     if (m.outcome == Outcome::kHit && m.last_touch) {
       ++v.hit_after_meeting;
@@ -406,6 +408,18 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                     "    hit after the blades met: %d; they last met %.0f mm up the defender's blade, "
                     "%.0f mm up the attacker's (medians)\n",
                     v.hit_after_meeting, percentile(v.passed_defender_mm, 50), percentile(v.passed_attacker_mm, 50));
+      os << line;
+    }
+    if (!v.servo_scale.empty()) {  // physics: how far the servo scaled the commands (docs/referee.md)
+      const auto most = std::max_element(v.servo_joint.begin(), v.servo_joint.end());
+      std::snprintf(line, sizeof line, "    defender servo: a median %.3f of the acceleration asked before the blades met",
+                    percentile(v.servo_scale, 50));
+      os << line;
+      if (*most > 0)
+        std::snprintf(line, sizeof line, "; joint %d set it in %d of %zu runs\n",
+                      static_cast<int>(most - v.servo_joint.begin()) + 1, *most, v.servo_scale.size());
+      else
+        std::snprintf(line, sizeof line, "; never scaled down\n");
       os << line;
     }
   }
