@@ -371,6 +371,39 @@ TEST(RunFigures, EveryFigureIsWrittenAndWellFormed) {
   }
 }
 
+// A physics run gets the servo figure too: one point per recorded step, in a datablock per joint
+// that set the scale (and one for the steps not scaled down), each named with its count in the
+// key; a run without servo records (touch) gets none.
+TEST(RunFigures, APhysicsRunAlsoDrawsTheServosScale) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const Scenario s = load_scenario(example("example1.toml"), {{"sim.referee", "\"physics\""}});
+  RunResult r = synthetic_run(s, 0.145);
+  for (int k = 0; k < 30; ++k) {
+    r.servo_scales.push_back(k < 20 ? ServoScale{0.05 + 0.001 * k, 4} : ServoScale{1.0, -1});
+    r.servo_times.push_back(0.02 + 1e-3 * k);
+  }
+  const fs::path dir = fresh_dir("run_servo");
+  const std::vector<std::string> files = write_run_figures(s, r, dir.string());
+  EXPECT_EQ(files.size(), 14u);
+  const std::string svg = (dir / "servo.svg").string();
+  ASSERT_TRUE(fs::exists(svg));
+  EXPECT_TRUE(well_formed(slurp(svg)));
+  EXPECT_TRUE(is_png((dir / "servo.png").string()));
+  EXPECT_NE(slurp(svg).find("joint 5's torque set it (20 steps)"), std::string::npos);
+  EXPECT_NE(slurp(svg).find("not scaled down (10 steps)"), std::string::npos);
+  const std::string gp = slurp((dir / "src" / "servo.gp").string());
+  const std::string head = "$s5 << EOD\n";  // joint 5's steps (ServoScale::joint 4)
+  const size_t a = gp.find(head);
+  ASSERT_NE(a, std::string::npos);
+  const size_t first = a + head.size(), b = gp.find("EOD\n", first);
+  EXPECT_EQ(count(gp.substr(first, b - first), "\n"), 20);
+  r.servo_scales.clear();
+  r.servo_times.clear();
+  const fs::path none = fresh_dir("run_no_servo");
+  EXPECT_EQ(write_run_figures(s, r, none.string()).size(), 12u);
+  EXPECT_FALSE(fs::exists(none / "servo.svg"));
+}
+
 // An oracle or static defender estimates nothing: every figure is still drawn, and the
 // estimation panel says why it is empty (gnuplot refuses a plot of undefined points).
 TEST(RunFigures, RunWithoutEstimateStillDrawsEveryFigure) {

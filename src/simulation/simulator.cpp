@@ -297,7 +297,10 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     const RefereeStep e = world->advance(ud, t, dt);
     r.world_time += std::chrono::duration<double>(Clock::now() - world_start).count();
     if (t + 1e-9 >= reaction && !r.contact_time && !e.contact)
-      if (const std::optional<ServoScale> sc = world->defender_servo_scale()) r.servo_scales.push_back(*sc);
+      if (const std::optional<ServoScale> sc = world->defender_servo_scale()) {
+        r.servo_scales.push_back(*sc);
+        r.servo_times.push_back(t + dt);
+      }
     if (e.contact && !r.contact_time) r.contact_time = e.contact;
     if (e.contact && world->touch_ends_run()) {
       r.outcome = Outcome::kBlocked;

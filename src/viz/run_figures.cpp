@@ -178,6 +178,10 @@ std::vector<std::string> write_run_figures(const Scenario& s, const RunResult& r
   both("commands");
   plot::render(margins_figure(s, r, table), dir);
   both("margins");
+  if (!r.servo_scales.empty()) {
+    plot::render(servo_figure(s, r), dir);
+    both("servo");
+  }
   return written;
 }
 

@@ -39,4 +39,8 @@ Figure joints_figure(const Scenario& s, const RunResult& r, const std::string& t
                      const double y_range[2][6][2], bool commands);
 Figure margins_figure(const Scenario& s, const RunResult& r, const std::string& table);
 
+/// The defender servo's scale over time (servo_figure.cpp; physics runs only): the share of
+/// the acceleration asked that the torque limits let through, and the joint that set it.
+Figure servo_figure(const Scenario& s, const RunResult& r);
+
 }  // namespace engarde::run_figures_detail

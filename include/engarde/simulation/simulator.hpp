@@ -76,6 +76,7 @@ struct RunResult {
   /// each step from the reaction up to the first contact (docs/referee.md, "The servo's scale");
   /// empty under touch.
   std::vector<ServoScale> servo_scales;
+  std::vector<double> servo_times;  ///< s: the time of each of servo_scales (after its step)
   int limit_violations = 0;  ///< steps where a command or joint left its bounds (must be 0)
   /// sim.compute_delay = "budget": cycles whose wall time exceeded sim.compute_budget_ms (the
   /// plan still took effect at the budget: the run assumed compute this machine did not give)
