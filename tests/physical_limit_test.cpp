@@ -21,6 +21,16 @@ BladeSegment blade(const Arm& arm, const Vec6& q) {
   return {p.base, p.tip};
 }
 
+// The largest share of the coupled bound's reach that pose q uses `tau` after the reaction, over
+// the coordinates of p = M0 (q - q0) whose reach exceeds 1e-6.
+double coupled_share(const CoupledBound& c, const Vec6& q0, const Vec6& q, double tau) {
+  const Vec6 p = c.m0 * (q - q0);
+  double most = 0.0;
+  for (int j = 0; j < 6; ++j)
+    if (const double R = c.p.displacement(j, tau, c.speed); R > 1e-6) most = std::max(most, std::abs(p[j]) / R);
+  return most;
+}
+
 // Brute force: the closest the defender's blade comes to `att` over a grid of `n` points per
 // joint of the box (joints whose box has no width are not gridded).
 double grid_min(const Arm& def, const Vec6& lo, const Vec6& hi, const BladeSegment& att, int n) {
@@ -253,10 +263,7 @@ TEST(PhysicalLimit, PhysicsArmsStayWithinTheAccelerationLimitedBox) {
       }
       ASSERT_TRUE(c.contains(s.defender_q0, q, t + dt - r))
           << "coupled bound, at " << 1e3 * (t + dt) << " ms, pattern " << pattern;
-      const Vec6 p = c.m0 * (q - s.defender_q0);
-      for (int j = 0; j < 6; ++j)
-        if (const double R = c.p.displacement(j, t + dt - r, c.speed); R > 1e-6)
-          coupled_tightest = std::max(coupled_tightest, std::abs(p[j]) / R);
+      coupled_tightest = std::max(coupled_tightest, coupled_share(c, s.defender_q0, q, t + dt - r));
     }
   }
   std::printf("the arms used at most %.1f %% of the coupled bound's reach\n", 100 * coupled_tightest);
@@ -475,10 +482,7 @@ TEST(PhysicalLimit, SimulatedDefendersStayWithinTheCoupledBound) {
         ++rows;
         ASSERT_TRUE(c.contains(s.defender_q0, row.qd, row.t - r.reaction))
             << to_string(mode) << " at " << row.t * 1e3 << " ms";
-        const Vec6 p = c.m0 * (row.qd - s.defender_q0);
-        for (int j = 0; j < 6; ++j)
-          if (const double R = c.p.displacement(j, row.t - r.reaction, c.speed); R > 1e-6)
-            tightest = std::max(tightest, std::abs(p[j]) / R);
+        tightest = std::max(tightest, coupled_share(c, s.defender_q0, row.qd, row.t - r.reaction));
       }
     }
   }
