@@ -7,6 +7,8 @@
 
 #include <mujoco/mujoco.h>
 
+#include <Eigen/Eigenvalues>
+
 #include <cstring>
 #include <fstream>
 #include <random>
@@ -154,6 +156,35 @@ TEST(PhysicsWorld, ServoScaleIsTheOneTheServoApplies) {
   const ServoScale settled = w.servo_scale(Side::kDefender);
   EXPECT_EQ(settled.joint, -1);
   EXPECT_EQ(settled.scale, 1.0);
+}
+
+// The arm's inertia and bias torques (what controller.torque_rows plans with) are MuJoCo's
+// dynamics at the current state: over one fine (Euler) step without contact, the torque the
+// servo applied is M(q) (qdot' - qdot) / h + bias(q, qdot), with M and bias from the state
+// before the step. Also symmetric and positive definite.
+TEST(PhysicsWorld, InertiaGivesTheTorqueOfEachStep) {
+  Scenario s = example1();
+  s.attack.clear();
+  PhysicsWorld w(s, PhysicsWorld::Stepping::kFine);
+  const Vec6 u = (Vec6() << 1.0, -0.8, 1.2, 2.0, -1.5, 3.0).finished();
+  const double h = s.sim.physics_dt;
+  double worst = 0.0;
+  for (int k = 0; k < 60; ++k) {
+    const ArmInertia in = w.inertia(Side::kDefender);
+    ASSERT_TRUE(in.known);
+    EXPECT_LT((in.mass - in.mass.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<Mat6>(in.mass).eigenvalues().minCoeff(), 0.0);
+    const Vec6 v0 = w.qdot(Side::kDefender);
+    w.advance(u, h);
+    const Vec6 tau = w.torque(Side::kDefender);
+    const Vec6 predicted = in.mass * (w.qdot(Side::kDefender) - v0) / h + in.bias;
+    worst = std::max(worst, (predicted - tau).cwiseAbs().maxCoeff());
+    if (k == 0) {
+      EXPECT_GT(tau.cwiseAbs().maxCoeff(), 1.0);  // the servo works from the start
+    }
+  }
+  std::printf("largest torque error of M dqdot/h + bias over 60 steps: %.3g N m\n", worst);
+  EXPECT_LT(worst, 1e-6);
 }
 
 // The attacker's servo lags its script at the start (inertia, torque limits) and then pulls

@@ -29,7 +29,14 @@ RandomCase random_case(RhcProblem& p, std::mt19937& rng, bool slack) {
     c.in.q_attacker[j] = sc.attacker_q0[j] + 0.2 * n(rng);
     c.in.qdot_attacker[j] = 3.0 * n(rng);
     c.in.u_applied[j] = 2.0 * n(rng);  // the command being executed (controller.gamma_rate)
+    c.in.qdot_defender[j] = 2.0 * n(rng);
   }
+  // A random inertia (symmetric positive definite) and bias, for controller.torque_rows.
+  Mat6 a;
+  for (int i = 0; i < 36; ++i) a.data()[i] = 0.3 * n(rng);
+  c.in.inertia.mass = a * a.transpose() + 0.05 * Mat6::Identity();
+  for (int j = 0; j < 6; ++j) c.in.inertia.bias[j] = 3.0 * n(rng);
+  c.in.inertia.known = true;
   p.set_state(c.in);
   p.set_slack(slack);
   std::vector<Vec6> u(p.steps());
@@ -215,9 +222,12 @@ TEST(RhcProblem, SlackCostGradientMatchesFiniteDifferences) {
 
 // Every constraint row's gradient, row by row against central differences of the rows.
 TEST(RhcProblem, ConstraintJacobianMatchesFiniteDifferences) {
-  for (bool slack : {false, true}) {
-    std::mt19937 rng(test_seed() + (slack ? 1 : 0));
-    RhcProblem p(example1().scene, example1().controller);
+  for (int variant = 0; variant < 3; ++variant) {
+    const bool slack = variant == 1, torque = variant == 2;
+    std::mt19937 rng(test_seed() + variant);
+    ControllerSettings settings = example1().controller;
+    settings.torque_rows = torque;
+    RhcProblem p(example1().scene, settings);
     const int n = p.num_variables(), m = p.num_constraints(), nnz = p.nnz_jacobian();
     std::vector<int> rows(nnz), cols(nnz);
     p.jacobian_structure(rows.data(), cols.data());
@@ -237,15 +247,17 @@ TEST(RhcProblem, ConstraintJacobianMatchesFiniteDifferences) {
         p.constraints(b.data(), gb.data());
         Jfd.col(i) = (ga - gb) / (2 * h);
       }
-      int kinds_seen[5] = {0, 0, 0, 0, 0};
+      int kinds_seen[6] = {0, 0, 0, 0, 0, 0};
       for (int r = 0; r < m; ++r) {
         const Eigen::VectorXd a = J.row(r).transpose(), b = Jfd.row(r).transpose();
         EXPECT_LT(rel(a, b, 1e-3), 1e-6) << "row " << r << " kind "
                                          << static_cast<int>(p.row_kind(r)) << " slack " << slack;
         ++kinds_seen[static_cast<int>(p.row_kind(r))];
       }
-      // Every kind of row (speed, plane-sword, plane-target, box, epigraph) was checked.
+      // Every kind of row (speed, plane-sword, plane-target, box, epigraph, and the torque
+      // rows when on) was checked.
       for (int k = 0; k < 5; ++k) EXPECT_GT(kinds_seen[k], 0);
+      EXPECT_EQ(kinds_seen[static_cast<int>(RhcRow::kTorque)], torque ? 6 * p.steps() : 0);
       // No nonzero outside the declared pattern: the dense FD Jacobian is zero there.
       Eigen::MatrixXd mask = Eigen::MatrixXd::Zero(m, n);
       for (int e = 0; e < nnz; ++e) mask(rows[e], cols[e]) = 1.0;
@@ -295,6 +307,69 @@ TEST(RhcProblem, LagrangianHessianWithRunningPhi2MatchesFiniteDifferences) {
   ControllerSettings s = example1().controller;
   s.phi2_running = true;
   check_lagrangian_hessian(s);
+}
+
+TEST(RhcProblem, LagrangianHessianWithTheTorqueRowsMatchesFiniteDifferences) {
+  ControllerSettings s = example1().controller;
+  s.torque_rows = true;
+  check_lagrangian_hessian(s);
+}
+
+// controller.torque_rows: step k's row j is the change of joint j's momentum from the measured
+// velocity, 1e3 [M (u_k - qdot)]_j / torque_max_j (ms), within what joint j's torque less the
+// bias gives in (k + 1/2) T_disc + servo_lead; 0 is always inside (holding the velocity keeps
+// every row); without the arm's inertia the rows are open.
+TEST(RhcProblem, TorqueRowsAreTheMomentumTheTorquesGiveInTime) {
+  const Scenario& sc = example1();
+  ControllerSettings s = sc.controller;
+  s.torque_rows = true;
+  s.servo_lead = 0.01;
+  RhcProblem p(sc.scene, s);
+  std::mt19937 rng(test_seed());
+  RandomCase c = random_case(p, rng, false);
+  c.in.inertia.bias[4] = 50.0;  // more than joint 5's torque: the bounds still hold 0
+  c.in.qdot_defender[5] = 100.0;  // beyond joint 6's speed limit: measured from the limit
+  p.set_state(c.in);
+  const int n = p.num_variables(), m = p.num_constraints(), r0 = p.first_torque_row();
+  ASSERT_EQ(m - r0, 6 * p.steps());
+  std::vector<double> xl(n), xu(n), gl(m), gu(m), g(m);
+  p.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  p.constraints(c.x.data(), g.data());
+  std::vector<Vec6> u;
+  p.commands_from_x(c.x.data(), &u);
+  const ArmModel& am = sc.scene.defender.model;
+  const Vec6 v0 = c.in.qdot_defender.cwiseMax(-am.qdot_max).cwiseMin(am.qdot_max);
+  const Vec6& tmax = am.dynamics.torque_max;
+  for (int k = 0; k < p.steps(); ++k) {
+    const Vec6 dp = c.in.inertia.mass * (u[k] - v0);
+    for (int j = 0; j < 6; ++j) {
+      const int r = r0 + 6 * k + j;
+      EXPECT_EQ(p.row_kind(r), RhcRow::kTorque);
+      EXPECT_NEAR(g[r], 1e3 * dp[j] / tmax[j], 1e-9 * (1.0 + std::abs(g[r]))) << k << " " << j;
+      const double t = 1e3 * ((k + 0.5) * s.t_disc + s.servo_lead) / tmax[j];
+      EXPECT_NEAR(gl[r], std::min(0.0, -tmax[j] - c.in.inertia.bias[j]) * t, 1e-12);
+      EXPECT_NEAR(gu[r], std::max(0.0, tmax[j] - c.in.inertia.bias[j]) * t, 1e-12);
+      EXPECT_LE(gl[r], 0.0);
+      EXPECT_GE(gu[r], 0.0);
+    }
+  }
+  // Joint 5's bias beyond its torque: the side it pushes to is closed, the other open.
+  EXPECT_LT(gl[r0 + 4], -1.0);
+  EXPECT_EQ(gu[r0 + 4], 0.0);
+  // Without the arm's inertia the rows are open and zero.
+  c.in.inertia.known = false;
+  p.set_state(c.in);
+  p.bounds(xl.data(), xu.data(), gl.data(), gu.data());
+  p.constraints(c.x.data(), g.data());
+  for (int r = r0; r < m; ++r) {
+    EXPECT_LT(gl[r], -1e18);
+    EXPECT_GT(gu[r], 1e18);
+    EXPECT_EQ(g[r], 0.0);
+  }
+  // The default lays out no torque rows.
+  RhcProblem plain(sc.scene, sc.controller);
+  EXPECT_FALSE(plain.has_torque_rows());
+  EXPECT_EQ(plain.first_torque_row(), plain.num_constraints());
 }
 
 TEST(RhcProblem, LagrangianHessianWithTheCommandRateMatchesFiniteDifferences) {

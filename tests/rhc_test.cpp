@@ -513,6 +513,53 @@ TEST(Rhc, CommandRateKeepsTheFirstCommandNearTheExecutedOne) {
   EXPECT_LT(kept_change, 0.05 * in.u_applied.norm());
 }
 
+// controller.torque_rows: with the arm's inertia given, both solvers' plans keep every step's
+// change of momentum from the measured velocity within what the torques give in time (the
+// rows of RhcProblem.TorqueRowsAreTheMomentumTheTorquesGiveInTime), where the plan without
+// them does not.
+TEST(Rhc, TorqueRowsBoundThePlansChangeOfMomentum) {
+  const Scenario& sc = example1();
+  RhcInput in = oracle_input(sc, 0.06, example1_states()[4]);
+  in.qdot_defender.setZero();
+  Vec6 d;
+  d << 1.0, 1.0, 0.5, 0.1, 0.1, 0.05;
+  in.inertia.mass = Mat6(d.asDiagonal()) + 0.02 * Mat6::Ones();
+  in.inertia.bias << 5.0, 20.0, 5.0, 0.5, 0.5, 0.0;
+  in.inertia.known = true;
+  const Vec6& tmax = sc.scene.defender.model.dynamics.torque_max;
+  for (RhcSolver solver : {RhcSolver::kIpopt, RhcSolver::kSqp}) {
+    // The largest share of its bound any row uses (1 at the bound).
+    auto worst_share = [&](bool rows) {
+      ControllerSettings c = generous(sc.controller);
+      c.solver = solver;
+      c.sqp_iterations = 30;
+      c.torque_rows = rows;
+      c.servo_lead = 5e-3;
+      Rhc rhc(sc.scene, c, converged());
+      RhcSummary s;
+      const Plan plan = rhc.solve_cold(in, &s);
+      EXPECT_NE(s.status, RhcStatus::kStopped) << s.BriefReport();
+      expect_within_bounds(sc.scene, plan, in.q_defender);
+      double worst = 0.0;
+      for (size_t k = 0; k < plan.u.size(); ++k) {
+        const Vec6 tau = in.inertia.mass * (plan.u[k] - in.qdot_defender) /
+                         ((k + 0.5) * c.t_disc + c.servo_lead);
+        for (int j = 0; j < 6; ++j) {
+          const double room = tau[j] > 0 ? tmax[j] - in.inertia.bias[j] : tmax[j] + in.inertia.bias[j];
+          worst = std::max(worst, std::abs(tau[j]) / room);
+        }
+      }
+      return worst;
+    };
+    const double with = worst_share(true), without = worst_share(false);
+    std::printf("%s: the largest share of a torque row's bound is %.4f with the rows, %.2f without\n",
+                solver == RhcSolver::kSqp ? "sqp" : "ipopt", with, without);
+    EXPECT_LE(with, 1.0 + 1e-5);
+    EXPECT_GT(with, 0.99);  // the rows bind
+    EXPECT_GT(without, 1.5);
+  }
+}
+
 // In the documented unit system (mm, s, rad, px) each weighted term moves the optimum: along
 // Example 1 there are states where setting its gamma to zero makes that term clearly worse at
 // the new optimum and changes the plan.

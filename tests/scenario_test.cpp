@@ -264,6 +264,23 @@ TEST(Scenario, ReactionKeyRoundTrips) {
   }
 }
 
+// controller.torque_rows (a boolean) and servo_lead_ms: read, written back, and named when wrong.
+TEST(Scenario, TorqueRowKeysRoundTripAndAreChecked) {
+  EXPECT_FALSE(test::example1().controller.torque_rows);
+  const Scenario a = load_scenario("examples/example1.toml", {{"controller.torque_rows", "true"},
+                                                              {"controller.servo_lead_ms", "12.5"}});
+  EXPECT_TRUE(a.controller.torque_rows);
+  EXPECT_NEAR(a.controller.servo_lead, 12.5e-3, 1e-15);
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_TRUE(b.controller.torque_rows);
+  EXPECT_NEAR(b.controller.servo_lead, 12.5e-3, 1e-15);
+  const std::string e = error_of(example_text(), {{"controller.torque_rows", "1"}});
+  EXPECT_NE(e.find("controller.torque_rows: expected true or false, got 1"), std::string::npos) << e;
+  const std::string f = error_of(example_text(), {{"controller.servo_lead_ms", "-1"}});
+  EXPECT_NE(f.find("controller.servo_lead_ms: expected a number >= 0"), std::string::npos) << f;
+}
+
 // Each class of bad input: the message names the file, the line, the key, and what was expected.
 TEST(ScenarioErrors, MalformedToml) {
   const std::string e = error_of("name = \"x\"\n[scene\n");

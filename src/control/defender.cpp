@@ -39,7 +39,8 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, std::span<const 
 }
 
 const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot_own,
-                                   std::span<const Frame> frames, const AttackerEstimate* truth) {
+                                   std::span<const Frame> frames, const AttackerEstimate* truth,
+                                   const ArmInertia* inertia) {
   Impl& m = *impl_;
   const Vec6 u_now = m.sent;  // the command the arm is executing (the last send())
   DefenderStep& r = m.last;
@@ -81,6 +82,7 @@ const DefenderStep& Defender::step(double t, const Vec6& q_own, const Vec6& qdot
   in.u_applied = u_now;
   in.q_attacker = r.estimate.q;
   in.qdot_attacker = r.estimate.qdot;
+  if (inertia) in.inertia = *inertia;
   m.rhc.solve(in, &r.controller);
   r.planned = true;
   r.command = command_at(t);

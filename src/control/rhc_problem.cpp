@@ -70,10 +70,13 @@ RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, R
   rows_per_node_ = 2 + nt + 4;
   slacks_per_node_ = 2 + nt + 8;  // box rows are two-sided: one slack per side
   n_ = 6 * N_ + 1 + N_ * slacks_per_node_;
-  m_ = 6 * N_ + N_ * rows_per_node_ + 2;
+  epigraph_ = 6 * N_ + N_ * rows_per_node_;
+  torque_ = settings_.torque_rows;
+  m_ = epigraph_ + 2 + (torque_ ? 6 * N_ : 0);
   nnz_ = 6 + 2 * 6 * (N_ - 1)                     // speed rows
          + N_ * (rows_per_node_ * 6 + 2 + nt + 8)  // node rows: 6 joints + their slacks
-         + 2 * 7;                                  // epigraph rows: Theta_d[N] and s
+         + 2 * 7                                   // epigraph rows: Theta_d[N] and s
+         + (torque_ ? 6 * (6 + 12 * (N_ - 1)) : 0);  // torque rows: 6 joints of 1 or 2 nodes
   row_kind_.assign(m_, RhcRow::kSpeed);
   for (int k = 1; k <= N_; ++k) {
     const int r0 = 6 * N_ + (k - 1) * rows_per_node_;
@@ -81,7 +84,8 @@ RhcProblem::RhcProblem(const Scene& scene, const ControllerSettings& settings, R
     for (int i = 0; i < nt; ++i) row_kind_[r0 + 2 + i] = RhcRow::kPlaneTarget;
     for (int i = 0; i < 4; ++i) row_kind_[r0 + 2 + nt + i] = RhcRow::kBox;
   }
-  row_kind_[m_ - 2] = row_kind_[m_ - 1] = RhcRow::kEpigraph;
+  row_kind_[epigraph_] = row_kind_[epigraph_ + 1] = RhcRow::kEpigraph;
+  for (int r = first_torque_row(); r < m_; ++r) row_kind_[r] = RhcRow::kTorque;
   att_base_.assign(N_ + 1, Vec3::Zero());
   att_tip_.assign(N_ + 1, Vec3::Zero());
   att_foible_.assign(N_ + 1, Vec3::Zero());
@@ -100,6 +104,7 @@ void RhcProblem::set_state(const RhcInput& in) {
   q0_ = in.q_defender;
   v0_ = in.qdot_defender;
   u_applied_ = in.u_applied.allFinite() ? in.u_applied : Vec6::Zero();
+  set_inertia(in.inertia);
   // Attacker prediction with constant u_a over [t, t + T_con] (section V).
   ArmFrames af;
   for (int k = 0; k <= N_; ++k) {
@@ -223,8 +228,38 @@ void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) cons
         g_u[r0 + 2 + nt + 2 * j + c] = settings_.b_max[c] * L;
       }
   }
-  g_l[m_ - 2] = g_l[m_ - 1] = 0.0;
-  g_u[m_ - 2] = g_u[m_ - 1] = kInf;
+  g_l[epigraph_] = g_l[epigraph_ + 1] = 0.0;
+  g_u[epigraph_] = g_u[epigraph_ + 1] = kInf;
+  // The torque rows (controller.torque_rows): the change of momentum from the measured
+  // velocity that joint j's torque, less the bias it must hold, gives in the time up to the
+  // step's middle plus the servo's lead. Open without the arm's inertia.
+  const Vec6& tmax = m.dynamics.torque_max;
+  for (int k = 0; torque_ && k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      const int r = first_torque_row() + 6 * k + j;
+      if (!inertia_.known) {
+        g_l[r] = -kInf;
+        g_u[r] = kInf;
+        continue;
+      }
+      const double reach = 1e3 * ((k + 0.5) * dt_ + settings_.servo_lead) / tmax[j];
+      g_l[r] = std::min(0.0, -tmax[j] - inertia_.bias[j]) * reach;
+      g_u[r] = std::max(0.0, tmax[j] - inertia_.bias[j]) * reach;
+    }
+}
+
+void RhcProblem::set_inertia(const ArmInertia& in) {
+  inertia_ = in;
+  if (!in.mass.allFinite() || !in.bias.allFinite()) inertia_.known = false;
+  torque_rows_.setZero();
+  torque_off_.setZero();
+  if (!torque_ || !inertia_.known) return;
+  const ArmModel& m = scene_.defender.model;
+  // Rows 1e3 M / torque_max per unit of speed; the measured velocity, within the speed limits
+  // (so that holding it keeps every row), is the constant part.
+  const Vec6 v0 = v0_.cwiseMax(-m.qdot_max).cwiseMin(m.qdot_max);
+  for (int j = 0; j < 6; ++j) torque_rows_.row(j) = (1e3 / m.dynamics.torque_max[j]) * inertia_.mass.row(j);
+  torque_off_ = torque_rows_ * v0;
 }
 
 void RhcProblem::jacobian_structure(int* rows, int* cols) const {
@@ -254,10 +289,17 @@ void RhcProblem::jacobian_structure(int* rows, int* cols) const {
       }
     }
   }
-  for (int r = m_ - 2; r < m_; ++r) {
+  for (int r = epigraph_; r < epigraph_ + 2; ++r) {
     for (int j = 0; j < 6; ++j) put(r, q_index(N_, j));
     put(r, s_index());
   }
+  for (int k = 0; torque_ && k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      const int r = first_torque_row() + 6 * k + j;
+      if (k > 0)
+        for (int i = 0; i < 6; ++i) put(r, q_index(k, i));
+      for (int i = 0; i < 6; ++i) put(r, q_index(k + 1, i));
+    }
 }
 
 bool RhcProblem::cost(const double* x, double* f) {
@@ -393,8 +435,11 @@ bool RhcProblem::constraints(const double* x, double* g) {
   // phi1 epigraph: s >= v and s >= -v, v = z_d^T (tip_a - base_a) at t_f, mm.
   const Vec3 zd = nodes_[N_].frames.frames[kJoints].linear().col(2);
   const double v = units_.per_m * zd.dot(att_tip_[N_] - att_base_[N_]);
-  g[m_ - 2] = x[s_index()] - v;
-  g[m_ - 1] = x[s_index()] + v;
+  g[epigraph_] = x[s_index()] - v;
+  g[epigraph_ + 1] = x[s_index()] + v;
+  for (int k = 0; torque_ && k < N_; ++k)
+    Eigen::Map<Vec6>(g + first_torque_row() + 6 * k) =
+        torque_rows_ * ((q_at(x, k + 1) - q_at(x, k)) / dt_) - torque_off_;
   return ok;
 }
 
@@ -434,6 +479,12 @@ bool RhcProblem::jacobian_values(const double* x, double* values) {
     for (int j = 0; j < 6; ++j) values[e++] = sgn * dv[j];
     values[e++] = 1.0;
   }
+  for (int k = 0; torque_ && k < N_; ++k)
+    for (int j = 0; j < 6; ++j) {
+      if (k > 0)
+        for (int i = 0; i < 6; ++i) values[e++] = -torque_rows_(j, i) / dt_;
+      for (int i = 0; i < 6; ++i) values[e++] = torque_rows_(j, i) / dt_;
+    }
   return ok;
 }
 
@@ -475,7 +526,7 @@ void RhcProblem::x_from_commands(const std::vector<Vec6>& u, double* x) {
   std::fill(x + s_index(), x + n_, 0.0);
   // Evaluate rows with zero slacks and choose s and the slacks so that every row holds.
   constraints(x, g.data());
-  const double v = g[m_ - 1] - x[s_index()];  // g = s + v with s = 0
+  const double v = g[epigraph_ + 1] - x[s_index()];  // g = s + v with s = 0
   x[s_index()] = std::abs(v) + 1.0;            // strictly inside the epigraph
   if (!slack_) return;
   const int nt = num_targets();
@@ -682,7 +733,7 @@ bool RhcProblem::lagrangian_hessian(const double* x, double obj_factor, const do
         rows.add(lambda[r0 + 2 + nt + 2 * j + a], Rd.col(1 + a), *ends[j], true);
     // phi1 epigraph rows s -+ v, v = z_d . (tip_a - base_a).
     if (k == N_)
-      rows.add(lambda[m_ - 1] - lambda[m_ - 2], Rd.col(2), att_tip_[k] - att_base_[k], false);
+      rows.add(lambda[epigraph_ + 1] - lambda[epigraph_], Rd.col(2), att_tip_[k] - att_base_[k], false);
     H += L * axis_hessian(f, 6, rows);
     // Lower triangle; the analytic blocks are symmetric up to rounding, so average.
     for (int r = 0; r < 6; ++r)

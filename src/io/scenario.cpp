@@ -221,6 +221,8 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.parry_push = number(c, ks, "controller", "parry_push_mm", k.parry_push, 1e-3, kNonNegative);
   k.gamma_orient = number(c, ks, "controller", "gamma_orient", k.gamma_orient, 1.0, kNonNegative);
   k.gamma_rate = number(c, ks, "controller", "gamma_rate", k.gamma_rate, 1.0, kNonNegative);
+  k.torque_rows = boolean(c, ks, "controller", "torque_rows", k.torque_rows);
+  k.servo_lead = number(c, ks, "controller", "servo_lead_ms", k.servo_lead, 1e-3, kNonNegative);
   k.sqp_iterations = integer(c, ks, "controller", "sqp_iterations", k.sqp_iterations, 1, 10000);
   {
     const std::string phi3 = choice(c, ks, "controller", "phi3", to_string(k.phi3), {"base", "ends", "midpoint"});

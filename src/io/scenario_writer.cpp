@@ -87,7 +87,9 @@ std::string describe(const Scenario& s) {
      << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
      << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm, command rate "
      << std::defaultfloat << k.gamma_rate << ", slack weights " << k.slack_weight << " / box "
-     << k.box_slack_weight << std::fixed << "\n";
+     << k.box_slack_weight << ", torque rows "
+     << (k.torque_rows ? "on, servo lead " + std::to_string(k.servo_lead * 1e3) + " ms" : std::string("off"))
+     << std::fixed << "\n";
   os << "defender   mode " << to_string(s.defender.mode) << ", T_int "
      << s.defender.t_int * 1e3 << " ms, seed " << s.defender.seed << ", command accel max ["
      << std::defaultfloat << (s.defender.command_accel_max * kRadToDeg).transpose() << std::fixed
@@ -235,6 +237,7 @@ std::string to_toml(const Scenario& s) {
      << "\nphi3 = \"" << to_string(k.phi3) << "\""
      << "\ngamma_meet = " << num(k.gamma_meet) << "\nparry_foible = " << num(k.parry_foible)
      << "\nparry_forte_mm = " << num(k.parry_forte * 1e3) << "\nparry_push_mm = " << num(k.parry_push * 1e3) << "\ngamma_orient = " << num(k.gamma_orient) << "\ngamma_rate = " << num(k.gamma_rate)
+     << "\ntorque_rows = " << (k.torque_rows ? "true" : "false") << "\nservo_lead_ms = " << num(k.servo_lead * 1e3)
      << "\nmax_iterations = " << k.max_iterations << "\nmax_cpu_time_ms = " << num(k.max_cpu_time * 1e3)
      << "\nslack_weight = " << num(k.slack_weight) << "\nbox_slack_weight = " << num(k.box_slack_weight)
      << "\nsolver = \"" << (k.solver == RhcSolver::kSqp ? "sqp" : "ipopt") << "\""

@@ -124,6 +124,15 @@ inline int integer(Ctx& c, const toml::table& t, const std::string& prefix, cons
   return static_cast<int>(i->get());
 }
 
+inline bool boolean(Ctx& c, const toml::table& t, const std::string& prefix, const std::string& key,
+                    bool def) {
+  const toml::node* n = take(c, t, prefix, key);
+  if (!n) return def;
+  auto b = n->as_boolean();
+  if (!b) c.fail(join(prefix, key), n, "expected true or false, got " + show(*n));
+  return b->get();
+}
+
 inline Eigen::VectorXd numbers(Ctx& c, const std::string& full, const toml::node& n, int len,
                         double scale, const Range& r) {
   auto a = n.as_array();

@@ -146,6 +146,25 @@ Vec6 PhysicsWorld::qdot(Side side) const {
   return v;
 }
 
+ArmInertia PhysicsWorld::inertia(Side side) {
+  if (!stage1_done_) {
+    stage1();  // qM and qfrc_bias of this state (a fine step leaves the previous one's)
+    stage1_done_ = true;
+  }
+  // The arms are separate trees: M is block diagonal, each arm's block its own 6 dofs.
+  const int nv = m_->nv, o = static_cast<int>(side) * kJoints;
+  mjtNum full[4 * kJoints * kJoints];
+  if (nv != 2 * kJoints) throw std::logic_error("PhysicsWorld: the model has other dofs than the arms'");
+  mj_fullM(m_, full, d_->qM);
+  ArmInertia out;
+  for (int i = 0; i < kJoints; ++i) {
+    for (int j = 0; j < kJoints; ++j) out.mass(i, j) = full[(o + i) * nv + o + j];
+    out.bias[i] = d_->qfrc_bias[o + i];
+  }
+  out.known = true;
+  return out;
+}
+
 Vec6 PhysicsWorld::torque(Side side) const {
   const int o = static_cast<int>(side) * kJoints;
   Vec6 v;

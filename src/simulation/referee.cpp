@@ -103,6 +103,7 @@ class PhysicsReferee final : public RefereeWorld {
   std::optional<ServoScale> defender_servo_scale() const override {
     return world_.servo_scale(Side::kDefender);
   }
+  ArmInertia defender_inertia() override { return world_.inertia(Side::kDefender); }
 
   RefereeStep advance(const Vec6& ud, double /*t*/, double dt) override {
     const PhysicsStep p = world_.advance(ud, dt);

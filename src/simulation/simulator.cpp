@@ -233,10 +233,11 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
 
     if (k % cycle_every == 0 && k < steps) {
       const AttackerEstimate truth = truth_at(s, *world, t);
+      const ArmInertia inertia = world->defender_inertia();
       const auto start = Clock::now();
       const DefenderStep& step =
           defender.step(t, qd, world->defender_qdot(), delivered,
-                        s.defender.mode == DefenderMode::kOracle ? &truth : nullptr);
+                        s.defender.mode == DefenderMode::kOracle ? &truth : nullptr, &inertia);
       const double wall = std::chrono::duration<double>(Clock::now() - start).count();
       delivered.clear();
       CycleRecord c;

@@ -59,9 +59,12 @@ class Defender {
                            const AttackerEstimate* truth = nullptr);
   /// @brief The same with the arm's measured joint velocities (rad/s), which the controller's
   /// "parry" formulation plans from. Without them the last command sent (sent()) stands in for
-  /// them (exact for an arm that follows its commands at once).
+  /// them (exact for an arm that follows its commands at once). `inertia`, when given, is the
+  /// arm's joint-space inertia and bias torques at (q_own, qdot_own), which
+  /// controller.torque_rows bounds the plan's accelerations with.
   const DefenderStep& step(double t, const Vec6& q_own, const Vec6& qdot_own,
-                           std::span<const Frame> frames, const AttackerEstimate* truth = nullptr);
+                           std::span<const Frame> frames, const AttackerEstimate* truth = nullptr,
+                           const ArmInertia* inertia = nullptr);
   /// @brief The plan of the last step takes effect only at t_effective (s): the time its solve
   /// finished, on an arm the clock's time when step() returned. Until then command_at follows
   /// the plan before it (zero before the first). Without this call a plan takes effect at its

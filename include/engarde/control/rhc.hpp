@@ -76,6 +76,7 @@ struct RhcInput {
   Vec6 u_applied = Vec6::Zero();
   Vec6 q_attacker = Vec6::Zero();     ///< estimated Theta_a(t), rad
   Vec6 qdot_attacker = Vec6::Zero();  ///< estimated u_a, held constant over T_con, rad/s
+  ArmInertia inertia;                 ///< the defender's dynamics now (controller.torque_rows)
 };
 
 enum class RhcStatus {

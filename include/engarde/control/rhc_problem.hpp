@@ -52,6 +52,9 @@ enum class RhcRow {
   kPlaneTarget, ///< h_bp(target) <= 0, mm (eq. hbp_cons)
   kBox,         ///< b_min <= h_box <= b_max, mm (eq. hbox_cons)
   kEpigraph,    ///< s -+ z_d^T (tip_a - base_a) >= 0, mm (phi1 epigraph)
+  /// controller.torque_rows: 1e3 [M (u_k - qdot)]_j / torque_max_j within
+  /// ((k + 1/2) T_disc + servo_lead) (+-torque_max_j - bias_j) / torque_max_j, ms
+  kTorque,
 };
 
 /// @brief The NLP. Built once for a scene and settings (all storage allocated in the
@@ -69,6 +72,10 @@ class RhcProblem {
   bool slack() const { return slack_; }
 
   int steps() const { return N_; }
+  /// @brief Whether the torque rows are laid out (controller.torque_rows), and the first one:
+  /// row first_torque_row() + 6 k + j bounds step k's joint j.
+  bool has_torque_rows() const { return torque_; }
+  int first_torque_row() const { return epigraph_ + 2; }
   int num_variables() const { return n_; }
   int num_constraints() const { return m_; }
   int nnz_jacobian() const { return nnz_; }
@@ -147,6 +154,8 @@ class RhcProblem {
     Vec6 dbarrier = Vec6::Zero();  // its gradient wrt Theta_d
   };
   bool update(const double* x);
+  // Load the arm's inertia at node 0 into the torque rows (set_state; after v0_).
+  void set_inertia(const ArmInertia& in);
   RhcCostTerms terms(const double* x, bool phi3_always);
   // Node k's phi3 integrand (||pix||^2 + barrier, px^2) from its frames, without the cache: for
   // reports when gamma3 = 0, where update() skips the camera.
@@ -186,6 +195,12 @@ class RhcProblem {
   ControllerSettings settings_;
   RhcUnits units_;
   int N_ = 0, n_ = 0, m_ = 0, nnz_ = 0, rows_per_node_ = 0, slacks_per_node_ = 0;
+  int epigraph_ = 0;  // the first of the two epigraph rows (the torque rows follow them)
+  bool torque_ = false;
+  ArmInertia inertia_;  // the defender's dynamics at node 0 (controller.torque_rows)
+  // Step k's torque row j: 1e3 / torque_max_j [M (q[k+1] - q[k]) / T_disc]_j - torque_off_[j].
+  Mat6 torque_rows_ = Mat6::Zero();
+  Vec6 torque_off_ = Vec6::Zero();
   double dt_ = 0.0;
   bool slack_ = false;
   Vec6 q0_ = Vec6::Zero();

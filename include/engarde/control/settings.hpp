@@ -73,6 +73,16 @@ struct ControllerSettings {
   /// torque-limited arm, which needs about 100 ms to reach speed, follows none of them. 0 is the
   /// paper's eq. (rhc) (Examples 1 and 2 pin it).
   double gamma_rate = 300.0;
+  /// `controller.torque_rows` (beyond the paper; docs/controller.md, "The torque rows"): bound
+  /// each step's mean acceleration from the measured velocity by what the joint torques can give
+  /// through the arm's inertia (RhcInput::inertia), M (u_k - qdot) within
+  /// (torque_max - bias) ((k + 1/2) T_disc + servo_lead): the plan then knows that a shoulder
+  /// turned fast takes the wrist's torque. Needs the arm's inertia each cycle; without it the
+  /// rows are open.
+  bool torque_rows = false;
+  /// `controller.servo_lead_ms`: how far the command sent leads the speed the arm reaches, s
+  /// (about 1 / (2 pi servo bandwidth) for a velocity servo: 8 ms at 20 Hz)
+  double servo_lead = 8e-3;
   int max_iterations = 100;
   double max_cpu_time = 5.0;      ///< s of CPU per solve: a safety net (a sanitizer build runs 3-10x slower than Release; the longest Release solve of the examples takes 0.55 s)
   double slack_weight = 1e3;      ///< L1 penalty on constraint slacks in the recovery solve, per mm

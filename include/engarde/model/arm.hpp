@@ -39,6 +39,16 @@ struct ArmDynamics {
   double sword_mass = 0.5;  ///< kg, a fencing blade with its guard
 };
 
+/// @brief The arm's rigid-body dynamics at its measured state, as the arm's own model gives it
+/// (MuJoCo's qM and qfrc_bias under the physics referee; on a real arm, e.g. libfranka's mass()
+/// and coriolis() + gravity()): tau = mass qddot + bias. What controller.torque_rows bounds the
+/// plan with (docs/controller.md, "The torque rows").
+struct ArmInertia {
+  Mat6 mass = Mat6::Zero();  ///< joint-space inertia M(q), kg m^2
+  Vec6 bias = Vec6::Zero();  ///< gravity, Coriolis and centrifugal torques at (q, qdot), N m
+  bool known = false;        ///< false: no model given; the torque rows are left open
+};
+
 /// @brief Fixed description of one arm type (robot description file). Joint limits are
 /// symmetric as in the paper: theta in [-q_max, q_max], u in [-qdot_max, qdot_max].
 struct ArmModel {

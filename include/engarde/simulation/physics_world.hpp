@@ -111,6 +111,10 @@ class PhysicsWorld {
   /// @brief The scale the servo of `side` gives its acceleration asked for in the current state
   /// with the last command (what servo_torques computes next, up to the command it is given).
   ServoScale servo_scale(Side side) const;
+  /// @brief The arm's joint-space inertia (MuJoCo's qM, its block of `side`) and bias torques
+  /// (qfrc_bias: gravity, Coriolis, centrifugal) at the current state. Computes the state's
+  /// position and velocity stages if the last step has not (the next step then reuses them).
+  ArmInertia inertia(Side side);
 
   // Totals since construction.
   std::optional<double> first_contact() const {

@@ -58,6 +58,9 @@ class RefereeWorld {
   /// @brief How the defender's servo scales the acceleration its command asks for now (physics
   /// only; the touch referee's arm follows its command at once).
   virtual std::optional<ServoScale> defender_servo_scale() const { return std::nullopt; }
+  /// @brief The defender arm's joint-space inertia and bias torques now (physics: MuJoCo's;
+  /// touch: not known, the kinematic arm has none).
+  virtual ArmInertia defender_inertia() { return {}; }
 };
 
 /// @brief The referee `s.sim.referee` names, with both arms at Theta_0 at time 0.
