@@ -559,7 +559,7 @@ TEST(StudyFigures, MeetingsPlotEveryRunWhoseBladesMet) {
 
 // figures/contact_time: the contacts of the blocked runs, the undefended hits, and the physical
 // limit's earliest block when the runs have one (not when none has).
-TEST(StudyFigures, ContactTimeDrawsThePhysicalLimitWhenTheRunsHaveOne) {
+TEST(StudyFigures, ContactTimeDrawsThePhysicalLimitAndTheOneCommandMeetingWhenTheRunsHaveThem) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
   const StudySpec spec = figure_study("contacts", {"seer"});
   for (bool with_limit : {true, false}) {
@@ -571,6 +571,7 @@ TEST(StudyFigures, ContactTimeDrawsThePhysicalLimitWhenTheRunsHaveOne) {
       m.contact_time_ms = 150.0 + 10 * i;
       m.undefended_hit_time_ms = 250.0;
       if (with_limit) m.limit_earliest_block_ms = 70.0 + i;
+      if (with_limit) m.reached_meet_ms = 110.0 + i;  // the one-command search's meeting
     }
     const fs::path dir = fresh_dir(with_limit ? "study_limit" : "study_no_limit");
     write_study_figures(spec, records, dir.string());
@@ -579,6 +580,7 @@ TEST(StudyFigures, ContactTimeDrawsThePhysicalLimitWhenTheRunsHaveOne) {
     EXPECT_NE(svg.find("seer: 3 blocked"), std::string::npos);
     EXPECT_NE(svg.find("would hit an undefended target"), std::string::npos);
     EXPECT_EQ(svg.find("(physical limit)") != std::string::npos, with_limit) << (with_limit ? "with" : "without");
+    EXPECT_EQ(svg.find("one constant command met it") != std::string::npos, with_limit);
   }
 }
 

@@ -281,6 +281,21 @@ TEST(Scenario, TorqueRowKeysRoundTripAndAreChecked) {
   EXPECT_NE(f.find("controller.servo_lead_ms: expected a number >= 0"), std::string::npos) << f;
 }
 
+// sim.reach_samples (the one-command search, docs/limit.md): off by default, read, written back,
+// and named when it is not a count.
+TEST(Scenario, ReachSamplesRoundTripAndAreChecked) {
+  EXPECT_EQ(test::example1().sim.reach_samples, 0);
+  const Scenario a = load_scenario("examples/example1.toml", {{"sim.reach_samples", "64"}});
+  EXPECT_EQ(a.sim.reach_samples, 64);
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_EQ(b.sim.reach_samples, 64);
+  for (const char* bad : {"-1", "2.5", "\"many\""}) {
+    const std::string e = error_of(example_text(), {{"sim.reach_samples", bad}});
+    EXPECT_NE(e.find("sim.reach_samples: expected an integer"), std::string::npos) << e;
+  }
+}
+
 // Each class of bad input: the message names the file, the line, the key, and what was expected.
 TEST(ScenarioErrors, MalformedToml) {
   const std::string e = error_of("name = \"x\"\n[scene\n");

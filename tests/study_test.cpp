@@ -105,6 +105,11 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.metrics.servo_scaled_share = 0.75;
   r.metrics.servo_limiting_joint = 5;
   r.metrics.servo_limiting_share = 0.5;
+  r.metrics.limit_computed = true;
+  r.metrics.limit_earliest_block_ms = 70.25;
+  r.metrics.reached_computed = true;
+  r.metrics.reached_meet_ms = 101.5;
+  r.metrics.reached_rollouts = 300;
   RunRecord back;
   std::string err;
   ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
@@ -120,6 +125,10 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_EQ(back.metrics.servo_scaled_share, 0.75);
   EXPECT_EQ(back.metrics.servo_limiting_joint, 5);
   EXPECT_EQ(back.metrics.servo_limiting_share, 0.5);
+  EXPECT_EQ(back.metrics.limit_earliest_block_ms, 70.25);
+  EXPECT_TRUE(back.metrics.reached_computed);
+  EXPECT_EQ(back.metrics.reached_meet_ms, 101.5);
+  EXPECT_EQ(back.metrics.reached_rollouts, 300);
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
@@ -173,6 +182,42 @@ TEST(StudyOutput, TheDefenderServosScaleIsSummedUpPerVariant) {
             std::string::npos)
       << table;
   EXPECT_EQ(table.find("defender servo", table.find("defender servo") + 1), std::string::npos);
+}
+
+// The one-command search per variant (sim.reach_samples): summary.json's `reached` counts the
+// runs searched and met, spreads the meeting after the limit and the contact after the meeting;
+// the table says the same; a variant with no search has neither.
+TEST(StudyOutput, TheOneCommandMeetingIsSummedUpPerVariant) {
+  StudySpec spec = small_study();
+  std::vector<RunRecord> records(4);
+  for (int k = 0; k < 4; ++k) {
+    records[k].index = k;
+    records[k].attack = k;
+    records[k].variant = k < 3 ? 0 : 1;
+    RunMetrics& m = records[k].metrics;
+    m.outcome = Outcome::kBlocked;
+    m.limit_computed = m.limit_blockable = true;
+    m.limit_earliest_block_ms = 60.0 + k;
+    m.contact_time_ms = 150.0 + 10 * k;
+    if (k < 3) {
+      m.reached_computed = true;
+      m.reached_rollouts = 100;
+      if (k < 2) m.reached_meet_ms = 100.0 + 20 * k;  // 40 and 59 ms after the limit
+    }
+  }
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 4, false));
+  const nlohmann::json& r = j.at("variants").at(0).at("reached");
+  EXPECT_EQ(r.at("runs"), 3);
+  EXPECT_EQ(r.at("met"), 2);
+  EXPECT_DOUBLE_EQ(r.at("after_limit_ms").at("median").get<double>(), 49.5);
+  EXPECT_DOUBLE_EQ(r.at("contact_after_ms").at("median").get<double>(), 45.0);  // 50 and 40
+  EXPECT_TRUE(j.at("variants").at(1).at("reached").is_null());
+  const std::string table = study_report(spec, records, 4);
+  EXPECT_NE(table.find("one command: met the blade in 2 of 3 attacks, a median 49.5 ms after the limit; "
+                       "this defender met it a median 45.0 ms later"),
+            std::string::npos)
+      << table;
+  EXPECT_EQ(table.find("one command", table.find("one command") + 1), std::string::npos);
 }
 
 // SPEC 6.2: a variant whose defender does not see (its mode set by the study or the variant,

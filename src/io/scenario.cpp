@@ -287,6 +287,7 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
                       : Referee::kPhysics;
   s.sim.physics_dt = number(c, ms, "sim", "physics_dt_ms", s.sim.physics_dt, 1e-3, kPositive);
   s.sim.servo_hz = number(c, ms, "sim", "servo_hz", s.sim.servo_hz, 1.0, kPositive);
+  s.sim.reach_samples = integer(c, ms, "sim", "reach_samples", s.sim.reach_samples, 0, 100000);
   s.sim.blade_friction = number(c, ms, "sim", "blade_friction", s.sim.blade_friction, 1.0, kNonNegative);
   s.sim.contact_time = number(c, ms, "sim", "contact_time_ms", s.sim.contact_time, 1e-3, kPositive);
   if (const toml::node* n = take(c, ms, "sim", "reaction_ms"))

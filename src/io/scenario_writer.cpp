@@ -252,7 +252,7 @@ std::string to_toml(const Scenario& s) {
      << to_string(s.sim.compute_delay) << "\""
      << "\ncompute_budget_ms = " << num(s.sim.compute_budget * 1e3)
      << "\nreferee = \"" << (s.sim.referee == Referee::kTouch ? "touch" : "physics") << "\""
-     << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz)
+     << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz) << "\nreach_samples = " << s.sim.reach_samples
      << "\nblade_friction = " << num(s.sim.blade_friction)
      << "\ncontact_time_ms = " << num(s.sim.contact_time * 1e3) << "\n";
   // Unset, the reaction follows the frame period and T_int: written as a comment, so a resolved

@@ -60,6 +60,8 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
                                         {"evaluations", m.limit_evaluations},
                                         {"wall_ms", m.limit_wall_ms}}
                                  : json(nullptr)},
+      {"reached", m.reached_computed ? json{{"meet_ms", opt(m.reached_meet_ms)}, {"rollouts", m.reached_rollouts}}
+                                     : json(nullptr)},
       {"visible_fraction", m.visible_fraction},
       {"tip_visible_fraction", m.tip_visible_fraction},
       {"base_visible_fraction", m.base_visible_fraction},
@@ -211,6 +213,16 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
     else
       std::snprintf(line, sizeof line, "  %-28s not blockable (reaction %.0f ms)\n", "physical limit",
                     m.limit_reaction_ms);
+    os << line;
+  }
+  if (m.reached_computed) {
+    // What one constant command reaches in this world (sim.reach_samples, docs/limit.md).
+    if (m.reached_meet_ms)
+      std::snprintf(line, sizeof line, "  %-28s meets the blade at %.1f ms (best of %d commands)\n",
+                    "one command", *m.reached_meet_ms, m.reached_rollouts);
+    else
+      std::snprintf(line, sizeof line, "  %-28s none of %d commands met the blade before the hit\n",
+                    "one command", m.reached_rollouts);
     os << line;
   }
   std::snprintf(line, sizeof line, "  %-28s %.1f %% of %d frames (%d dropped)\n",

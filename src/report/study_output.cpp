@@ -33,6 +33,10 @@ struct VariantTotals {
   std::vector<double> passed_defender_mm, passed_attacker_mm;
   int limit_runs = 0, blockable = 0, blocked_blockable = 0;  // runs with a physical limit computed
   std::vector<double> contact_after_limit_ms;  // contact time - limit.earliest_block_ms
+  // The one-command search (sim.reach_samples; ReachedMeet): runs searched, runs a command met,
+  // its meeting after the limit, and this variant's contact after that meeting.
+  int reached_runs = 0, reached_met = 0;
+  std::vector<double> reached_after_limit_ms, contact_after_reached_ms;
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
@@ -128,6 +132,14 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
       if (m.contact_time_ms && m.limit_earliest_block_ms)
         v.contact_after_limit_ms.push_back(*m.contact_time_ms - *m.limit_earliest_block_ms);
     }
+    if (m.reached_computed) {
+      ++v.reached_runs;
+      v.reached_met += m.reached_meet_ms.has_value();
+      if (m.reached_meet_ms && m.limit_earliest_block_ms)
+        v.reached_after_limit_ms.push_back(*m.reached_meet_ms - *m.limit_earliest_block_ms);
+      if (m.reached_meet_ms && m.contact_time_ms)
+        v.contact_after_reached_ms.push_back(*m.contact_time_ms - *m.reached_meet_ms);
+    }
     v.blocked += m.outcome == Outcome::kBlocked;
     v.hit += m.outcome == Outcome::kHit;
     v.timeout += m.outcome == Outcome::kTimeout;
@@ -207,7 +219,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "estimator_failed,estimator_diverged,camera_frames_rendered,camera_frames_blurred,"
         "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
         "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,"
-        "servo_scale_median,servo_limiting_joint,error\n";
+        "servo_scale_median,servo_limiting_joint,reached_meet_ms,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   auto field = [](const std::optional<TouchPoint>& p, double TouchPoint::*f) -> std::optional<double> {
     if (!p) return std::nullopt;
@@ -238,7 +250,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.camera_error_px.median << "," << m.camera_error_px.p99 << "," << m.camera_missed << ","
        << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << m.compute_overruns << ","
        << o(m.servo_scale_median) << "," << (m.servo_limiting_joint > 0 ? std::to_string(m.servo_limiting_joint) : "")
-       << "," << err << "\n";
+       << "," << o(m.reached_meet_ms) << "," << err << "\n";
   }
   return os.str();
 }
@@ -273,6 +285,10 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"blocked_blockable", v.blocked_blockable},
         {"block_rate_blockable", v.blockable ? json(double(v.blocked_blockable) / v.blockable) : json(nullptr)},
         {"contact_after_limit_ms", spread(v.contact_after_limit_ms)},
+        {"reached", v.reached_runs ? json{{"runs", v.reached_runs}, {"met", v.reached_met},
+                                          {"after_limit_ms", spread(v.reached_after_limit_ms)},
+                                          {"contact_after_ms", spread(v.contact_after_reached_ms)}}
+                                   : json(nullptr)},
         {"by_kind", [&] {
            json k = json::object();
            for (const auto& [name, n] : v.by_kind)
@@ -409,6 +425,22 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                     "%.0f mm up the attacker's (medians)\n",
                     v.hit_after_meeting, percentile(v.passed_defender_mm, 50), percentile(v.passed_attacker_mm, 50));
       os << line;
+    }
+    if (v.reached_runs > 0) {  // sim.reach_samples: what one constant command reaches (docs/limit.md)
+      std::snprintf(line, sizeof line, "    one command: met the blade in %d of %d attacks", v.reached_met,
+                    v.reached_runs);
+      os << line;
+      if (!v.reached_after_limit_ms.empty()) {
+        std::snprintf(line, sizeof line, ", a median %.1f ms after the limit",
+                      percentile(v.reached_after_limit_ms, 50));
+        os << line;
+      }
+      if (!v.contact_after_reached_ms.empty()) {
+        std::snprintf(line, sizeof line, "; this defender met it a median %.1f ms later",
+                      percentile(v.contact_after_reached_ms, 50));
+        os << line;
+      }
+      os << "\n";
     }
     if (!v.servo_scale.empty()) {  // physics: how far the servo scaled the commands (docs/referee.md)
       const auto most = std::max_element(v.servo_joint.begin(), v.servo_joint.end());

@@ -87,6 +87,11 @@ RunMetrics compute_metrics(const RunResult& r) {
     m.limit_reaction_ms = r.limit_reaction * 1e3;
     m.limit_wall_ms = r.limit->wall_time * 1e3;
     m.limit_evaluations = r.limit->evaluations;
+    if (r.limit->reached) {
+      m.reached_computed = true;
+      m.reached_meet_ms = ms(r.limit->reached->meet);
+      m.reached_rollouts = r.limit->reached->rollouts;
+    }
   }
   m.visible_fraction = r.visible_fraction();
   m.tip_visible_fraction = r.frames ? double(r.frames_tip_seen) / r.frames : 0.0;

@@ -58,6 +58,7 @@ std::string record_to_json_line(const RunRecord& r) {
   if (m.limit_computed)
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
+  if (m.reached_computed) j["reached"] = {opt(m.reached_meet_ms), m.reached_rollouts};
   return j.dump() + "\n";
 }
 
@@ -137,6 +138,12 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
       m.limit_reaction_ms = l.at(2);
       m.limit_wall_ms = l.at(3);
       m.limit_evaluations = l.at(4);
+    }
+    if (j.contains("reached")) {
+      const auto& r = j.at("reached");
+      m.reached_computed = true;
+      m.reached_meet_ms = opt_from(r.at(0));
+      m.reached_rollouts = r.at(1);
     }
     update_distributions(&m);
     return true;

@@ -89,6 +89,7 @@ std::string attack_key(const Scenario& s, const PhysicalLimitOptions* lo) {
   const SimSettings& m = s.sim;
   add(m.end), add(m.dt), add(m.blade_radius), add(m.hit_radius), add(static_cast<double>(m.referee));
   add(m.physics_dt), add(m.servo_hz), add(m.blade_friction), add(m.contact_time);
+  add(m.reach_samples);
   if (lo) {
     k += "limit;", add(lo->reaction), add(lo->random_starts), add(lo->tolerance), add(lo->seed);
     add(lo->acceleration), add(lo->acceleration_samples), add(lo->acceleration_margin);
@@ -164,7 +165,11 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
       const auto start = Clock::now();
       r.undefended_hit_time = undefended_hit_time(s);
       r.world_time += std::chrono::duration<double>(Clock::now() - start).count();
-      if (o.physical_limit) r.limit = physical_limit(s, r.undefended_hit_time, lo);
+      if (o.physical_limit) {
+        r.limit = physical_limit(s, r.undefended_hit_time, lo);
+        if (s.sim.reach_samples > 0)
+          r.limit->reached = reached_meet(s, lo.reaction, r.limit->horizon, s.sim.reach_samples);
+      }
       if (o.reuse_attack_facts) attack_cache().put(key, {r.undefended_hit_time, r.limit});
     }
   }

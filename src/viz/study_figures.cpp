@@ -30,7 +30,7 @@ constexpr const char* kMedianColour = "#111111";
 
 struct VariantSamples {
   int runs = 0, valid = 0, blocked = 0;
-  std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms, limit_ms;
+  std::vector<double> joint[5], tip, base, rhe, rhc, cycle, contact_ms, undefended_ms, limit_ms, reached_ms;
   // Where the blades first met (ms before the undefended hit, mm up the attacker's blade), in
   // the runs blocked and in those hit after the meeting.
   std::vector<std::pair<double, double>> met_blocked, met_hit;
@@ -56,6 +56,7 @@ std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<Run
     if (m.outcome == Outcome::kBlocked && m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
     if (m.undefended_hit_time_ms) v.undefended_ms.push_back(*m.undefended_hit_time_ms);
     if (m.limit_earliest_block_ms) v.limit_ms.push_back(*m.limit_earliest_block_ms);
+    if (m.reached_meet_ms) v.reached_ms.push_back(*m.reached_meet_ms);
     if (m.first_touch && m.undefended_hit_time_ms && m.outcome != Outcome::kTimeout) {
       const std::pair<double, double> p{*m.undefended_hit_time_ms - m.first_touch->time_ms, m.first_touch->attacker_mm};
       (m.outcome == Outcome::kBlocked ? v.met_blocked : v.met_hit).push_back(p);
@@ -196,6 +197,7 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
   // Every variant faces the same attacks: the first variant's undefended hits and limits suffice.
   const std::string undefended = histogram(vs.empty() ? std::vector<double>{} : vs[0].undefended_ms, 0.0);
   const std::string limit = histogram(vs.empty() ? std::vector<double>{} : vs[0].limit_ms, 0.0);
+  const std::string reached = histogram(vs.empty() ? std::vector<double>{} : vs[0].reached_ms, 0.0);
   std::vector<std::string> bars(V);
   for (int v = 0; v < V; ++v) {
     const double offset = (v - 0.5 * (V - 1)) * 0.8 * bin / V;
@@ -223,6 +225,11 @@ Figure contact_time(const StudySpec& spec, const std::vector<VariantSamples>& vs
     fig.data.push_back({"lim", limit});
     b << ", \\\n     $lim using ($1-" << 0.5 * bin << "):2 with steps lw 2 dt 3 lc rgb '#000000' title "
       << quote("the earliest any defender could meet the blade (physical limit)");
+  }
+  if (!vs.empty() && !vs[0].reached_ms.empty()) {  // sim.reach_samples: a meeting that happens
+    fig.data.push_back({"rea", reached});
+    b << ", \\\n     $rea using ($1-" << 0.5 * bin << "):2 with steps lw 2 lc rgb '#000000' title "
+      << quote("the earliest one constant command met it (sim.reach_samples)");
   }
   b << "\n";
   fig.body = b.str();

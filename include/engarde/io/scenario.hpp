@@ -75,6 +75,10 @@ struct SimSettings {
   /// the same (docs/limit.md), s. Unset: one camera frame period plus one T_int (the first frame
   /// must arrive, the first cycle must run on it); Scenario::reaction_time() resolves it.
   std::optional<double> reaction;
+  /// `sim.reach_samples`: with the physical limit, also search this many constant commands
+  /// (and as many refining steps) for the earliest meeting one command reaches in this world
+  /// (ReachedMeet, docs/limit.md); 0 (the default): no search
+  int reach_samples = 0;
 };
 
 struct Scenario {

@@ -44,6 +44,11 @@ struct RunMetrics {
   std::optional<double> limit_earliest_block_ms;
   double limit_reaction_ms = 0.0, limit_wall_ms = 0.0;
   int limit_evaluations = 0;
+  /// The earliest meeting one constant command reaches (sim.reach_samples; ReachedMeet): searched
+  /// for this run, and its first touch when a command met the blade; the commands simulated.
+  bool reached_computed = false;
+  std::optional<double> reached_meet_ms;
+  int reached_rollouts = 0;
   /// Physics: the defender servo's scale from the reaction to the first contact
   /// (RunResult::servo_scales): its median, the share of those steps scaled below 1, and the joint
   /// (1-6) that set the scale in most of them with its share of them. Nothing / 0 under touch.

@@ -28,6 +28,7 @@
 
 #include "engarde/io/scenario.hpp"
 #include "engarde/simulation/contact.hpp"
+#include "engarde/simulation/reached_meet.hpp"
 
 namespace engarde {
 
@@ -111,6 +112,9 @@ struct PhysicalLimit {
   double witness_distance = 0.0;  ///< between the blade axes at the witness, m (<= 2 r)
   AccelerationBound acceleration;  ///< what the box assumed (limit_acceleration)
   CoupledBound coupled;            ///< what the coupled bound assumed (limit_coupling; inactive: none)
+  /// The earliest meeting one constant command reaches (sim.reach_samples > 0; simulate()
+  /// fills it beside the limit): earliest_block <= the earliest meeting <= reached->meet
+  std::optional<ReachedMeet> reached;
   int evaluations = 0;   ///< times at which f(t) was solved
   int local_solves = 0;  ///< Ceres solves over all starts
   double wall_time = 0.0;  ///< s
