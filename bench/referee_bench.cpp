@@ -33,6 +33,7 @@
 #include "engarde/io/study.hpp"
 #include "engarde/simulation/physical_limit.hpp"
 #include "engarde/simulation/physics_world.hpp"
+#include "engarde/simulation/reached_meet.hpp"
 #include "engarde/simulation/referee.hpp"
 #include "engarde/simulation/study.hpp"
 #include "engarde/simulation/simulator.hpp"
@@ -206,6 +207,45 @@ BENCHMARK(BM_LimitOfStudy)
     ->ArgNames({"attacks", "acceleration"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
+
+// The one-command search (sim.reach_samples, docs/limit.md) of the first ten attacks under
+// physics, with range(0) samples: thread CPU per attack and per rollout, the median meeting and
+// how many attacks it met. Medians and p99 come from the ten attacks of one run.
+void BM_ReachedMeet(benchmark::State& state) {
+  const std::vector<engarde::Scenario> runs = attacks(true, 0);
+  const int samples = static_cast<int>(state.range(0));
+  std::vector<double> cpu, meet;
+  double rollouts = 0;
+  for (auto _ : state) {
+    cpu.clear();
+    meet.clear();
+    rollouts = 0;
+    for (const engarde::Scenario& s : runs) {
+      const double horizon = engarde::undefended_hit_time(s).value_or(s.sim.end);
+      const double t0 = thread_cpu_seconds();
+      const engarde::ReachedMeet r =
+          engarde::reached_meet(s, engarde::default_reaction_time(s), horizon, samples);
+      cpu.push_back(thread_cpu_seconds() - t0);
+      rollouts += r.rollouts;
+      if (r.meet) meet.push_back(*r.meet);
+    }
+  }
+  auto at = [](std::vector<double> v, double q) {
+    if (v.empty()) return -1.0;
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+  };
+  const double n = static_cast<double>(runs.size());
+  state.counters["cpu_ms_per_attack_median"] = at(cpu, 0.5) * 1e3;
+  state.counters["cpu_ms_per_attack_max"] = at(cpu, 1.0) * 1e3;
+  double total = 0;
+  for (double c : cpu) total += c;
+  state.counters["cpu_ms_per_rollout"] = total / rollouts * 1e3;
+  state.counters["rollouts_per_attack"] = rollouts / n;
+  state.counters["met"] = static_cast<double>(meet.size());
+  state.counters["median_meet_ms"] = at(meet, 0.5) * 1e3;
+}
+BENCHMARK(BM_ReachedMeet)->Arg(64)->Arg(256)->ArgName("samples")->Unit(benchmark::kMillisecond)->Iterations(1);
 
 // The judged world alone: each of the ten attacks against a still defender up to its hit or
 // sim.end (the undefended replay), in thread CPU time, building the world included, with every

@@ -532,15 +532,7 @@ scenario = "example1.toml"
 set = ["camera.noise_px=1", "sim.referee=\"physics\"", "controller.solver=\"sqp\"",
        "controller.sqp_iterations=1", "controller.sqp_retry=\"none\"", "sim.hit_radius_mm=50",
        "sim.reaction_ms=20"]
-[attacks]
-kind = "generated"
-count = 6
-seed = 2026
-hit_min_ms = 150
-hit_max_ms = 300
-mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
-guard_clearance_mm = 80
-)" + test::variant_tables(variants));
+)" + test::generated_attacks_table(6) + test::variant_tables(variants));
 }
 
 TEST(PhysicalLimit, NoRunOfAStudyMeetsTheBladeBeforeItsLimit) {

@@ -28,15 +28,7 @@ std::vector<Scenario> attacks() {
   const StudySpec spec = test::study_from_text(std::string("name = \"reach\"\nscenario = \"") +
                                                ENGARDE_SOURCE_DIR + R"(/examples/example1.toml"
 set = ["sim.referee=\"physics\"", "sim.hit_radius_mm=50", "sim.reaction_ms=20"]
-[attacks]
-kind = "generated"
-count = 4
-seed = 2026
-hit_min_ms = 150
-hit_max_ms = 300
-mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }
-guard_clearance_mm = 80
-)" + test::variant_tables({{"oracle", {"defender.mode=\"oracle\""}}}));
+)" + test::generated_attacks_table(4) + test::variant_tables({{"oracle", {"defender.mode=\"oracle\""}}}));
   std::vector<Scenario> out;
   for (const StudyRun& r : expand_study(spec)) out.push_back(r.scenario);
   return out;

@@ -25,6 +25,15 @@ inline std::string toml_string(const std::string& s) {
   return out + "\"";
 }
 
+/// The [attacks] table of `count` generated attacks of every kind, hitting at 150-300 ms (seed
+/// 2026, 80 mm from the still guard), as the physics tests of the limit use them.
+inline std::string generated_attacks_table(int count) {
+  return "[attacks]\nkind = \"generated\"\ncount = " + std::to_string(count) +
+         "\nseed = 2026\nhit_min_ms = 150\nhit_max_ms = 300\n"
+         "mix = { direct = 0.25, feint = 0.25, accelerating = 0.25, disengage = 0.25 }\n"
+         "guard_clearance_mm = 80\n";
+}
+
 /// The [[variant]] tables of a study file: one per (name, its KEY=VALUE settings).
 inline std::string variant_tables(const std::vector<std::pair<std::string, std::vector<std::string>>>& variants) {
   std::string out;

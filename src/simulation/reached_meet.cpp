@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <random>
+#include <vector>
 
 #include "engarde/model/arm.hpp"
 #include "engarde/simulation/contact.hpp"
@@ -46,42 +47,50 @@ ReachedMeet reached_meet(const Scenario& s, double reaction, double horizon, int
   const auto start = std::chrono::steady_clock::now();
   const Vec6& umax = s.scene.defender.model.qdot_max;
   ReachedMeet out;
-  Rollout best;
-  best.closest = 1e9;
-  auto consider = [&](const Vec6& u) {
-    const Rollout r = roll(s, u, reaction, horizon);
-    ++out.rollouts;
-    if (r.score() < best.score()) {
-      best = r;
-      out.command = u;
-      return true;
-    }
-    return false;
+  struct Tried {
+    Vec6 u;
+    Rollout r;
   };
+  std::vector<Tried> tried;
+  tried.reserve(static_cast<size_t>(samples));
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> uni(-1.0, 1.0);
   for (int i = 0; i < samples; ++i) {
     Vec6 u;
     for (int j = 0; j < kJoints; ++j)
       u[j] = umax[j] * (i < 64 ? (((i >> j) & 1) ? 1.0 : -1.0) : uni(rng));
-    consider(u);
+    tried.push_back({u, roll(s, u, reaction, horizon)});
   }
-  // Pattern search around the best: move one joint's command by +-step of its limit.
-  double step = 0.25;
-  for (int budget = samples; budget > 0 && step >= 1.0 / 64;) {
-    bool moved = false;
-    for (int j = 0; j < kJoints && budget > 0; ++j)
-      for (double sign : {-1.0, 1.0}) {
-        Vec6 u = out.command;
-        u[j] = std::clamp(u[j] + sign * step * umax[j], -umax[j], umax[j]);
-        if (u[j] == out.command[j] || budget <= 0) continue;
-        --budget;
-        moved = consider(u) || moved;
-      }
-    if (!moved) step *= 0.5;
+  out.rollouts = samples;
+  // A pattern search from each of the best kStarts samples (the meeting time is far from convex
+  // in u: one start settles in a nearby valley), kStarts-th of the budget each: move one joint's
+  // command by +-step of its limit, halve the step when no move helps.
+  constexpr int kStarts = 4;
+  std::stable_sort(tried.begin(), tried.end(),
+                   [](const Tried& a, const Tried& b) { return a.r.score() < b.r.score(); });
+  Tried best = tried.empty() ? Tried{Vec6::Zero(), Rollout{}} : tried.front();
+  for (int k = 0; k < std::min<int>(kStarts, static_cast<int>(tried.size())); ++k) {
+    Tried at = tried[static_cast<size_t>(k)];
+    double step = 0.25;
+    for (int budget = samples / kStarts; budget > 0 && step >= 1.0 / 64;) {
+      bool moved = false;
+      for (int j = 0; j < kJoints && budget > 0; ++j)
+        for (double sign : {-1.0, 1.0}) {
+          Vec6 u = at.u;
+          u[j] = std::clamp(u[j] + sign * step * umax[j], -umax[j], umax[j]);
+          if (u[j] == at.u[j] || budget <= 0) continue;
+          --budget;
+          ++out.rollouts;
+          const Rollout r = roll(s, u, reaction, horizon);
+          if (r.score() < at.r.score()) at = {u, r}, moved = true;
+        }
+      if (!moved) step *= 0.5;
+    }
+    if (at.r.score() < best.r.score()) best = at;
   }
-  out.meet = best.meet;
-  out.closest = best.meet ? 0.0 : best.closest;
+  out.command = best.u;
+  out.meet = best.r.meet;
+  out.closest = best.r.meet ? 0.0 : best.r.closest;
   out.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

@@ -26,8 +26,9 @@ struct ReachedMeet {
 /// `horizon` (s: the undefended hit, else sim.end), each simulated in the scenario's referee
 /// world from Theta_0 at rest with the attack as scripted: `samples` commands (the 64 with
 /// every joint at one of its speed limits first, then seeded uniform ones), then a pattern
-/// search from the best (each joint's command moved by a quarter of its limit, halved down to
-/// 1/64 when no move helps, at most `samples` more rollouts). Deterministic for a seed.
+/// search from each of the best four (each joint's command moved by a quarter of its limit,
+/// halved down to 1/64 when no move helps, a quarter of `samples` rollouts each).
+/// Deterministic for a seed.
 ReachedMeet reached_meet(const Scenario& s, double reaction, double horizon, int samples,
                          unsigned seed = 1);
 
