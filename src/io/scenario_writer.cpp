@@ -87,9 +87,12 @@ std::string describe(const Scenario& s) {
      << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
      << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm, command rate "
      << std::defaultfloat << k.gamma_rate << ", slack weights " << k.slack_weight << " / box "
-     << k.box_slack_weight << ", torque rows "
-     << (k.torque_rows ? "on, servo lead " + std::to_string(k.servo_lead * 1e3) + " ms" : std::string("off"))
-     << std::fixed << "\n";
+     << k.box_slack_weight << ", torque rows ";
+  if (k.torque_rows)
+    os << "on, servo lead " << k.servo_lead * 1e3 << " ms";
+  else
+    os << "off";
+  os << std::fixed << "\n";
   os << "defender   mode " << to_string(s.defender.mode) << ", T_int "
      << s.defender.t_int * 1e3 << " ms, seed " << s.defender.seed << ", command accel max ["
      << std::defaultfloat << (s.defender.command_accel_max * kRadToDeg).transpose() << std::fixed
@@ -111,7 +114,10 @@ std::string describe(const Scenario& s) {
      << ", physics step " << s.sim.physics_dt * 1e3 << " ms, servo " << s.sim.servo_hz
      << " Hz, blade friction " << s.sim.blade_friction << ", contact time "
      << s.sim.contact_time * 1e3 << " ms; link masses [" << dyn.link_mass.transpose() << "] kg, torque limits ["
-     << dyn.torque_max.transpose() << "] N m, sword " << dyn.sword_mass << " kg\n";
+     << dyn.torque_max.transpose() << "] N m, sword " << dyn.sword_mass << " kg";
+  if (s.sim.reach_samples > 0)
+    os << "; the limit also searches " << s.sim.reach_samples << " constant commands (sim.reach_samples)";
+  os << "\n";
   // Every key with its resolved value, defaults included, in the file's own units: to_toml
   // writes them all (it is what `run --out` saves), so nothing can be left out here.
   os << "\nresolved scenario (every key, defaults included):\n" << to_toml(s);
