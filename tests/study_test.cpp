@@ -184,6 +184,30 @@ TEST(StudyOutput, TheDefenderServosScaleIsSummedUpPerVariant) {
   EXPECT_EQ(table.find("defender servo", table.find("defender servo") + 1), std::string::npos);
 }
 
+// engarde study --set: a study key changes the study; a scenario key applies to every run, after
+// the study's and the variant's settings (so it wins over both); a bad one names itself.
+TEST(StudySpec, ACommandLineScenarioKeyAppliesToEveryRunLast) {
+  const std::string text = std::string(kSmallStudy) +
+                           "[[variant]]\nname = \"own\"\nset = [\"sim.reach_samples=3\"]\n";
+  const StudySpec spec =
+      test::study_from_text(text, {{"sim.reach_samples", "16"}, {"attacks.count", "2"}});
+  EXPECT_EQ(spec.generator.count, 2);
+  ASSERT_GE(spec.variants.size(), 2u);
+  for (const StudyVariant& v : spec.variants) {
+    ASSERT_FALSE(v.set.empty());
+    EXPECT_EQ(v.set.back().key, "sim.reach_samples");
+  }
+  const std::vector<StudyRun> runs = expand_study(spec);
+  ASSERT_FALSE(runs.empty());
+  for (const StudyRun& r : runs) EXPECT_EQ(r.scenario.sim.reach_samples, 16) << spec.variants[r.variant].name;
+  try {
+    test::study_from_text(kSmallStudy, {{"sim.reach_sample", "16"}});
+    ADD_FAILURE() << "a misspelt scenario key loaded";
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("sim.reach_sample"), std::string::npos) << e.what();
+  }
+}
+
 // The one-command search per variant (sim.reach_samples): summary.json's `reached` counts the
 // runs searched and met, spreads the meeting after the limit and the contact after the meeting;
 // the table says the same; a variant with no search has neither.

@@ -72,7 +72,17 @@ StudySpec load_study(const std::string& path, const std::vector<Override>& cli) 
   spec.name = std::filesystem::path(path).stem().string();
   toml::table root = parse_toml(read_file(path, "study"), path);
   Ctx c{path, {}, {}, nullptr};
-  for (const auto& o : cli) apply_override(root, o, c);
+  // A command-line key of the study file (name, scenario, set, attacks.*, variant) overrides it
+  // there; any other is a scenario key, applied to every run after the study's and the
+  // variant's settings (engarde study --set sim.reach_samples=256).
+  std::vector<Override> every_run;
+  for (const auto& o : cli) {
+    const std::string top = o.key.substr(0, o.key.find('.'));
+    if (top == "name" || top == "scenario" || top == "set" || top == "attacks" || top == "variant")
+      apply_override(root, o, c);
+    else
+      every_run.push_back(o);
+  }
   if (auto n = take(c, root, "", "name")) {
     if (auto s = n->as_string()) spec.name = s->get();
     else c.fail("name", n, "expected a string, got " + show(*n));
@@ -150,6 +160,7 @@ StudySpec load_study(const std::string& path, const std::vector<Override>& cli) 
     spec.variants.push_back({"base", {}});
   }
   report_unknown(c, root, "");
+  for (auto& v : spec.variants) v.set.insert(v.set.end(), every_run.begin(), every_run.end());
 
   // Fail now, not in run 137: every variant must give a valid scenario.
   for (const auto& v : spec.variants) {

@@ -65,7 +65,9 @@ struct StudySpec {
 };
 
 /// @brief Read a study file; throws ScenarioError naming file, line and key. Every variant's
-/// scenario is loaded once here, so a bad key fails before any run starts.
+/// scenario is loaded once here, so a bad key fails before any run starts. An override of a
+/// study key (name, scenario, set, attacks.*, variant) changes the study; any other is a
+/// scenario key and is appended to every variant's `set`, so it applies to every run last.
 StudySpec load_study(const std::string& path, const std::vector<Override>& overrides = {});
 
 /// @brief Whether `path` is a study file (it has an [attacks] table) rather than a scenario;
