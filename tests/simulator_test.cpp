@@ -84,6 +84,36 @@ TEST(Simulator, ClosedLoopBlocksExample2WithinBounds) {
 // Under physics every step from the reaction to the first contact records the defender servo's
 // scale, and the run's metrics and summary report it: the median among the recorded scales, the
 // share scaled down, and the joint (1-6) that set it most; under touch there is no servo.
+// controller.torque_rows: under physics the simulator hands the Defender the arm's inertia each
+// cycle, so the rows change the plans; under touch there is none, the rows stay open and the run
+// is the same as without them.
+TEST(Simulator, TorqueRowsGetTheArmsInertiaUnderPhysicsOnly) {
+  for (Referee referee : {Referee::kPhysics, Referee::kTouch}) {
+    Scenario s = test::example1();
+    s.sim.referee = referee;
+    s.sim.reaction = 0.020;
+    s.sim.end = 0.12;
+    s.defender.mode = DefenderMode::kOracle;
+    s.controller.solver = RhcSolver::kSqp;
+    s.controller.sqp_iterations = 1;
+    SimOptions so;
+    so.physical_limit = false;
+    so.record_trajectory = true;
+    const RunResult off = simulate(s, so);
+    s.controller.torque_rows = true;
+    const RunResult on = simulate(s, so);
+    ASSERT_EQ(on.trajectory.size(), off.trajectory.size());
+    double apart = 0.0;
+    for (size_t k = 0; k < on.trajectory.size(); ++k)
+      apart = std::max(apart, (on.trajectory[k].ud - off.trajectory[k].ud).cwiseAbs().maxCoeff());
+    if (referee == Referee::kPhysics) {
+      EXPECT_GT(apart, 0.1) << "the rows changed no command";
+    } else {
+      EXPECT_EQ(apart, 0.0) << "the touch arm has no inertia: the rows must stay open; apart " << apart;
+    }
+  }
+}
+
 TEST(Simulator, PhysicsRunsReportTheDefenderServosScale) {
   Scenario s = test::example1();
   s.sim.referee = Referee::kPhysics;

@@ -129,21 +129,26 @@ struct Rhc::Impl {
   // The previous cycle's multipliers moved to the new time: node k of this solve is node
   // k + shift of the last one; nodes past its end take the last node's multipliers.
   void shift_multipliers(double t) {
-    const int N = problem.steps(), m = problem.num_constraints();
+    const int N = problem.steps();
     if (!have_lambda) {
       std::fill(lambda.begin(), lambda.end(), 0.0);
       return;
     }
     const int shift = std::max(0, static_cast<int>(std::lround((t - plan.t0) / settings.t_disc)));
-    const int per_node = (m - 6 * N - 2) / N;
+    // Each step's rows take the multipliers of the step `shift` later (the last one's repeat):
+    // the speed rows, the node rows and the torque rows (RhcProblem's row layout).
+    const int per_node = problem.rows_per_node(), torque = problem.first_torque_row();
     for (int k = 0; k < N; ++k) {
       const int from = std::min(k + shift, N - 1);
       for (int j = 0; j < 6; ++j) lambda[6 * k + j] = lambda_prev[6 * from + j];
       for (int r = 0; r < per_node; ++r)
         lambda[6 * N + k * per_node + r] = lambda_prev[6 * N + from * per_node + r];
+      if (problem.has_torque_rows())
+        for (int j = 0; j < 6; ++j) lambda[torque + 6 * k + j] = lambda_prev[torque + 6 * from + j];
     }
-    lambda[m - 2] = lambda_prev[m - 2];
-    lambda[m - 1] = lambda_prev[m - 1];
+    const int e = problem.epigraph_row();
+    lambda[e] = lambda_prev[e];
+    lambda[e + 1] = lambda_prev[e + 1];
   }
 
   // One SQP run from the commands `u` (and the multipliers in `lambda`); true when it produced

@@ -238,7 +238,8 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
 
     if (k % cycle_every == 0 && k < steps) {
       const AttackerEstimate truth = truth_at(s, *world, t);
-      const ArmInertia inertia = world->defender_inertia();
+      // The arm's dynamics, for the plans' torque rows only (the controller reads nothing else).
+      const ArmInertia inertia = s.controller.torque_rows ? world->defender_inertia() : ArmInertia{};
       const auto start = Clock::now();
       const DefenderStep& step =
           defender.step(t, qd, world->defender_qdot(), delivered,

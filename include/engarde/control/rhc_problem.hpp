@@ -76,6 +76,11 @@ class RhcProblem {
   /// row first_torque_row() + 6 k + j bounds step k's joint j.
   bool has_torque_rows() const { return torque_; }
   int first_torque_row() const { return epigraph_ + 2; }
+  /// @brief The row layout: rows 0 .. 6N - 1 are the speed rows (step k's joint j at 6 k + j),
+  /// node k's (1..N) plane and box rows start at 6 N + (k - 1) rows_per_node(), the two
+  /// epigraph rows at epigraph_row(), then the torque rows.
+  int rows_per_node() const { return rows_per_node_; }
+  int epigraph_row() const { return epigraph_; }
   int num_variables() const { return n_; }
   int num_constraints() const { return m_; }
   int nnz_jacobian() const { return nnz_; }
