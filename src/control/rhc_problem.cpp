@@ -237,28 +237,29 @@ void RhcProblem::bounds(double* x_l, double* x_u, double* g_l, double* g_u) cons
   for (int k = 0; torque_ && k < N_; ++k)
     for (int j = 0; j < 6; ++j) {
       const int r = first_torque_row() + 6 * k + j;
-      if (!inertia_.known) {
+      if (!inertia_known_) {
         g_l[r] = -kInf;
         g_u[r] = kInf;
         continue;
       }
       const double reach = 1e3 * ((k + 0.5) * dt_ + settings_.servo_lead) / tmax[j];
-      g_l[r] = std::min(0.0, -tmax[j] - inertia_.bias[j]) * reach;
-      g_u[r] = std::max(0.0, tmax[j] - inertia_.bias[j]) * reach;
+      g_l[r] = std::min(0.0, -tmax[j] - torque_bias_[j]) * reach;
+      g_u[r] = std::max(0.0, tmax[j] - torque_bias_[j]) * reach;
     }
 }
 
 void RhcProblem::set_inertia(const ArmInertia& in) {
-  inertia_ = in;
-  if (!in.mass.allFinite() || !in.bias.allFinite()) inertia_.known = false;
+  if (!torque_) return;  // no rows: nothing reads it
+  inertia_known_ = in.known && in.mass.allFinite() && in.bias.allFinite();
+  torque_bias_ = inertia_known_ ? in.bias : Vec6::Zero();
   torque_rows_.setZero();
   torque_off_.setZero();
-  if (!torque_ || !inertia_.known) return;
+  if (!inertia_known_) return;
   const ArmModel& m = scene_.defender.model;
   // Rows 1e3 M / torque_max per unit of speed; the measured velocity, within the speed limits
   // (so that holding it keeps every row), is the constant part.
   const Vec6 v0 = v0_.cwiseMax(-m.qdot_max).cwiseMin(m.qdot_max);
-  for (int j = 0; j < 6; ++j) torque_rows_.row(j) = (1e3 / m.dynamics.torque_max[j]) * inertia_.mass.row(j);
+  for (int j = 0; j < 6; ++j) torque_rows_.row(j) = (1e3 / m.dynamics.torque_max[j]) * in.mass.row(j);
   torque_off_ = torque_rows_ * v0;
 }
 

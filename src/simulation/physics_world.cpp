@@ -113,13 +113,10 @@ void PhysicsWorld::dynamics(Side side, const Vec6& q, const Vec6& qdot, Eigen::M
   mj_comPos(m_, d_);
   mj_crb(m_, d_);     // the joint-space inertia qM
   mj_comVel(m_, d_);
-  std::vector<mjtNum> full(static_cast<size_t>(m_->nv * m_->nv)), b(static_cast<size_t>(m_->nv));
+  std::vector<mjtNum> b(static_cast<size_t>(m_->nv));
   mj_rne(m_, d_, 0, b.data());  // M qddot + bias with qddot = 0: the bias forces
-  mj_fullM(m_, full.data(), d_->qM);
-  for (int i = 0; i < kJoints; ++i) {
-    (*bias)[i] = b[static_cast<size_t>(o + i)];
-    for (int j = 0; j < kJoints; ++j) (*M)(i, j) = full[static_cast<size_t>((o + i) * m_->nv + o + j)];
-  }
+  for (int i = 0; i < kJoints; ++i) (*bias)[i] = b[static_cast<size_t>(o + i)];
+  *M = mass_block(side);
   stage1_done_ = false;
   remember_gap();
 }
@@ -151,18 +148,24 @@ ArmInertia PhysicsWorld::inertia(Side side) {
     stage1();  // qM and qfrc_bias of this state (a fine step leaves the previous one's)
     stage1_done_ = true;
   }
-  // The arms are separate trees: M is block diagonal, each arm's block its own 6 dofs.
-  const int nv = m_->nv, o = static_cast<int>(side) * kJoints;
-  mjtNum full[4 * kJoints * kJoints];
-  if (nv != 2 * kJoints) throw std::logic_error("PhysicsWorld: the model has other dofs than the arms'");
-  mj_fullM(m_, full, d_->qM);
+  const int o = static_cast<int>(side) * kJoints;
   ArmInertia out;
-  for (int i = 0; i < kJoints; ++i) {
-    for (int j = 0; j < kJoints; ++j) out.mass(i, j) = full[(o + i) * nv + o + j];
-    out.bias[i] = d_->qfrc_bias[o + i];
-  }
+  out.mass = mass_block(side);
+  for (int i = 0; i < kJoints; ++i) out.bias[i] = d_->qfrc_bias[o + i];
   out.known = true;
   return out;
+}
+
+Mat6 PhysicsWorld::mass_block(Side side) const {
+  // The arms are separate trees: M is block diagonal, each arm's block its own 6 dofs.
+  const int nv = m_->nv, o = static_cast<int>(side) * kJoints;
+  if (nv != 2 * kJoints) throw std::logic_error("PhysicsWorld: the model has other dofs than the arms'");
+  mjtNum full[4 * kJoints * kJoints];
+  mj_fullM(m_, full, d_->qM);
+  Mat6 M;
+  for (int i = 0; i < kJoints; ++i)
+    for (int j = 0; j < kJoints; ++j) M(i, j) = full[(o + i) * nv + o + j];
+  return M;
 }
 
 Vec6 PhysicsWorld::torque(Side side) const {

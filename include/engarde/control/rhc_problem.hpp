@@ -202,8 +202,11 @@ class RhcProblem {
   int N_ = 0, n_ = 0, m_ = 0, nnz_ = 0, rows_per_node_ = 0, slacks_per_node_ = 0;
   int epigraph_ = 0;  // the first of the two epigraph rows (the torque rows follow them)
   bool torque_ = false;
-  ArmInertia inertia_;  // the defender's dynamics at node 0 (controller.torque_rows)
-  // Step k's torque row j: 1e3 / torque_max_j [M (q[k+1] - q[k]) / T_disc]_j - torque_off_[j].
+  // controller.torque_rows, from the defender's dynamics at node 0: whether they were given, the
+  // bias torques the bounds keep room for, and step k's row j as
+  // 1e3 / torque_max_j [M (q[k+1] - q[k]) / T_disc]_j - torque_off_[j].
+  bool inertia_known_ = false;
+  Vec6 torque_bias_ = Vec6::Zero();
   Mat6 torque_rows_ = Mat6::Zero();
   Vec6 torque_off_ = Vec6::Zero();
   double dt_ = 0.0;

@@ -151,6 +151,8 @@ class PhysicsWorld {
   void servo_torques();
   // The servos' acceleration asked for, both arms (rad/s^2, 12), and the torques M acc (12).
   void servo_demand(double* acc, double* tau) const;
+  // The arm's 6 x 6 block of MuJoCo's joint-space inertia qM as last computed (mj_crb).
+  Mat6 mass_block(Side side) const;
   // The largest s in [0, 1] that keeps bias + s tau within one arm's torque limits.
   ServoScale torque_scale(int side, const double* tau) const;
   bool blades_touch() const;
