@@ -1,5 +1,7 @@
 #include "engarde/report/study_output.hpp"
 
+#include "engarde/report/paired.hpp"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -198,6 +200,50 @@ bool baseline_blocks_too_many(const VariantTotals& v) {
   return valid > 0 && v.blocked > kBaselineBound * valid;
 }
 
+// Every pair of variants on the attacks both ran (paired.hpp), by name.
+json paired_json(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  json out = json::array();
+  for (const PairedComparison& c : paired_comparisons(static_cast<int>(spec.variants.size()), records))
+    out.push_back({{"a", spec.variants[c.a].name}, {"b", spec.variants[c.b].name}, {"attacks", c.attacks},
+                   {"both", c.both}, {"a_only", c.a_only}, {"b_only", c.b_only}, {"neither", c.neither},
+                   {"p_value", c.p_value}});
+  return out;
+}
+
+// The table's paired lines: the variants in order of blocks (the study's order among equals),
+// each against the next, so a reader sees which steps of the ranking the attacks resolve.
+std::string paired_lines(const StudySpec& spec, const std::vector<RunRecord>& records,
+                         const std::vector<VariantTotals>& t) {
+  const int n = static_cast<int>(spec.variants.size());
+  if (n < 2) return "";
+  const std::vector<PairedComparison> pairs = paired_comparisons(n, records);
+  auto pair_of = [&](int a, int b) {  // the comparison of a and b, as (first, second) = (a, b)
+    PairedComparison c = pairs.at(0);
+    for (const PairedComparison& p : pairs)
+      if ((p.a == a && p.b == b) || (p.a == b && p.b == a)) c = p;
+    if (c.a != a) {
+      std::swap(c.a, c.b);
+      std::swap(c.a_only, c.b_only);
+    }
+    return c;
+  };
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return t[x].blocked > t[y].blocked; });
+  std::string out = "  paired on the same attacks (exact two-sided McNemar test), in order of blocks:\n";
+  char line[512];
+  for (int i = 0; i + 1 < n; ++i) {
+    const PairedComparison c = pair_of(order[i], order[i + 1]);
+    if (c.attacks == 0) continue;
+    const char* a = spec.variants[c.a].name.c_str();
+    const char* b = spec.variants[c.b].name.c_str();
+    std::snprintf(line, sizeof line, "    %s %d vs %s %d: %d blocked by %s alone, %d by %s alone, p = %.2g\n", a,
+                  c.both + c.a_only, b, c.both + c.b_only, c.a_only, a, c.b_only, b, c.p_value);
+    out += line;
+  }
+  return out;
+}
+
 }  // namespace
 
 std::pair<double, double> wilson95(int k, int n) {
@@ -341,7 +387,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                               {"line_clearance_mm", 1e3 * spec.generator.line_clearance},
                                               {"guard_spread_deg", kRadToDeg * spec.generator.guard_spread}}
                                        : json{{"kind", "scenarios"}, {"files", spec.attack_scenarios}}},
-            {"variants", variants}};
+            {"variants", variants},
+            {"paired", paired_json(spec, records)}};
   return j.dump(2) + "\n";
 }
 
@@ -455,6 +502,7 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
       os << line;
     }
   }
+  os << paired_lines(spec, records, t);
   return os.str();
 }
 
