@@ -666,6 +666,34 @@ TEST(RhcProblem, Phi3IsSkippedWhenGamma3IsZero) {
 
 // The transcription: u[k] = (Theta[k+1] - Theta[k]) / T_disc reproduces the commands it was
 // built from, and x_from_commands clamps commands to the speed bounds.
+// controller.attacker_decay: the plans' attacker at node k is Theta_a + T_a (1 - exp(-tau / T_a))
+// u_a, tau = k T_disc (the constant-velocity line Theta_a + tau u_a with T_a = 0, the paper's):
+// it leaves along that line and falls short of it, reaching 0.47 of the line at the end
+// of the default horizon with the default 60 ms.
+TEST(RhcProblem, TheAttackersPredictionDecaysWithItsTimeConstant) {
+  std::mt19937 rng(test_seed() + 12);
+  for (double ta : {0.0, 0.06}) {
+    ControllerSettings s = example1().controller;
+    s.attacker_decay = ta;
+    s.t_con = 0.104;
+    s.t_disc = 0.008;
+    RhcProblem p(example1().scene, s);
+    std::mt19937 r(rng);  // the same case for both
+    const RandomCase c = random_case(p, r, false);
+    for (int k = 0; k <= p.steps(); ++k) {
+      const double tau = k * s.t_disc, reach = ta > 0 ? ta * (1 - std::exp(-tau / ta)) : tau;
+      const SwordPoints sp = sword_points(example1().scene.attacker, c.in.q_attacker + reach * c.in.qdot_attacker);
+      EXPECT_LT((p.attacker_tip(k) - sp.tip).norm(), 1e-12) << ta << " " << k;
+      EXPECT_LT((p.attacker_base(k) - sp.base).norm(), 1e-12) << ta << " " << k;
+    }
+    if (ta > 0) {
+      const double end = ta * (1 - std::exp(-s.t_con / ta)) / s.t_con;
+      EXPECT_GT(end, 0.45);
+      EXPECT_LT(end, 0.5);
+    }
+  }
+}
+
 TEST(RhcProblem, CommandsRoundTripAndClamp) {
   RhcProblem p(example1().scene, example1().controller);
   RhcInput in;

@@ -281,6 +281,24 @@ TEST(Scenario, TorqueRowKeysRoundTripAndAreChecked) {
   EXPECT_NE(f.find("controller.servo_lead_ms: expected a number >= 0"), std::string::npos) << f;
 }
 
+// controller.attacker_decay_ms (docs/controller.md, "The attacker's prediction"): 60 ms by
+// default, 0 (the paper's constant velocity) in Examples 1 and 2, read, written back, described,
+// and named when negative.
+TEST(Scenario, AttackerDecayRoundTripsAndIsChecked) {
+  EXPECT_DOUBLE_EQ(load_scenario("examples/guard.toml").controller.attacker_decay, 0.06);
+  EXPECT_EQ(test::example1().controller.attacker_decay, 0.0);
+  EXPECT_EQ(load_scenario("examples/example2.toml").controller.attacker_decay, 0.0);
+  const Scenario a = load_scenario("examples/example1.toml", {{"controller.attacker_decay_ms", "35"}});
+  EXPECT_NEAR(a.controller.attacker_decay, 35e-3, 1e-15);
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_NEAR(b.controller.attacker_decay, 35e-3, 1e-15);
+  EXPECT_NE(describe(a).find("attacker's speed decaying over 35 ms"), std::string::npos) << describe(a);
+  EXPECT_NE(describe(test::example1()).find("attacker's speed held"), std::string::npos);
+  const std::string e = error_of(example_text(), {{"controller.attacker_decay_ms", "-5"}});
+  EXPECT_NE(e.find("controller.attacker_decay_ms: expected a number >= 0"), std::string::npos) << e;
+}
+
 // sim.reach_samples (the one-command search, docs/limit.md): off by default, read, written back,
 // and named when it is not a count.
 TEST(Scenario, ReachSamplesRoundTripAndAreChecked) {

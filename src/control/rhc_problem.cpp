@@ -105,10 +105,13 @@ void RhcProblem::set_state(const RhcInput& in) {
   v0_ = in.qdot_defender;
   u_applied_ = in.u_applied.allFinite() ? in.u_applied : Vec6::Zero();
   set_inertia(in.inertia);
-  // Attacker prediction with constant u_a over [t, t + T_con] (section V).
+  // Attacker prediction: u_a held over [t, t + T_con] (section V), or decaying with the time
+  // constant T_a (ControllerSettings::attacker_decay): Theta_a + T_a (1 - exp(-tau / T_a)) u_a.
   ArmFrames af;
+  const double ta = settings_.attacker_decay;
   for (int k = 0; k <= N_; ++k) {
-    const Vec6 qa = in.q_attacker + (k * dt_) * in.qdot_attacker;
+    const double tau = k * dt_;
+    const Vec6 qa = in.q_attacker + (ta > 0.0 ? ta * -std::expm1(-tau / ta) : tau) * in.qdot_attacker;
     forward_kinematics(scene_.attacker, qa, &af);
     const SwordPoints sp = sword_points(scene_.attacker, af);
     att_base_[k] = sp.base;

@@ -209,6 +209,7 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   k.b_min = vec<2>(c, ks, "controller", "b_min_mm", k.b_min, 1e-3);
   k.b_max = vec<2>(c, ks, "controller", "b_max_mm", k.b_max, 1e-3);
   k.target_margin = number(c, ks, "controller", "target_margin_mm", k.target_margin, 1e-3, kNonNegative);
+  k.attacker_decay = number(c, ks, "controller", "attacker_decay_ms", k.attacker_decay, 1e-3, kNonNegative);
   k.max_iterations = integer(c, ks, "controller", "max_iterations", k.max_iterations, 1, 100000);
   k.max_cpu_time = number(c, ks, "controller", "max_cpu_time_ms", k.max_cpu_time, 1e-3, kPositive);
   k.slack_weight = number(c, ks, "controller", "slack_weight", k.slack_weight, 1.0, kPositive);

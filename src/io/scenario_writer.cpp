@@ -85,7 +85,12 @@ std::string describe(const Scenario& s) {
   os << "controller formulation " << to_string(k.formulation) << ", T_con " << k.t_con * 1e3 << " ms, T_disc " << k.t_disc * 1e3 << " ms ("
      << k.steps() << " steps), gamma [" << std::defaultfloat << k.gamma1 << " " << k.gamma2 << " "
      << k.gamma3 << " " << k.gamma4 << std::fixed << "], b_min [" << k.b_min.transpose() * 1e3 << "] mm, b_max ["
-     << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm, command rate "
+     << k.b_max.transpose() * 1e3 << "] mm, target margin " << k.target_margin * 1e3 << " mm, attacker's speed ";
+  if (k.attacker_decay > 0)
+    os << "decaying over " << std::defaultfloat << k.attacker_decay * 1e3 << std::fixed << " ms";
+  else
+    os << "held";
+  os << ", command rate "
      << std::defaultfloat << k.gamma_rate << ", slack weights " << k.slack_weight << " / box "
      << k.box_slack_weight << ", torque rows ";
   if (k.torque_rows)
@@ -239,6 +244,7 @@ std::string to_toml(const Scenario& s) {
      << "\ngamma3 = " << num(k.gamma3) << "\ngamma4 = " << num(k.gamma4)
      << "\nb_min_mm = " << arr(k.b_min, 1e3) << "\nb_max_mm = " << arr(k.b_max, 1e3)
      << "\ntarget_margin_mm = " << num(k.target_margin * 1e3)
+     << "\nattacker_decay_ms = " << num(k.attacker_decay * 1e3)
      << "\nphi2 = \"" << (k.phi2_running ? "running" : "terminal") << "\""
      << "\nphi3 = \"" << to_string(k.phi3) << "\""
      << "\ngamma_meet = " << num(k.gamma_meet) << "\nparry_foible = " << num(k.parry_foible)

@@ -11,7 +11,9 @@
 ///    the piecewise-constant input is u[k] = (Theta_d[k+1] - Theta_d[k]) / T_disc, so
 ///    Theta_d[k+1] = Theta_d[k] + T_disc u[k] holds exactly and every nonlinear constraint at
 ///    node k depends on Theta_d[k] alone (a block-diagonal Jacobian);
-///  - the attacker is predicted with constant u_a: Theta_a[k] = Theta_a(t) + k T_disc u_a;
+///  - the attacker is predicted with constant u_a, Theta_a[k] = Theta_a(t) + k T_disc u_a, or with
+///    u_a decaying at the time constant T_a (ControllerSettings::attacker_decay):
+///    Theta_a[k] = Theta_a(t) + T_a (1 - exp(-k T_disc / T_a)) u_a;
 ///  - joint bounds are variable bounds; speed bounds are linear rows; the blocking-plane
 ///    (eq. hbp_cons) and box (eq. hbox_cons) rows are imposed at nodes 1..N; phi1 enters through
 ///    two epigraph rows at node N.

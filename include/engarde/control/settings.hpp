@@ -47,6 +47,13 @@ struct ControllerSettings {
   /// Every target at least this far on the far side of the blocking plane: h_bp(s) <= -margin
   /// (the paper's eq. hbp_cons has 0; docs/controller.md), m.
   double target_margin = 0.0;
+  /// The time constant with which the plans' prediction of the attacker's joint velocities
+  /// decays over the horizon, s: Theta_a(t + tau) = Theta_a + T_a (1 - exp(-tau / T_a)) u_a.
+  /// 0 holds u_a constant over the whole horizon, as the paper (section V; Examples 1 and 2 pin
+  /// it). An attack ends at its target and a feint turns, so the far end of a constant-velocity
+  /// line is where the attack is least likely to be (docs/controller.md, "The attacker's
+  /// prediction").
+  double attacker_decay = 0.06;
   /// phi2 (the swords' distance to the blocking plane) at t_f only, as the paper (false), or
   /// averaged over every node of the horizon (true, the default; docs/controller.md).
   bool phi2_running = true;
