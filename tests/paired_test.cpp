@@ -34,6 +34,8 @@ double binomial_two_sided(int a, int b) {
 TEST(Paired, McNemarIsTheBinomialTailOfTheDiscordantAttacks) {
   EXPECT_EQ(mcnemar_exact_p(0, 0), 1.0);
   EXPECT_DOUBLE_EQ(mcnemar_exact_p(5, 0), 0.0625);  // 2 / 2^5
+  EXPECT_EQ(mcnemar_exact_p(4, 3), 1.0);  // an even or off-by-one split is exactly no evidence
+  EXPECT_EQ(mcnemar_exact_p(6, 6), 1.0);
   for (int n = 1; n <= 50; ++n)
     for (int a = 0; a <= n; ++a) {
       const double p = mcnemar_exact_p(a, n - a), exact = binomial_two_sided(a, n - a);

@@ -12,7 +12,9 @@ namespace engarde {
 // binomial_distribution would be the library for it) is pulled in for ten lines.
 double mcnemar_exact_p(int a_only, int b_only) {
   const int n = a_only + b_only, k = std::min(a_only, b_only);
-  if (n <= 0) return 1.0;
+  // P(X <= k) >= 1/2 exactly when k >= (n - 1) / 2 (the binomial(n, 1/2) is symmetric): then p
+  // is 1, which the summed tail would give only to rounding.
+  if (n <= 0 || 2 * k + 1 >= n) return 1.0;
   const double log_half_n = n * std::log(0.5), lg_n1 = std::lgamma(n + 1.0);
   double tail = 0.0;
   for (int i = 0; i <= k; ++i)
