@@ -1,7 +1,5 @@
 #include "engarde/report/study_output.hpp"
 
-#include "engarde/report/paired.hpp"
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -9,6 +7,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
+
+#include "engarde/report/paired.hpp"
 
 namespace engarde {
 namespace {
@@ -217,10 +217,10 @@ std::string paired_lines(const StudySpec& spec, const std::vector<RunRecord>& re
   const int n = static_cast<int>(spec.variants.size());
   if (n < 2) return "";
   const std::vector<PairedComparison> pairs = paired_comparisons(n, records);
-  auto pair_of = [&](int a, int b) {  // the comparison of a and b, as (first, second) = (a, b)
-    PairedComparison c = pairs.at(0);
-    for (const PairedComparison& p : pairs)
-      if ((p.a == a && p.b == b) || (p.a == b && p.b == a)) c = p;
+  auto pair_of = [&](int a, int b) {  // the comparison of a and b, a first (pairs holds a < b)
+    PairedComparison c = *std::find_if(pairs.begin(), pairs.end(), [&](const PairedComparison& p) {
+      return p.a == std::min(a, b) && p.b == std::max(a, b);
+    });
     if (c.a != a) {
       std::swap(c.a, c.b);
       std::swap(c.a_only, c.b_only);
