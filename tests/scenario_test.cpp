@@ -314,6 +314,36 @@ TEST(Scenario, ReachSamplesRoundTripAndAreChecked) {
   }
 }
 
+// sim.replay_* (the perturbed replays, docs/referee.md): off by default, read, written back,
+// described, and named when out of range.
+TEST(Scenario, ReplayKeysRoundTripAndAreChecked) {
+  const Scenario d = test::example1();
+  EXPECT_EQ(d.sim.replay_samples, 0);
+  EXPECT_EQ(d.sim.replay_sd, 0.5);
+  EXPECT_NEAR(d.sim.replay_segment, 0.035, 1e-15);
+  EXPECT_EQ(d.sim.replay_window, ReplayWindow::kWhole);
+  const Scenario a = load_scenario("examples/example1.toml",
+                                   {{"sim.replay_samples", "30"}, {"sim.replay_sd", "0.25"},
+                                    {"sim.replay_segment_ms", "20"}, {"sim.replay_window", "\"before_contact\""},
+                                    {"sim.replay_seed", "9"}});
+  EXPECT_EQ(a.sim.replay_samples, 30);
+  EXPECT_EQ(a.sim.replay_sd, 0.25);
+  EXPECT_NEAR(a.sim.replay_segment, 0.020, 1e-15);
+  EXPECT_EQ(a.sim.replay_window, ReplayWindow::kBeforeContact);
+  EXPECT_EQ(a.sim.replay_seed, 9u);
+  const Scenario b = load_scenario_text(to_toml(a), "resolved.toml");
+  EXPECT_EQ(to_toml(a), to_toml(b));
+  EXPECT_EQ(b.sim.replay_window, ReplayWindow::kBeforeContact);
+  EXPECT_NE(describe(a).find("replayed 30 times"), std::string::npos) << describe(a);
+  EXPECT_NE(error_of(example_text(), {{"sim.replay_sd", "0"}}).find("sim.replay_sd: expected a number in (0, 2], got 0"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"sim.replay_sd", "3"}}).find("in (0, 2], got 3"), std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"sim.replay_window", "\"during\""}}).find("sim.replay_window"),
+            std::string::npos);
+  EXPECT_NE(error_of(example_text(), {{"sim.replay_samples", "-2"}}).find("sim.replay_samples: expected an integer"),
+            std::string::npos);
+}
+
 // Each class of bad input: the message names the file, the line, the key, and what was expected.
 TEST(ScenarioErrors, MalformedToml) {
   const std::string e = error_of("name = \"x\"\n[scene\n");

@@ -110,6 +110,9 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.metrics.reached_computed = true;
   r.metrics.reached_meet_ms = 101.5;
   r.metrics.reached_rollouts = 300;
+  r.metrics.replays_computed = r.metrics.replays_reproduced = true;
+  r.metrics.replays_samples = 40;
+  r.metrics.replays_blocked = 31;
   RunRecord back;
   std::string err;
   ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
@@ -129,6 +132,9 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_TRUE(back.metrics.reached_computed);
   EXPECT_EQ(back.metrics.reached_meet_ms, 101.5);
   EXPECT_EQ(back.metrics.reached_rollouts, 300);
+  EXPECT_TRUE(back.metrics.replays_computed && back.metrics.replays_reproduced);
+  EXPECT_EQ(back.metrics.replays_samples, 40);
+  EXPECT_EQ(back.metrics.replays_blocked, 31);
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
@@ -242,6 +248,48 @@ TEST(StudyOutput, TheOneCommandMeetingIsSummedUpPerVariant) {
             std::string::npos)
       << table;
   EXPECT_EQ(table.find("one command", table.find("one command") + 1), std::string::npos);
+}
+
+// The perturbed replays per variant (sim.replay_samples): summary.json's `replays` spreads the
+// share of each run's replays that blocked, for the blocks and for the other runs, counts the
+// fragile blocks, the other runs some replay blocked and the runs not reproduced; the table
+// says the same; a variant with no replays has neither.
+TEST(StudyOutput, ThePerturbedReplaysAreSummedUpPerVariant) {
+  StudySpec spec = small_study();
+  std::vector<RunRecord> records(5);
+  const int blocked_replays[] = {36, 12, 0, 8, 40};  // of 40
+  for (int k = 0; k < 5; ++k) {
+    records[k].index = k;
+    records[k].attack = k;
+    records[k].variant = k < 4 ? 0 : 1;
+    RunMetrics& m = records[k].metrics;
+    m.outcome = k < 2 ? Outcome::kBlocked : Outcome::kHit;
+    if (k < 4) {
+      m.replays_computed = true;
+      m.replays_reproduced = k != 3;
+      m.replays_samples = 40;
+      m.replays_blocked = blocked_replays[k];
+    }
+  }
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 5, false));
+  const nlohmann::json& r = j.at("variants").at(0).at("replays");
+  EXPECT_EQ(r.at("runs"), 4);
+  EXPECT_EQ(r.at("not_reproduced"), 1);
+  EXPECT_DOUBLE_EQ(r.at("blocked_runs_share_blocked").at("median").get<double>(), 0.6);  // 0.9, 0.3
+  EXPECT_EQ(r.at("blocked_runs_under_half"), 1);
+  EXPECT_DOUBLE_EQ(r.at("other_runs_share_blocked").at("median").get<double>(), 0.1);  // 0, 0.2
+  EXPECT_EQ(r.at("other_runs_with_a_block"), 1);
+  EXPECT_TRUE(j.at("variants").at(1).at("replays").is_null());
+  const std::string table = study_report(spec, records, 5);
+  EXPECT_NE(table.find("perturbed replays (40 per run): the 2 blocks keep a median 60 % of their replays blocked "
+                       "(1 under half); 1 of the 2 other runs have a replay that blocks (a median 10 % of their "
+                       "replays); WARNING: 1 runs not reproduced"),
+            std::string::npos)
+      << table;
+  EXPECT_EQ(table.find("perturbed replays", table.find("perturbed replays") + 1), std::string::npos);
+  const std::string csv = runs_csv(spec, records);
+  EXPECT_NE(csv.find(",replays_blocked_fraction,error\n"), std::string::npos);
+  EXPECT_NE(csv.find(",0.900000,"), std::string::npos) << csv;
 }
 
 // SPEC 6.2: a variant whose defender does not see (its mode set by the study or the variant,

@@ -289,6 +289,17 @@ Scenario load_scenario_text(const std::string& text, const std::string& name,
   s.sim.physics_dt = number(c, ms, "sim", "physics_dt_ms", s.sim.physics_dt, 1e-3, kPositive);
   s.sim.servo_hz = number(c, ms, "sim", "servo_hz", s.sim.servo_hz, 1.0, kPositive);
   s.sim.reach_samples = integer(c, ms, "sim", "reach_samples", s.sim.reach_samples, 0, 100000);
+  s.sim.replay_samples = integer(c, ms, "sim", "replay_samples", s.sim.replay_samples, 0, 100000);
+  s.sim.replay_sd = number(c, ms, "sim", "replay_sd", s.sim.replay_sd, 1.0, Range{0.0, 2.0, true, false});
+  s.sim.replay_segment = number(c, ms, "sim", "replay_segment_ms", s.sim.replay_segment, 1e-3, kPositive);
+  {
+    const std::string w = choice(c, ms, "sim", "replay_window", to_string(s.sim.replay_window),
+                                 {"whole", "before_contact", "after_contact"});
+    for (ReplayWindow v : {ReplayWindow::kWhole, ReplayWindow::kBeforeContact, ReplayWindow::kAfterContact})
+      if (w == to_string(v)) s.sim.replay_window = v;
+  }
+  s.sim.replay_seed = static_cast<unsigned>(
+      integer(c, ms, "sim", "replay_seed", static_cast<int>(s.sim.replay_seed), 0, 2147483647));
   s.sim.blade_friction = number(c, ms, "sim", "blade_friction", s.sim.blade_friction, 1.0, kNonNegative);
   s.sim.contact_time = number(c, ms, "sim", "contact_time_ms", s.sim.contact_time, 1e-3, kPositive);
   if (const toml::node* n = take(c, ms, "sim", "reaction_ms"))

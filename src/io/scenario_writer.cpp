@@ -122,6 +122,10 @@ std::string describe(const Scenario& s) {
      << dyn.torque_max.transpose() << "] N m, sword " << dyn.sword_mass << " kg";
   if (s.sim.reach_samples > 0)
     os << "; the limit also searches " << s.sim.reach_samples << " constant commands (sim.reach_samples)";
+  if (s.sim.replay_samples > 0)
+    os << "; each run is replayed " << s.sim.replay_samples << " times with its commands offset by "
+       << s.sim.replay_sd << " of the speed limits per " << s.sim.replay_segment * 1e3 << " ms ("
+       << to_string(s.sim.replay_window) << ", seed " << s.sim.replay_seed << ")";
   os << "\n";
   // Every key with its resolved value, defaults included, in the file's own units: to_toml
   // writes them all (it is what `run --out` saves), so nothing can be left out here.
@@ -265,6 +269,9 @@ std::string to_toml(const Scenario& s) {
      << "\ncompute_budget_ms = " << num(s.sim.compute_budget * 1e3)
      << "\nreferee = \"" << (s.sim.referee == Referee::kTouch ? "touch" : "physics") << "\""
      << "\nphysics_dt_ms = " << num(s.sim.physics_dt * 1e3) << "\nservo_hz = " << num(s.sim.servo_hz) << "\nreach_samples = " << s.sim.reach_samples
+     << "\nreplay_samples = " << s.sim.replay_samples << "\nreplay_sd = " << num(s.sim.replay_sd)
+     << "\nreplay_segment_ms = " << num(s.sim.replay_segment * 1e3) << "\nreplay_window = \""
+     << to_string(s.sim.replay_window) << "\"\nreplay_seed = " << s.sim.replay_seed
      << "\nblade_friction = " << num(s.sim.blade_friction)
      << "\ncontact_time_ms = " << num(s.sim.contact_time * 1e3) << "\n";
   // Unset, the reaction follows the frame period and T_int: written as a comment, so a resolved

@@ -62,6 +62,13 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
                                  : json(nullptr)},
       {"reached", m.reached_computed ? json{{"meet_ms", opt(m.reached_meet_ms)}, {"rollouts", m.reached_rollouts}}
                                      : json(nullptr)},
+      {"replays", m.replays_computed ? json{{"samples", m.replays_samples},
+                                            {"blocked", m.replays_blocked},
+                                            {"reproduced", m.replays_reproduced},
+                                            {"sd", s.sim.replay_sd},
+                                            {"segment_ms", s.sim.replay_segment * 1e3},
+                                            {"window", to_string(s.sim.replay_window)}}
+                                     : json(nullptr)},
       {"visible_fraction", m.visible_fraction},
       {"tip_visible_fraction", m.tip_visible_fraction},
       {"base_visible_fraction", m.base_visible_fraction},
@@ -152,7 +159,7 @@ std::string trajectory_csv(const RunResult& r) {
 
 std::string run_report(const Scenario& s, const RunMetrics& m) {
   std::ostringstream os;
-  char line[256];
+  char line[384];
   auto t = [](const std::optional<double>& v) {
     char b[32];
     if (!v) return std::string("-");
@@ -223,6 +230,17 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
     else
       std::snprintf(line, sizeof line, "  %-28s none of %d commands met the blade before the hit\n",
                     "one command", m.reached_rollouts);
+    os << line;
+  }
+  if (m.replays_computed) {
+    // How near the other outcome the run came (sim.replay_samples, docs/referee.md).
+    const char* window = s.sim.replay_window == ReplayWindow::kBeforeContact  ? "before the first touch"
+                         : s.sim.replay_window == ReplayWindow::kAfterContact ? "from the first touch on"
+                                                                              : "over the whole run";
+    std::snprintf(line, sizeof line, "  %-28s %d of %d blocked (commands offset by %.2f of the speed limits per %.0f ms, %s)%s\n",
+                  "perturbed replays", m.replays_blocked, m.replays_samples, s.sim.replay_sd,
+                  s.sim.replay_segment * 1e3, window,
+                  m.replays_reproduced ? "" : "; WARNING: the replay without offsets did not reproduce the run");
     os << line;
   }
   std::snprintf(line, sizeof line, "  %-28s %.1f %% of %d frames (%d dropped)\n",

@@ -23,6 +23,11 @@ json spread(const std::vector<double>& v) {
           {"p99", percentile(v, 99)}, {"max", percentile(v, 100)}, {"count", v.size()}};
 }
 
+template <class Pred>
+int count_if_share(const std::vector<double>& v, Pred p) {
+  return static_cast<int>(std::count_if(v.begin(), v.end(), p));
+}
+
 struct VariantTotals {
   int runs = 0, failed_runs = 0, blocked = 0, hit = 0, timeout = 0, undefended_hits = 0;
   int blades_met = 0;  ///< runs in which the blades touched at least once
@@ -39,6 +44,11 @@ struct VariantTotals {
   // its meeting after the limit, and this variant's contact after that meeting.
   int reached_runs = 0, reached_met = 0;
   std::vector<double> reached_after_limit_ms, contact_after_reached_ms;
+  // The perturbed replays (sim.replay_samples; PerturbedReplays): runs replayed, those whose
+  // replay without offsets did not reproduce them, and the share of each run's replays that
+  // blocked, for the runs that blocked and for the others.
+  int replay_runs = 0, replay_not_reproduced = 0, replay_samples = 0;
+  std::vector<double> replay_kept, replay_turned;
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
@@ -141,6 +151,13 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
         v.reached_after_limit_ms.push_back(*m.reached_meet_ms - *m.limit_earliest_block_ms);
       if (m.reached_meet_ms && m.contact_time_ms)
         v.contact_after_reached_ms.push_back(*m.contact_time_ms - *m.reached_meet_ms);
+    }
+    if (m.replays_computed && m.replays_samples > 0) {
+      ++v.replay_runs;
+      v.replay_samples = std::max(v.replay_samples, m.replays_samples);
+      v.replay_not_reproduced += !m.replays_reproduced;
+      const double share = double(m.replays_blocked) / m.replays_samples;
+      (m.outcome == Outcome::kBlocked ? v.replay_kept : v.replay_turned).push_back(share);
     }
     v.blocked += m.outcome == Outcome::kBlocked;
     v.hit += m.outcome == Outcome::kHit;
@@ -265,7 +282,7 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
         "estimator_failed,estimator_diverged,camera_frames_rendered,camera_frames_blurred,"
         "camera_points_in_view,camera_detected_fraction,camera_error_median_px,camera_error_p99_px,"
         "camera_missed,camera_hidden,camera_partly_hidden,camera_wrong,compute_overruns,"
-        "servo_scale_median,servo_limiting_joint,reached_meet_ms,error\n";
+        "servo_scale_median,servo_limiting_joint,reached_meet_ms,replays_blocked_fraction,error\n";
   auto o = [](const std::optional<double>& v) { return v ? std::to_string(*v) : std::string(); };
   auto field = [](const std::optional<TouchPoint>& p, double TouchPoint::*f) -> std::optional<double> {
     if (!p) return std::nullopt;
@@ -296,7 +313,10 @@ std::string runs_csv(const StudySpec& spec, const std::vector<RunRecord>& record
        << m.camera_error_px.median << "," << m.camera_error_px.p99 << "," << m.camera_missed << ","
        << camera_hidden(m) << "," << camera_partly_hidden(m) << "," << m.camera_wrong << "," << m.compute_overruns << ","
        << o(m.servo_scale_median) << "," << (m.servo_limiting_joint > 0 ? std::to_string(m.servo_limiting_joint) : "")
-       << "," << o(m.reached_meet_ms) << "," << err << "\n";
+       << "," << o(m.reached_meet_ms) << ","
+       << (m.replays_computed && m.replays_samples > 0 ? std::to_string(double(m.replays_blocked) / m.replays_samples)
+                                                       : std::string())
+       << "," << err << "\n";
   }
   return os.str();
 }
@@ -335,6 +355,13 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                           {"after_limit_ms", spread(v.reached_after_limit_ms)},
                                           {"contact_after_ms", spread(v.contact_after_reached_ms)}}
                                    : json(nullptr)},
+        {"replays", v.replay_runs ? json{{"runs", v.replay_runs},
+                                         {"not_reproduced", v.replay_not_reproduced},
+                                         {"blocked_runs_share_blocked", spread(v.replay_kept)},
+                                         {"other_runs_share_blocked", spread(v.replay_turned)},
+                                         {"blocked_runs_under_half", count_if_share(v.replay_kept, [](double x) { return x < 0.5; })},
+                                         {"other_runs_with_a_block", count_if_share(v.replay_turned, [](double x) { return x > 0.0; })}}
+                                  : json(nullptr)},
         {"by_kind", [&] {
            json k = json::object();
            for (const auto& [name, n] : v.by_kind)
@@ -485,6 +512,28 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
       if (!v.contact_after_reached_ms.empty()) {
         std::snprintf(line, sizeof line, "; this defender met it a median %.1f ms later",
                       percentile(v.contact_after_reached_ms, 50));
+        os << line;
+      }
+      os << "\n";
+    }
+    if (v.replay_runs > 0) {  // sim.replay_samples: how near the other outcome (docs/referee.md)
+      std::snprintf(line, sizeof line, "    perturbed replays (%d per run):", v.replay_samples);
+      os << line;
+      if (!v.replay_kept.empty()) {
+        const bool one = v.replay_kept.size() == 1;
+        std::snprintf(line, sizeof line, " the %zu block%s keep%s a median %.0f %% of %s replays blocked (%d under half)",
+                      v.replay_kept.size(), one ? "" : "s", one ? "s" : "", 100 * percentile(v.replay_kept, 50),
+                      one ? "its" : "their", count_if_share(v.replay_kept, [](double x) { return x < 0.5; }));
+        os << line << (v.replay_turned.empty() ? "" : ";");
+      }
+      if (!v.replay_turned.empty()) {
+        std::snprintf(line, sizeof line, " %d of the %zu other runs have a replay that blocks (a median %.0f %% of their replays)",
+                      count_if_share(v.replay_turned, [](double x) { return x > 0.0; }), v.replay_turned.size(),
+                      100 * percentile(v.replay_turned, 50));
+        os << line;
+      }
+      if (v.replay_not_reproduced > 0) {
+        std::snprintf(line, sizeof line, "; WARNING: %d runs not reproduced by their plain replay", v.replay_not_reproduced);
         os << line;
       }
       os << "\n";

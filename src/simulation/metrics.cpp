@@ -93,6 +93,12 @@ RunMetrics compute_metrics(const RunResult& r) {
       m.reached_rollouts = r.limit->reached->rollouts;
     }
   }
+  if (r.replays) {
+    m.replays_computed = true;
+    m.replays_reproduced = r.replays->reproduced;
+    m.replays_samples = r.replays->samples;
+    m.replays_blocked = r.replays->blocked;
+  }
   m.visible_fraction = r.visible_fraction();
   m.tip_visible_fraction = r.frames ? double(r.frames_tip_seen) / r.frames : 0.0;
   m.base_visible_fraction = r.frames ? double(r.frames_base_seen) / r.frames : 0.0;

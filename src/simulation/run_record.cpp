@@ -59,6 +59,7 @@ std::string record_to_json_line(const RunRecord& r) {
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
   if (m.reached_computed) j["reached"] = {opt(m.reached_meet_ms), m.reached_rollouts};
+  if (m.replays_computed) j["replays"] = {m.replays_samples, m.replays_blocked, m.replays_reproduced};
   return j.dump() + "\n";
 }
 
@@ -144,6 +145,13 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
       m.reached_computed = true;
       m.reached_meet_ms = opt_from(r.at(0));
       m.reached_rollouts = r.at(1);
+    }
+    if (j.contains("replays")) {
+      const auto& r = j.at("replays");
+      m.replays_computed = true;
+      m.replays_samples = r.at(0);
+      m.replays_blocked = r.at(1);
+      m.replays_reproduced = r.at(2);
     }
     update_distributions(&m);
     return true;

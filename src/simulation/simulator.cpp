@@ -11,6 +11,7 @@
 
 #include "engarde/io/defender_config.hpp"
 #include "engarde/simulation/camera_sensor.hpp"
+#include "end_stops.hpp"
 #include "engarde/simulation/referee.hpp"
 
 namespace engarde {
@@ -33,24 +34,6 @@ long to_steps(double t, double dt) { return std::lround(t / dt); }
 BladeSegment blade(const Arm& arm, const Vec6& q) {
   const SwordPoints p = sword_points(arm, q);
   return {p.base, p.tip};
-}
-
-// The arm's end stops: a joint that the command would drive past its limit within the step stops
-// at the limit. Defender::command_at already gives a finite command within the speed limits;
-// either kind of correction is counted, since a plan that needs one broke the controller's
-// bounds (docs/outputs.md, limit_violations must be 0).
-Vec6 at_end_stops(const ArmModel& m, const Vec6& qd, Vec6 u, double dt, int* violations) {
-  bool clipped = false;
-  for (int i = 0; i < kJoints; ++i) {
-    if (!std::isfinite(u[i]) || std::abs(u[i]) > m.qdot_max[i] * (1 + 1e-9)) clipped = true;
-    const double next = qd[i] + u[i] * dt;
-    if (std::abs(next) > m.q_max[i] + 1e-9) {
-      u[i] = (std::copysign(m.q_max[i], next) - qd[i]) / dt;
-      clipped = true;
-    }
-  }
-  if (clipped) ++*violations;
-  return u;
 }
 
 AttackerEstimate truth_at(const Scenario& s, const RefereeWorld& world, double t) {
@@ -195,6 +178,7 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
   r.reaction = reaction;
 
   Vec6 ud_prev = Vec6::Zero();  // the defender's velocity over the last step (the camera's blur)
+  std::vector<Vec6> commands;   // what the arm was sent, per step (sim.replay_samples only)
   std::deque<std::pair<long, Frame>> in_flight;  // (delivery step, frame)
   std::vector<Frame> delivered;
   AttackerEstimate last_estimate;
@@ -299,6 +283,7 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     }
     r.end_time = t;
     if (k == steps) break;
+    if (s.sim.replay_samples > 0) commands.push_back(ud);
 
     world_start = Clock::now();
     const RefereeStep e = world->advance(ud, t, dt);
@@ -328,6 +313,9 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     r.outcome = Outcome::kBlocked;
   r.contacts = world->contacts();
   r.physics_steps = world->physics_steps();
+  if (s.sim.replay_samples > 0)
+    r.replays = perturbed_replays(s, commands, reaction,
+                                  {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time});
   r.max_contact_force = world->max_contact_force();
   r.first_touch = world->first_touch();
   r.last_touch = world->last_touch();

@@ -42,6 +42,17 @@ inline const char* to_string(ComputeDelay d) {
   return d == ComputeDelay::kMeasured ? "measured" : d == ComputeDelay::kBudget ? "budget" : "none";
 }
 
+/// @brief `sim.replay_window` (docs/referee.md, "How near the other outcome"): where the
+/// perturbed replays of a run offset its commands: over the whole run, only before the blades
+/// first met, or only from then on.
+enum class ReplayWindow { kWhole, kBeforeContact, kAfterContact };
+/// @brief "whole", "before_contact", "after_contact": the key's values.
+inline const char* to_string(ReplayWindow w) {
+  return w == ReplayWindow::kBeforeContact ? "before_contact"
+         : w == ReplayWindow::kAfterContact ? "after_contact"
+                                            : "whole";
+}
+
 /// @brief `sim.referee` (docs/referee.md): "physics" simulates both arms and blades in MuJoCo
 /// and the run goes on after the blades meet (blocked: the attacker's blade never reaches a
 /// target); "touch" is the paper's rule, kinematic arms, the first touch of the blades ends
@@ -79,6 +90,16 @@ struct SimSettings {
   /// (and as many refining steps) for the earliest meeting one command reaches in this world
   /// (ReachedMeet, docs/limit.md); 0 (the default): no search
   int reach_samples = 0;
+  /// `sim.replay_samples`: after the run, replay the commands it sent this many times, each
+  /// with seeded random offsets, and count the replays that block (PerturbedReplays; docs/referee.md,
+  /// "How near the other outcome"); 0 (the default): no replays
+  int replay_samples = 0;
+  /// `sim.replay_sd`: the offsets' standard deviation, a fraction of each joint's speed limit
+  double replay_sd = 0.5;
+  /// `sim.replay_segment_ms`: each offset is held over this long from the reaction on, s
+  double replay_segment = 0.035;
+  ReplayWindow replay_window = ReplayWindow::kWhole;  ///< `sim.replay_window`
+  unsigned replay_seed = 1;                           ///< `sim.replay_seed`: the offsets' draws
 };
 
 struct Scenario {

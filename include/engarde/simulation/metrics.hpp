@@ -49,6 +49,11 @@ struct RunMetrics {
   bool reached_computed = false;
   std::optional<double> reached_meet_ms;
   int reached_rollouts = 0;
+  /// The run's commands replayed with random offsets (sim.replay_samples; PerturbedReplays):
+  /// replayed, how many replays and how many of them blocked, and whether the replay without
+  /// offsets reproduced the run.
+  bool replays_computed = false, replays_reproduced = false;
+  int replays_samples = 0, replays_blocked = 0;
   /// Physics: the defender servo's scale from the reaction to the first contact
   /// (RunResult::servo_scales): its median, the share of those steps scaled below 1, and the joint
   /// (1-6) that set the scale in most of them with its share of them. Nothing / 0 under touch.

@@ -14,6 +14,7 @@
 #include "engarde/io/scenario.hpp"
 #include "engarde/simulation/camera_sensor.hpp"
 #include "engarde/simulation/contact.hpp"
+#include "engarde/simulation/perturbed_replay.hpp"
 #include "engarde/simulation/physical_limit.hpp"
 #include "engarde/simulation/referee.hpp"
 
@@ -65,6 +66,8 @@ struct RunResult {
   /// process (SimOptions::reuse_attack_facts); limit->wall_time is then 0.
   bool limit_reused = false;
   double reaction = 0.0;  ///< s: sim.reaction_ms resolved; every command before it was zero
+  /// sim.replay_samples > 0: the run's commands replayed with random offsets (PerturbedReplays)
+  std::optional<PerturbedReplays> replays;
   int frames = 0, frames_both_seen = 0, frames_dropped = 0;
   int frames_tip_seen = 0, frames_base_seen = 0;  ///< frames in which that point was seen
   double end_time = 0.0;

@@ -1,0 +1,51 @@
+#pragma once
+/// @file perturbed_replay.hpp
+/// @brief How near a run came to the other outcome (`sim.replay_samples`; docs/referee.md,
+/// "How near the other outcome"). The run's sent commands are replayed open loop in the judged
+/// world, each replay with seeded random offsets added to them, and the replays that block are
+/// counted. A block that most replays keep is robust; a miss that some replays turn into a block
+/// was near one, and the window (before or after the blades first met) says which part of the
+/// run decided it. The replays are not the defender: they do not see or plan, they only ask what
+/// the same arm moving a little differently would have met.
+#include <optional>
+#include <vector>
+
+#include "engarde/io/scenario.hpp"
+
+namespace engarde {
+
+/// @brief What one replay of a run's commands did in the judged world.
+struct ReplayOutcome {
+  bool blocked = false;         ///< the referee's rule: touch: the blades met; physics: met, never hit
+  std::optional<double> contact;  ///< s: the blades' first touch
+  std::optional<double> hit;      ///< s: the attacker's blade reached a target
+};
+
+/// @brief The replays of one run.
+struct PerturbedReplays {
+  int samples = 0;  ///< replays with offsets
+  int blocked = 0;  ///< of them, replays that blocked
+  /// The replay without offsets gave the run's outcome, first touch and hit time (to 1e-9 s):
+  /// the world is deterministic and the replays are of this run. False is a bug, reported.
+  bool reproduced = false;
+  double wall_time = 0.0;  ///< s
+};
+
+/// @brief Replay `commands` (rad/s, one per simulation step from t = 0, as the run sent them to
+/// the arm; the last one is held after they end) in a fresh world of `s`, with `offsets[j]` (a
+/// fraction of each joint's speed limit) added over the j-th stretch of `s.sim.replay_segment`
+/// from `reaction` on (the last one held to the end) wherever the time lies in [from, until).
+/// Each command is then clipped to the speed limits and the end stops, as the run's were.
+ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& commands, double reaction,
+                              const std::vector<Vec6>& offsets = {}, double from = 0.0,
+                              double until = 1e9);
+
+/// @brief `s.sim.replay_samples` replays of a run with the offsets drawn from N(0,
+/// `s.sim.replay_sd`) per joint and stretch (seeded by `s.sim.replay_seed`: the same scenario and
+/// run give the same count), applied within `s.sim.replay_window` of the run's first touch
+/// `contact` (no touch: "before_contact" is the whole run and "after_contact" is empty). `run`
+/// is the run's own outcome, which the replay without offsets is checked against.
+PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& commands,
+                                   double reaction, const ReplayOutcome& run);
+
+}  // namespace engarde

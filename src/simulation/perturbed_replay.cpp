@@ -1,0 +1,74 @@
+#include "engarde/simulation/perturbed_replay.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <random>
+
+#include "end_stops.hpp"
+#include "engarde/simulation/referee.hpp"
+
+namespace engarde {
+
+ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& commands, double reaction,
+                              const std::vector<Vec6>& offsets, double from, double until) {
+  const std::unique_ptr<RefereeWorld> world = make_referee(s);
+  const ArmModel& model = s.scene.defender.model;
+  const double dt = s.sim.dt;
+  const long steps = std::lround(s.sim.end / dt);
+  int violations = 0;  // the run counted its own; a replay's are not the defender's
+  ReplayOutcome out;
+  for (long k = 0; k < steps; ++k) {
+    const double t = k * dt;
+    Vec6 u = commands.empty() ? Vec6::Zero()
+                              : commands[static_cast<size_t>(std::min<long>(k, static_cast<long>(commands.size()) - 1))];
+    if (!offsets.empty() && t + 1e-9 >= reaction && t + 1e-9 >= from && t + 1e-9 < until) {
+      const long j = std::min<long>(static_cast<long>(offsets.size()) - 1,
+                                    static_cast<long>(std::floor((t - reaction) / s.sim.replay_segment + 1e-9)));
+      u += offsets[static_cast<size_t>(j)].cwiseProduct(model.qdot_max);
+      u = u.cwiseMax(-model.qdot_max).cwiseMin(model.qdot_max);
+    }
+    u = at_end_stops(model, world->defender_q(), u, dt, &violations);
+    const RefereeStep e = world->advance(u, t, dt);
+    if (e.contact && !out.contact) out.contact = e.contact;
+    if (e.contact && world->touch_ends_run()) {
+      out.blocked = true;
+      return out;
+    }
+    if (e.hit) {
+      out.hit = e.hit;
+      return out;
+    }
+  }
+  out.blocked = !world->touch_ends_run() && world->contacts() > 0;  // as simulate() judges
+  return out;
+}
+
+PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& commands,
+                                   double reaction, const ReplayOutcome& run) {
+  const auto start = std::chrono::steady_clock::now();
+  PerturbedReplays out;
+  const ReplayOutcome plain = replay_commands(s, commands, reaction);
+  auto same = [](const std::optional<double>& a, const std::optional<double>& b) {
+    return a.has_value() == b.has_value() && (!a || std::abs(*a - *b) < 1e-9);
+  };
+  out.reproduced = plain.blocked == run.blocked && same(plain.contact, run.contact) && same(plain.hit, run.hit);
+  double from = 0.0, until = 1e9;
+  if (s.sim.replay_window == ReplayWindow::kBeforeContact && run.contact) until = *run.contact;
+  if (s.sim.replay_window == ReplayWindow::kAfterContact) from = run.contact ? *run.contact : 1e9;
+  const long stretches =
+      std::max(1L, static_cast<long>(std::ceil((s.sim.end - reaction) / s.sim.replay_segment - 1e-9)));
+  std::mt19937_64 rng(s.sim.replay_seed);
+  std::normal_distribution<double> normal(0.0, s.sim.replay_sd);
+  std::vector<Vec6> offsets(static_cast<size_t>(stretches));
+  for (int i = 0; i < s.sim.replay_samples; ++i) {
+    for (Vec6& o : offsets)
+      for (int j = 0; j < kJoints; ++j) o[j] = normal(rng);
+    out.blocked += replay_commands(s, commands, reaction, offsets, from, until).blocked;
+    ++out.samples;
+  }
+  out.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace engarde

@@ -1,0 +1,114 @@
+// The perturbed replays (sim.replay_samples, docs/referee.md "How near the other outcome"): the
+// replay without offsets is the run, under either referee; offsets act only inside their window
+// and change what the arm meets; the count is the seed's; the simulator and the metrics report it.
+#include "engarde/simulation/perturbed_replay.hpp"
+
+#include <gtest/gtest.h>
+
+#include "engarde/simulation/metrics.hpp"
+#include "engarde/simulation/physical_limit.hpp"
+#include "engarde/simulation/simulator.hpp"
+#include "engarde/simulation/study.hpp"
+#include "study_support.hpp"
+#include "test_support.hpp"
+
+namespace engarde {
+namespace {
+
+// Three generated attacks as the baselines make them (the product's defaults), the oracle defending.
+std::vector<Scenario> attacks(const char* referee = "physics") {
+  const StudySpec spec = test::study_from_text(std::string("name = \"replay\"\nscenario = \"") +
+                                               ENGARDE_SOURCE_DIR + "/examples/guard.toml\"\nset = [\"sim.referee=\\\"" +
+                                               referee + R"(\""]
+)" + test::generated_attacks_table(3) + test::variant_tables({{"oracle", {"defender.mode=\"oracle\""}}}));
+  std::vector<Scenario> out;
+  for (const StudyRun& r : expand_study(spec)) out.push_back(r.scenario);
+  return out;
+}
+
+// What the run sent the arm, per step: the trajectory's commands.
+std::vector<Vec6> commands_of(const RunResult& r) {
+  std::vector<Vec6> u;
+  for (const TrajectoryRow& row : r.trajectory) u.push_back(row.ud);
+  return u;
+}
+
+ReplayOutcome outcome_of(const RunResult& r) {
+  return {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time};
+}
+
+bool same(const ReplayOutcome& a, const ReplayOutcome& b) {
+  return a.blocked == b.blocked && a.contact == b.contact && a.hit == b.hit;
+}
+
+TEST(PerturbedReplay, AReplayWithoutOffsetsIsTheRunUnderEitherReferee) {
+  for (const char* referee : {"physics", "touch"}) {
+    int contacts = 0;
+    for (Scenario s : attacks(referee)) {
+      s.sim.replay_samples = 2;
+      const RunResult r = simulate(s);
+      ASSERT_TRUE(r.replays.has_value());
+      EXPECT_TRUE(r.replays->reproduced) << referee;
+      EXPECT_EQ(r.replays->samples, 2);
+      EXPECT_LE(r.replays->blocked, 2);
+      // The same from the trajectory's commands, field by field.
+      const ReplayOutcome again = replay_commands(s, commands_of(r), r.reaction);
+      EXPECT_EQ(again.blocked, r.outcome == Outcome::kBlocked) << referee;
+      EXPECT_EQ(again.contact, r.contact_time) << referee;
+      EXPECT_EQ(again.hit, r.hit_time) << referee;
+      contacts += r.contact_time.has_value();
+    }
+    EXPECT_GE(contacts, 1) << referee;  // the runs test a meeting, not only misses
+  }
+}
+
+TEST(PerturbedReplay, OffsetsActOnlyInTheirWindowAndChangeWhatTheArmMeets) {
+  int changed = 0;
+  for (const Scenario& s : attacks()) {
+    const RunResult r = simulate(s);
+    const std::vector<Vec6> u = commands_of(r);
+    const std::vector<Vec6> offsets(20, Vec6::Constant(0.8));
+    // A window that starts after the end, or one that ends at the reaction: the run itself.
+    EXPECT_TRUE(same(replay_commands(s, u, r.reaction, offsets, 1e9), outcome_of(r)));
+    EXPECT_TRUE(same(replay_commands(s, u, r.reaction, offsets, 0.0, r.reaction), outcome_of(r)));
+    // Offsets over the whole run move the arm elsewhere: a different meeting or none.
+    changed += !same(replay_commands(s, u, r.reaction, offsets), outcome_of(r));
+  }
+  EXPECT_GE(changed, 2);
+}
+
+TEST(PerturbedReplay, TheCountIsTheSeedsAndTheSimulatorReportsIt) {
+  Scenario s = attacks().at(0);
+  EXPECT_EQ(s.sim.replay_samples, 0);  // off by default
+  const RunResult off = simulate(s);
+  EXPECT_FALSE(off.replays.has_value());
+  EXPECT_FALSE(compute_metrics(off).replays_computed);
+  s.sim.replay_samples = 12;
+  const RunResult a = simulate(s), b = simulate(s);
+  ASSERT_TRUE(a.replays && b.replays);
+  EXPECT_EQ(a.replays->blocked, b.replays->blocked);
+  EXPECT_EQ(a.replays->samples, 12);
+  const RunMetrics m = compute_metrics(a);
+  EXPECT_TRUE(m.replays_computed);
+  EXPECT_TRUE(m.replays_reproduced);
+  EXPECT_EQ(m.replays_samples, 12);
+  EXPECT_EQ(m.replays_blocked, a.replays->blocked);
+  // The window after the first touch: a run that never met the blade replays as itself.
+  s.sim.replay_window = ReplayWindow::kAfterContact;
+  const RunResult w = simulate(s);
+  ASSERT_TRUE(w.replays.has_value());
+  if (!w.contact_time) {
+    EXPECT_EQ(w.replays->blocked, 0);
+  }
+  // Offsets so large that every joint is sent one of its speed limits in each stretch still
+  // give finite, counted replays.
+  s.sim.replay_window = ReplayWindow::kWhole;
+  s.sim.replay_sd = 2.0;
+  const RunResult big = simulate(s);
+  ASSERT_TRUE(big.replays.has_value());
+  EXPECT_EQ(big.replays->samples, 12);
+  EXPECT_GE(big.replays->blocked, 0);
+}
+
+}  // namespace
+}  // namespace engarde
