@@ -34,7 +34,7 @@ std::vector<Vec6> commands_of(const RunResult& r) {
 }
 
 ReplayOutcome outcome_of(const RunResult& r) {
-  return {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time};
+  return {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time, r.first_touch};
 }
 
 bool same(const ReplayOutcome& a, const ReplayOutcome& b) {
@@ -93,6 +93,21 @@ TEST(PerturbedReplay, TheCountIsTheSeedsAndTheSimulatorReportsIt) {
   EXPECT_TRUE(m.replays_reproduced);
   EXPECT_EQ(m.replays_samples, 12);
   EXPECT_EQ(m.replays_blocked, a.replays->blocked);
+  // Under physics a replay blocks only after the blades met, so every blocking replay has a
+  // first touch; those that met and did not are the rest of the meetings.
+  EXPECT_EQ(a.replays->blocked_met.replays, a.replays->blocked);
+  EXPECT_LE(a.replays->blocked_met.replays + a.replays->other_met.replays, 12);
+  for (const ReplayMeetings* g : {&a.replays->blocked_met, &a.replays->other_met}) {
+    if (g->replays == 0) continue;
+    EXPECT_GE(g->time, a.reaction);
+    EXPECT_LE(g->time, s.sim.end);
+    EXPECT_GE(g->defender, 0.0);
+    EXPECT_LE(g->defender, s.scene.defender.model.sword_length + 1e-9);
+    EXPECT_GE(g->attacker, 0.0);
+    EXPECT_LE(g->attacker, s.scene.attacker.model.sword_length + 1e-9);
+  }
+  EXPECT_EQ(m.replays_blocked_met, a.replays->blocked_met.replays);
+  EXPECT_EQ(m.replays_blocked_touch.has_value(), a.replays->blocked_met.replays > 0);
   // The window after the first touch: a run that never met the blade replays as itself.
   s.sim.replay_window = ReplayWindow::kAfterContact;
   const RunResult w = simulate(s);

@@ -113,6 +113,9 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.metrics.replays_computed = r.metrics.replays_reproduced = true;
   r.metrics.replays_samples = 40;
   r.metrics.replays_blocked = 31;
+  r.metrics.replays_blocked_met = 31;
+  r.metrics.replays_blocked_touch = TouchPoint{120.5, 300.0, 640.0};
+  r.metrics.replays_other_met = 4;
   RunRecord back;
   std::string err;
   ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
@@ -135,6 +138,11 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_TRUE(back.metrics.replays_computed && back.metrics.replays_reproduced);
   EXPECT_EQ(back.metrics.replays_samples, 40);
   EXPECT_EQ(back.metrics.replays_blocked, 31);
+  EXPECT_EQ(back.metrics.replays_blocked_met, 31);
+  ASSERT_TRUE(back.metrics.replays_blocked_touch.has_value());
+  EXPECT_EQ(back.metrics.replays_blocked_touch->defender_mm, 300.0);
+  EXPECT_EQ(back.metrics.replays_other_met, 4);
+  EXPECT_FALSE(back.metrics.replays_other_touch.has_value());
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
@@ -271,6 +279,16 @@ TEST(StudyOutput, ThePerturbedReplaysAreSummedUpPerVariant) {
       m.replays_blocked = blocked_replays[k];
     }
   }
+  // Run 0's blocking replays met the blade earlier and further up the defender's blade, nearer
+  // the attacker's base; run 1 has too few blocking replays that met it to compare.
+  records[0].metrics.replays_blocked_met = 36;
+  records[0].metrics.replays_blocked_touch = TouchPoint{100.0, 300.0, 600.0};
+  records[0].metrics.replays_other_met = 4;
+  records[0].metrics.replays_other_touch = TouchPoint{110.0, 200.0, 700.0};
+  records[1].metrics.replays_blocked_met = 2;
+  records[1].metrics.replays_blocked_touch = TouchPoint{100.0, 300.0, 600.0};
+  records[1].metrics.replays_other_met = 20;
+  records[1].metrics.replays_other_touch = TouchPoint{90.0, 400.0, 500.0};
   const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 5, false));
   const nlohmann::json& r = j.at("variants").at(0).at("replays");
   EXPECT_EQ(r.at("runs"), 4);
@@ -279,11 +297,17 @@ TEST(StudyOutput, ThePerturbedReplaysAreSummedUpPerVariant) {
   EXPECT_EQ(r.at("blocked_runs_under_half"), 1);
   EXPECT_DOUBLE_EQ(r.at("other_runs_share_blocked").at("median").get<double>(), 0.1);  // 0, 0.2
   EXPECT_EQ(r.at("other_runs_with_a_block"), 1);
+  EXPECT_EQ(r.at("meetings").at("runs"), 1);
+  EXPECT_EQ(r.at("meetings").at("blocked_earlier"), 1);
+  EXPECT_EQ(r.at("meetings").at("blocked_further_up_defender"), 1);
+  EXPECT_EQ(r.at("meetings").at("blocked_further_up_attacker"), 0);
   EXPECT_TRUE(j.at("variants").at(1).at("replays").is_null());
   const std::string table = study_report(spec, records, 5);
   EXPECT_NE(table.find("perturbed replays (40 per run): the 2 blocks keep a median 60 % of their replays blocked "
                        "(1 under half); 1 of the 2 other runs have a replay that blocks (a median 10 % of their "
-                       "replays); WARNING: 1 runs not reproduced"),
+                       "replays); in the 1 runs in which 3 or more replays met the blade and blocked and as many "
+                       "met it and did not, the blocking ones met it earlier in 1, further up the defender's blade "
+                       "in 1, further up the attacker's in 0 (medians); WARNING: 1 runs not reproduced"),
             std::string::npos)
       << table;
   EXPECT_EQ(table.find("perturbed replays", table.find("perturbed replays") + 1), std::string::npos);

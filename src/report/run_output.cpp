@@ -65,6 +65,10 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"replays", m.replays_computed ? json{{"samples", m.replays_samples},
                                             {"blocked", m.replays_blocked},
                                             {"reproduced", m.replays_reproduced},
+                                            {"blocked_met", {{"replays", m.replays_blocked_met},
+                                                             {"first_touch", touch_point(m.replays_blocked_touch)}}},
+                                            {"other_met", {{"replays", m.replays_other_met},
+                                                           {"first_touch", touch_point(m.replays_other_touch)}}},
                                             {"sd", s.sim.replay_sd},
                                             {"segment_ms", s.sim.replay_segment * 1e3},
                                             {"window", to_string(s.sim.replay_window)}}
@@ -242,6 +246,16 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                   s.sim.replay_segment * 1e3, window,
                   m.replays_reproduced ? "" : "; WARNING: the replay without offsets did not reproduce the run");
     os << line;
+    // Where they met the blade: what set the blocking replays apart (medians of the first touch).
+    auto met = [&](const char* what, int n, const std::optional<TouchPoint>& p) {
+      if (!p) return std::to_string(n) + " " + what;
+      char b[160];
+      std::snprintf(b, sizeof b, "%d %s at %.1f ms, %.0f mm up the defender's blade, %.0f mm up the attacker's", n,
+                    what, p->time_ms, p->defender_mm, p->attacker_mm);
+      return std::string(b);
+    };
+    os << "  " << std::string(28, ' ') << " first met: " << met("that blocked", m.replays_blocked_met, m.replays_blocked_touch)
+       << "; " << met("that did not", m.replays_other_met, m.replays_other_touch) << " (medians)\n";
   }
   std::snprintf(line, sizeof line, "  %-28s %.1f %% of %d frames (%d dropped)\n",
                 "tip and base both seen", 100 * m.visible_fraction, m.frames, m.frames_dropped);

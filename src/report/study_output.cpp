@@ -23,6 +23,8 @@ json spread(const std::vector<double>& v) {
           {"p99", percentile(v, 99)}, {"max", percentile(v, 100)}, {"count", v.size()}};
 }
 
+constexpr int kMeetingsCompared = 3;
+
 template <class Pred>
 int count_if_share(const std::vector<double>& v, Pred p) {
   return static_cast<int>(std::count_if(v.begin(), v.end(), p));
@@ -49,6 +51,10 @@ struct VariantTotals {
   // blocked, for the runs that blocked and for the others.
   int replay_runs = 0, replay_not_reproduced = 0, replay_samples = 0;
   std::vector<double> replay_kept, replay_turned;
+  // Runs with at least kMeetingsCompared replays that met the blade and blocked and as many that
+  // met it and did not, and in how many of them the blocking ones met it earlier, further up the
+  // defender's blade, further up the attacker's (medians against medians).
+  int meeting_runs = 0, met_earlier = 0, met_further_defender = 0, met_further_attacker = 0;
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
@@ -158,6 +164,13 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
       v.replay_not_reproduced += !m.replays_reproduced;
       const double share = double(m.replays_blocked) / m.replays_samples;
       (m.outcome == Outcome::kBlocked ? v.replay_kept : v.replay_turned).push_back(share);
+      if (m.replays_blocked_met >= kMeetingsCompared && m.replays_other_met >= kMeetingsCompared &&
+          m.replays_blocked_touch && m.replays_other_touch) {
+        ++v.meeting_runs;
+        v.met_earlier += m.replays_blocked_touch->time_ms < m.replays_other_touch->time_ms;
+        v.met_further_defender += m.replays_blocked_touch->defender_mm > m.replays_other_touch->defender_mm;
+        v.met_further_attacker += m.replays_blocked_touch->attacker_mm > m.replays_other_touch->attacker_mm;
+      }
     }
     v.blocked += m.outcome == Outcome::kBlocked;
     v.hit += m.outcome == Outcome::kHit;
@@ -360,7 +373,11 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                          {"blocked_runs_share_blocked", spread(v.replay_kept)},
                                          {"other_runs_share_blocked", spread(v.replay_turned)},
                                          {"blocked_runs_under_half", count_if_share(v.replay_kept, [](double x) { return x < 0.5; })},
-                                         {"other_runs_with_a_block", count_if_share(v.replay_turned, [](double x) { return x > 0.0; })}}
+                                         {"other_runs_with_a_block", count_if_share(v.replay_turned, [](double x) { return x > 0.0; })},
+                                         {"meetings", {{"runs", v.meeting_runs},
+                                                       {"blocked_earlier", v.met_earlier},
+                                                       {"blocked_further_up_defender", v.met_further_defender},
+                                                       {"blocked_further_up_attacker", v.met_further_attacker}}}}
                                   : json(nullptr)},
         {"by_kind", [&] {
            json k = json::object();
@@ -530,6 +547,14 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
         std::snprintf(line, sizeof line, " %d of the %zu other runs have a replay that blocks (a median %.0f %% of their replays)",
                       count_if_share(v.replay_turned, [](double x) { return x > 0.0; }), v.replay_turned.size(),
                       100 * percentile(v.replay_turned, 50));
+        os << line;
+      }
+      if (v.meeting_runs > 0) {
+        std::snprintf(line, sizeof line,
+                      "; in the %d runs in which %d or more replays met the blade and blocked and as many met it and did "
+                      "not, the blocking ones met it earlier in %d, further up the defender's blade in %d, further up the "
+                      "attacker's in %d (medians)",
+                      v.meeting_runs, kMeetingsCompared, v.met_earlier, v.met_further_defender, v.met_further_attacker);
         os << line;
       }
       if (v.replay_not_reproduced > 0) {

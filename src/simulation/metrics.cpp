@@ -98,6 +98,14 @@ RunMetrics compute_metrics(const RunResult& r) {
     m.replays_reproduced = r.replays->reproduced;
     m.replays_samples = r.replays->samples;
     m.replays_blocked = r.replays->blocked;
+    auto touch = [](const ReplayMeetings& g) -> std::optional<TouchPoint> {
+      if (g.replays == 0) return std::nullopt;
+      return TouchPoint{g.time * 1e3, g.defender * 1e3, g.attacker * 1e3};
+    };
+    m.replays_blocked_met = r.replays->blocked_met.replays;
+    m.replays_other_met = r.replays->other_met.replays;
+    m.replays_blocked_touch = touch(r.replays->blocked_met);
+    m.replays_other_touch = touch(r.replays->other_met);
   }
   m.visible_fraction = r.visible_fraction();
   m.tip_visible_fraction = r.frames ? double(r.frames_tip_seen) / r.frames : 0.0;

@@ -9,6 +9,28 @@
 #include "engarde/simulation/referee.hpp"
 
 namespace engarde {
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// The medians of a set of first touches (none: zeros, with 0 replays).
+ReplayMeetings meetings_of(const std::vector<BladeTouch>& touches) {
+  ReplayMeetings m;
+  m.replays = static_cast<int>(touches.size());
+  if (touches.empty()) return m;
+  std::vector<double> t, d, a;
+  for (const BladeTouch& b : touches) t.push_back(b.time), d.push_back(b.defender), a.push_back(b.attacker);
+  m.time = median(t);
+  m.defender = median(d);
+  m.attacker = median(a);
+  return m;
+}
+
+}  // namespace
 
 ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& commands, double reaction,
                               const std::vector<Vec6>& offsets, double from, double until) {
@@ -30,7 +52,10 @@ ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& comman
     }
     u = at_end_stops(model, world->defender_q(), u, dt, &violations);
     const RefereeStep e = world->advance(u, t, dt);
-    if (e.contact && !out.contact) out.contact = e.contact;
+    if (e.contact && !out.contact) {
+      out.contact = e.contact;
+      out.first_touch = world->first_touch();
+    }
     if (e.contact && world->touch_ends_run()) {
       out.blocked = true;
       return out;
@@ -61,12 +86,17 @@ PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& c
   std::mt19937_64 rng(s.sim.replay_seed);
   std::normal_distribution<double> normal(0.0, s.sim.replay_sd);
   std::vector<Vec6> offsets(static_cast<size_t>(stretches));
+  std::vector<BladeTouch> blocked_touches, other_touches;
   for (int i = 0; i < s.sim.replay_samples; ++i) {
     for (Vec6& o : offsets)
       for (int j = 0; j < kJoints; ++j) o[j] = normal(rng);
-    out.blocked += replay_commands(s, commands, reaction, offsets, from, until).blocked;
+    const ReplayOutcome r = replay_commands(s, commands, reaction, offsets, from, until);
+    out.blocked += r.blocked;
     ++out.samples;
+    if (r.first_touch) (r.blocked ? blocked_touches : other_touches).push_back(*r.first_touch);
   }
+  out.blocked_met = meetings_of(blocked_touches);
+  out.other_met = meetings_of(other_touches);
   out.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

@@ -59,7 +59,14 @@ std::string record_to_json_line(const RunRecord& r) {
     j["limit"] = {m.limit_blockable, opt(m.limit_earliest_block_ms), m.limit_reaction_ms,
                   m.limit_wall_ms, m.limit_evaluations};
   if (m.reached_computed) j["reached"] = {opt(m.reached_meet_ms), m.reached_rollouts};
-  if (m.replays_computed) j["replays"] = {m.replays_samples, m.replays_blocked, m.replays_reproduced};
+  if (m.replays_computed) {
+    auto touch = [](const std::optional<TouchPoint>& p) {
+      return p ? json{p->time_ms, p->defender_mm, p->attacker_mm} : json(nullptr);
+    };
+    j["replays"] = {m.replays_samples, m.replays_blocked, m.replays_reproduced,
+                    m.replays_blocked_met, touch(m.replays_blocked_touch),
+                    m.replays_other_met, touch(m.replays_other_touch)};
+  }
   return j.dump() + "\n";
 }
 
@@ -152,6 +159,16 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
       m.replays_samples = r.at(0);
       m.replays_blocked = r.at(1);
       m.replays_reproduced = r.at(2);
+      auto touch = [](const json& p) -> std::optional<TouchPoint> {
+        if (p.is_null()) return std::nullopt;
+        return TouchPoint{p.at(0), p.at(1), p.at(2)};
+      };
+      if (r.size() >= 7) {
+        m.replays_blocked_met = r.at(3);
+        m.replays_blocked_touch = touch(r.at(4));
+        m.replays_other_met = r.at(5);
+        m.replays_other_touch = touch(r.at(6));
+      }
     }
     update_distributions(&m);
     return true;

@@ -313,12 +313,12 @@ RunResult simulate(const Scenario& s, const SimOptions& o) {
     r.outcome = Outcome::kBlocked;
   r.contacts = world->contacts();
   r.physics_steps = world->physics_steps();
-  if (s.sim.replay_samples > 0)
-    r.replays = perturbed_replays(s, commands, reaction,
-                                  {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time});
   r.max_contact_force = world->max_contact_force();
   r.first_touch = world->first_touch();
   r.last_touch = world->last_touch();
+  if (s.sim.replay_samples > 0)
+    r.replays = perturbed_replays(s, commands, reaction,
+                                  {r.outcome == Outcome::kBlocked, r.contact_time, r.hit_time, r.first_touch});
   return r;
 }
 

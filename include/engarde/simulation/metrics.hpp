@@ -54,6 +54,10 @@ struct RunMetrics {
   /// offsets reproduced the run.
   bool replays_computed = false, replays_reproduced = false;
   int replays_samples = 0, replays_blocked = 0;
+  /// Where the replays that met the blade first met it (PerturbedReplays::blocked_met,
+  /// other_met): how many, and the medians, for those that blocked and for the others.
+  int replays_blocked_met = 0, replays_other_met = 0;
+  std::optional<TouchPoint> replays_blocked_touch, replays_other_touch;
   /// Physics: the defender servo's scale from the reaction to the first contact
   /// (RunResult::servo_scales): its median, the share of those steps scaled below 1, and the joint
   /// (1-6) that set the scale in most of them with its share of them. Nothing / 0 under touch.

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "engarde/io/scenario.hpp"
+#include "engarde/simulation/contact.hpp"
 
 namespace engarde {
 
@@ -19,6 +20,14 @@ struct ReplayOutcome {
   bool blocked = false;         ///< the referee's rule: touch: the blades met; physics: met, never hit
   std::optional<double> contact;  ///< s: the blades' first touch
   std::optional<double> hit;      ///< s: the attacker's blade reached a target
+  std::optional<BladeTouch> first_touch;  ///< where along both blades they first met
+};
+
+/// @brief Where a set of replays first met the blade: how many met it, and the medians of
+/// their first touch's time (s) and place along the defender's and the attacker's blade (m).
+struct ReplayMeetings {
+  int replays = 0;
+  double time = 0.0, defender = 0.0, attacker = 0.0;
 };
 
 /// @brief The replays of one run.
@@ -28,6 +37,9 @@ struct PerturbedReplays {
   /// The replay without offsets gave the run's outcome, first touch and hit time (to 1e-9 s):
   /// the world is deterministic and the replays are of this run. False is a bug, reported.
   bool reproduced = false;
+  /// The first touches of the replays that blocked and of those that met the blade and did not
+  /// block: with the run's own, the place to look for what made the difference.
+  ReplayMeetings blocked_met, other_met;
   double wall_time = 0.0;  ///< s
 };
 
