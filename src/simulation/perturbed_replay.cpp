@@ -1,21 +1,15 @@
 #include "engarde/simulation/perturbed_replay.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <random>
 
 #include "end_stops.hpp"
+#include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/referee.hpp"
 
 namespace engarde {
 namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // The medians of a set of first touches (none: zeros, with 0 replays).
 ReplayMeetings meetings_of(const std::vector<BladeTouch>& touches) {
@@ -24,9 +18,9 @@ ReplayMeetings meetings_of(const std::vector<BladeTouch>& touches) {
   if (touches.empty()) return m;
   std::vector<double> t, d, a;
   for (const BladeTouch& b : touches) t.push_back(b.time), d.push_back(b.defender), a.push_back(b.attacker);
-  m.time = median(t);
-  m.defender = median(d);
-  m.attacker = median(a);
+  m.time = percentile(t, 50);
+  m.defender = percentile(d, 50);
+  m.attacker = percentile(a, 50);
   return m;
 }
 
@@ -71,7 +65,6 @@ ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& comman
 
 PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& commands,
                                    double reaction, const ReplayOutcome& run) {
-  const auto start = std::chrono::steady_clock::now();
   PerturbedReplays out;
   const ReplayOutcome plain = replay_commands(s, commands, reaction);
   auto same = [](const std::optional<double>& a, const std::optional<double>& b) {
@@ -97,7 +90,6 @@ PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& c
   }
   out.blocked_met = meetings_of(blocked_touches);
   out.other_met = meetings_of(other_touches);
-  out.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
 

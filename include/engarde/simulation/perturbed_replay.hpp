@@ -40,7 +40,6 @@ struct PerturbedReplays {
   /// The first touches of the replays that blocked and of those that met the blade and did not
   /// block: with the run's own, the place to look for what made the difference.
   ReplayMeetings blocked_met, other_met;
-  double wall_time = 0.0;  ///< s
 };
 
 /// @brief Replay `commands` (rad/s, one per simulation step from t = 0, as the run sent them to
