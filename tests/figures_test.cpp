@@ -446,6 +446,36 @@ StudySpec figure_study(const std::string& name, const std::vector<std::string>& 
   return spec;
 }
 
+// The perturbed replays' figure (sim.replay_samples): drawn, well formed and titled, when some
+// run was replayed; not drawn (the study's ten files) when none was.
+TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const StudySpec spec = figure_study("replayed", {"rhe", "blind"});
+  std::vector<RunRecord> records(6);
+  for (int i = 0; i < 6; ++i) {
+    records[i].index = i;
+    records[i].variant = i % 2;
+    RunMetrics& m = records[i].metrics;
+    m.outcome = i < 4 ? Outcome::kBlocked : Outcome::kHit;
+    m.replays_computed = m.replays_reproduced = true;
+    m.replays_samples = 40;
+    m.replays_blocked = 8 * i;
+  }
+  const fs::path dir = fresh_dir("replayed");
+  const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
+  EXPECT_EQ(files.size(), 12u);
+  ASSERT_TRUE(fs::exists(dir / "replays.svg"));
+  EXPECT_TRUE(is_png((dir / "replays.png").string()));
+  const std::string svg = slurp((dir / "replays.svg").string());
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_NE(svg.find("Perturbed replays: replayed"), std::string::npos);
+  EXPECT_NE(svg.find("runs that did not"), std::string::npos);
+  for (RunRecord& r : records) r.metrics.replays_computed = false;
+  const fs::path plain = fresh_dir("not_replayed");
+  EXPECT_EQ(write_study_figures(spec, records, plain.string()).size(), 10u);
+  EXPECT_FALSE(fs::exists(plain / "replays.svg"));
+}
+
 TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
   if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
   const StudySpec spec = figure_study("synthetic", {"only"});

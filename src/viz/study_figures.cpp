@@ -34,6 +34,9 @@ struct VariantSamples {
   // Where the blades first met (ms before the undefended hit, mm up the attacker's blade), in
   // the runs blocked and in those hit after the meeting.
   std::vector<std::pair<double, double>> met_blocked, met_hit;
+  // sim.replay_samples: the share of each run's perturbed replays that blocked, in %, for the
+  // runs that blocked and for the others.
+  std::vector<double> replays_kept, replays_turned;
 };
 
 std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<RunRecord>& records) {
@@ -57,6 +60,9 @@ std::vector<VariantSamples> collect(const StudySpec& spec, const std::vector<Run
     if (m.undefended_hit_time_ms) v.undefended_ms.push_back(*m.undefended_hit_time_ms);
     if (m.limit_earliest_block_ms) v.limit_ms.push_back(*m.limit_earliest_block_ms);
     if (m.reached_meet_ms) v.reached_ms.push_back(*m.reached_meet_ms);
+    if (m.replays_computed && m.replays_samples > 0)
+      (m.outcome == Outcome::kBlocked ? v.replays_kept : v.replays_turned)
+          .push_back(100.0 * m.replays_blocked / m.replays_samples);
     if (m.first_touch && m.undefended_hit_time_ms && m.outcome != Outcome::kTimeout) {
       const std::pair<double, double> p{*m.undefended_hit_time_ms - m.first_touch->time_ms, m.first_touch->attacker_mm};
       (m.outcome == Outcome::kBlocked ? v.met_blocked : v.met_hit).push_back(p);
@@ -318,6 +324,30 @@ Figure solve_time(const StudySpec& spec, const std::vector<VariantSamples>& vs, 
 
 }  // namespace
 
+// The perturbed replays (sim.replay_samples; docs/referee.md, "How near the other outcome"): per
+// variant, the share of each run's replays that blocked, for the runs that blocked and for the
+// others. Drawn only when some run was replayed.
+Figure replays(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
+  Figure fig("replays", 1000, 560);
+  const int V = static_cast<int>(vs.size());
+  std::vector<std::vector<std::vector<double>>> groups(2, std::vector<std::vector<double>>(V));
+  for (int v = 0; v < V; ++v) {
+    groups[0][v] = vs[v].replays_kept;
+    groups[1][v] = vs[v].replays_turned;
+  }
+  std::ostringstream b;
+  b << "set title " << quote("Perturbed replays: " + spec.name + " (box = quartiles, bar = median, whiskers = 1.5 IQR)")
+    << " font ',13'\n"
+    << "set grid ytics lc rgb '#eeeeee'; set key top right font ',10'; set style fill solid 0.25\n"
+    << "set xrange [0.4:2.6]; set yrange [-5:110]\n"
+    << "set xtics ('runs that blocked' 1, 'runs that did not' 2)\n"
+    << "set ylabel 'replays of the run that blocked (%)'; set xlabel ''\n";
+  bool log_scale = false;
+  b << box_panel(&fig, "r", spec, groups, &log_scale, "no run was replayed");
+  fig.body = b.str();
+  return fig;
+}
+
 std::vector<std::string> write_study_figures(const StudySpec& spec, const std::vector<RunRecord>& records,
                                              const std::string& dir) {
   std::filesystem::create_directories(dir);
@@ -331,6 +361,15 @@ std::vector<std::string> write_study_figures(const StudySpec& spec, const std::v
   std::vector<std::string> written;
   for (const Figure& f : {error_boxes(spec, vs), block_rate(spec, vs), contact_time(spec, vs), meetings(spec, vs),
                           solve_time(spec, vs, budget_ms)}) {
+    plot::render(f, dir);
+    written.push_back(dir + "/" + f.name + ".svg");
+    written.push_back(dir + "/" + f.name + ".png");
+  }
+  const bool replayed = std::any_of(vs.begin(), vs.end(), [](const VariantSamples& v) {
+    return !v.replays_kept.empty() || !v.replays_turned.empty();
+  });
+  if (replayed) {
+    const Figure f = replays(spec, vs);
     plot::render(f, dir);
     written.push_back(dir + "/" + f.name + ".svg");
     written.push_back(dir + "/" + f.name + ".png");
