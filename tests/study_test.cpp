@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "engarde/report/run_output.hpp"
 #include "engarde/report/study_output.hpp"
 #include "cli_support.hpp"
 #include "engarde/io/scenario.hpp"
@@ -256,6 +257,48 @@ TEST(StudyOutput, TheOneCommandMeetingIsSummedUpPerVariant) {
             std::string::npos)
       << table;
   EXPECT_EQ(table.find("one command", table.find("one command") + 1), std::string::npos);
+}
+
+// How far the slack rung's plans miss the constraints (RhcSummary::slack): one sample per solve
+// that ended on that rung, none for the others; in the run's summary.json and report, in its
+// record, and pooled per variant in the study's summary.json.
+TEST(StudyOutput, TheSlackRungsMissIsReportedPerRunAndPerVariant) {
+  RunResult r;
+  const RhcStatus statuses[] = {RhcStatus::kOptimal, RhcStatus::kSlack, RhcStatus::kSlack, RhcStatus::kShifted,
+                                RhcStatus::kSlack};
+  const double slacks[] = {0.0, 12.5, 300.0, 0.0, 40.0};
+  for (int k = 0; k < 5; ++k) {
+    CycleRecord& c = r.cycles.emplace_back();
+    c.step.planned = true;
+    c.step.controller.status = statuses[k];
+    c.step.controller.slack = slacks[k];
+  }
+  const RunMetrics m = compute_metrics(r);
+  EXPECT_EQ(m.rhc_slack, 3);
+  EXPECT_EQ(m.rhc_slack_samples_mm, (std::vector<double>{12.5, 300.0, 40.0}));
+  EXPECT_DOUBLE_EQ(m.rhc_slack_mm.median, 40.0);
+  EXPECT_DOUBLE_EQ(m.rhc_slack_mm.max, 300.0);
+  const Scenario s = test::example1();
+  const nlohmann::json j = nlohmann::json::parse(summary_json(s, m));
+  EXPECT_DOUBLE_EQ(j.at("solves").at("slack_mm").at("median").get<double>(), 40.0);
+  EXPECT_NE(run_report(s, m).find("slack rung misses by         median 40.0 mm, max 300.0 mm"), std::string::npos)
+      << run_report(s, m);
+  RunRecord rec;
+  rec.metrics = m;
+  RunRecord back;
+  std::string err;
+  ASSERT_TRUE(record_from_json_line(record_to_json_line(rec), &back, &err)) << err;
+  EXPECT_EQ(back.metrics.rhc_slack_samples_mm, m.rhc_slack_samples_mm);
+  const StudySpec spec = small_study();
+  std::vector<RunRecord> records(2, back);
+  records[1].index = 1;
+  records[1].attack = 1;
+  records[1].metrics.rhc_slack_samples_mm = {1000.0};
+  const nlohmann::json sj = nlohmann::json::parse(study_summary_json(spec, records, 2, false));
+  const nlohmann::json& slack = sj.at("variants").at(0).at("solves").at("slack_mm");
+  EXPECT_EQ(slack.at("count"), 4);
+  EXPECT_DOUBLE_EQ(slack.at("median").get<double>(), 170.0);  // 12.5, 40, 300, 1000
+  EXPECT_DOUBLE_EQ(slack.at("max").get<double>(), 1000.0);
 }
 
 // The perturbed replays per variant (sim.replay_samples): summary.json's `replays` spreads the

@@ -87,6 +87,7 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
       {"rhc_iterations", dist(m.rhc_iterations)},
       {"solves",
        {{"ok", m.rhc_ok}, {"suboptimal", m.rhc_suboptimal}, {"slack", m.rhc_slack},
+        {"slack_mm", dist(m.rhc_slack_mm)},
         {"fallback", m.rhc_shifted + m.rhc_stopped},
         {"shifted", m.rhc_shifted}, {"stopped", m.rhc_stopped},
         {"iteration_limit", m.rhc_iteration_limit}, {"time_limit", m.rhc_time_limit}}},
@@ -308,6 +309,11 @@ std::string run_report(const Scenario& s, const RunMetrics& m) {
                 "RHC solves", m.rhc_ok, m.rhc_suboptimal, m.rhc_slack, m.rhc_shifted,
                 m.rhc_stopped, m.cycles);
   os << line;
+  if (m.rhc_slack > 0) {  // how far the slack rung's plans miss the constraints (RhcSummary::slack)
+    std::snprintf(line, sizeof line, "  %-28s median %.1f mm, max %.1f mm (total L1 slack per plan)\n",
+                  "slack rung misses by", m.rhc_slack_mm.median, m.rhc_slack_mm.max);
+    os << line;
+  }
   std::snprintf(line, sizeof line, "  %-28s %d at the iteration limit, %d at the time limit\n",
                 "RHC solves cut short", m.rhc_iteration_limit, m.rhc_time_limit);
   os << line;

@@ -58,6 +58,7 @@ struct VariantTotals {
   std::map<std::string, std::array<int, 4>> by_kind;  // runs, blocked, blockable, blocked and blockable
   std::vector<double> contact_ms, visible, tip_visible, base_visible, joint_err[5], joints_err, tip_err, base_err, rhe, rhc, cycle;
   std::vector<double> since_both;  // aligned with tip_err and base_err, ms
+  std::vector<double> slack_mm;    // every slack-rung plan's total L1 slack (RhcSummary::slack)
   int rendered_runs = 0;           // runs with the rendered camera
   std::vector<double> cam_error, cam_confidence;
   // The runs' counts (kSummedCounts, the camera's misses by reason) summed, as one run's
@@ -197,6 +198,7 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     append(&v.base_err, m.base_error_samples_mm);
     append(&v.rhe, m.rhe_samples_ms);
     append(&v.rhc, m.rhc_samples_ms);
+    append(&v.slack_mm, m.rhc_slack_samples_mm);
     append(&v.cycle, m.cycle_samples_ms);
     append(&v.since_both, m.since_both_samples_ms);
     append(&v.cam_error, m.camera_error_samples_px);
@@ -402,6 +404,7 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"timing", {{"rhe_ms", spread(v.rhe)}, {"rhc_ms", spread(v.rhc)}, {"cycle_ms", spread(v.cycle)},
                     {"cycles", v.sum.cycles}, {"compute_overruns", v.sum.compute_overruns}}},
         {"solves", {{"ok", v.sum.rhc_ok}, {"suboptimal", v.sum.rhc_suboptimal}, {"slack", v.sum.rhc_slack},
+                    {"slack_mm", spread(v.slack_mm)},
                     {"shifted", v.sum.rhc_shifted},
                     {"stopped", v.sum.rhc_stopped}, {"fallback", v.sum.rhc_shifted + v.sum.rhc_stopped},
                     {"estimator_predicted", v.sum.est_predicted}, {"estimator_failed", v.sum.est_failed},

@@ -124,7 +124,10 @@ RunMetrics compute_metrics(const RunResult& r) {
     switch (s.controller.status) {
       case RhcStatus::kOptimal: ++m.rhc_ok; break;
       case RhcStatus::kSuboptimal: ++m.rhc_suboptimal; break;
-      case RhcStatus::kSlack: ++m.rhc_slack; break;
+      case RhcStatus::kSlack:
+        ++m.rhc_slack;
+        m.rhc_slack_samples_mm.push_back(s.controller.slack);
+        break;
       case RhcStatus::kShifted: ++m.rhc_shifted; break;
       case RhcStatus::kStopped: ++m.rhc_stopped; break;
     }
@@ -198,6 +201,7 @@ void update_distributions(RunMetrics* mp) {
   m.base_error_mm = distribution(m.base_error_samples_mm);
   m.rhe_ms = distribution(m.rhe_samples_ms);
   m.rhc_ms = distribution(m.rhc_samples_ms);
+  m.rhc_slack_mm = distribution(m.rhc_slack_samples_mm);
   m.cycle_ms = distribution(m.cycle_samples_ms);
   m.camera_error_px = distribution(m.camera_error_samples_px);
   m.camera_confidence = distribution(m.camera_confidence_samples);

@@ -36,6 +36,7 @@ std::string record_to_json_line(const RunRecord& r) {
                                  m.joint_error_samples_deg[4]}},
             {"tip_error_mm", m.tip_error_samples_mm}, {"base_error_mm", m.base_error_samples_mm},
             {"rhe_ms", m.rhe_samples_ms}, {"rhc_ms", m.rhc_samples_ms}, {"cycle_ms", m.cycle_samples_ms},
+            {"rhc_slack_mm", m.rhc_slack_samples_mm},
             {"rhc_iterations", {m.rhc_iterations.median, m.rhc_iterations.p99, m.rhc_iterations.max}},
             {"cycles", m.cycles},
             {"rhc", {m.rhc_ok, m.rhc_slack, m.rhc_shifted, m.rhc_stopped, m.rhc_suboptimal}},
@@ -118,6 +119,7 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
     m.est_diverged = es.size() > 4 ? es.at(4).get<int>() : 0;  // added later: older lines read 0
     m.est_with_data = es.size() > 6 ? es.at(5).get<int>() : 0;  // added later: older lines read 0
     m.est_solved_with_data = es.size() > 6 ? es.at(6).get<int>() : 0;
+    if (j.contains("rhc_slack_mm")) m.rhc_slack_samples_mm = j.at("rhc_slack_mm").get<std::vector<double>>();
     if (j.contains("since_both_ms")) m.since_both_samples_ms = j.at("since_both_ms").get<std::vector<double>>();
     m.limit_violations = j.at("limit_violations");
     m.compute_overruns = j.value("compute_overruns", 0);  // added later: older lines read 0

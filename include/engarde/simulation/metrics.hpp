@@ -76,6 +76,10 @@ struct RunMetrics {
   // Wall time per cycle, ms.
   Distribution rhe_ms, rhc_ms, cycle_ms;
   std::vector<double> rhe_samples_ms, rhc_samples_ms, cycle_samples_ms;
+  /// How far each plan of the slack rung misses the constraints: its total L1 slack, mm
+  /// (RhcSummary::slack), one sample per solve that ended on that rung.
+  std::vector<double> rhc_slack_samples_mm;
+  Distribution rhc_slack_mm;
   Distribution rhc_iterations;
   // Counts.
   int cycles = 0;
