@@ -461,9 +461,25 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
     m.replays_samples = 40;
     m.replays_blocked = 8 * i;
   }
+  // The offset effect of ten more of rhe's blocked runs, over two stretches.
+  for (int i = 0; i < 10; ++i) {
+    RunRecord r = records[0];
+    r.index = 6 + i;
+    r.metrics.replays_segment_ms = 35.0;
+    r.metrics.replays_faster = {Vec6::Constant(0.1 * (i % 3)), Vec6::Constant(-0.05)};
+    records.push_back(r);
+  }
   const fs::path dir = fresh_dir("replayed");
   const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
-  EXPECT_EQ(files.size(), 12u);
+  EXPECT_EQ(files.size(), 14u);
+  // Which way the blocking replays moved: a row for rhe alone, its misses' panel empty.
+  ASSERT_TRUE(fs::exists(dir / "replay_offsets.svg"));
+  EXPECT_TRUE(is_png((dir / "replay_offsets.png").string()));
+  const std::string offsets = slurp((dir / "replay_offsets.svg").string());
+  EXPECT_TRUE(well_formed(offsets));
+  EXPECT_NE(offsets.find("rhe: runs that blocked, 10 compared"), std::string::npos);
+  EXPECT_NE(offsets.find("rhe: runs that did not (none compared)"), std::string::npos);
+  EXPECT_EQ(offsets.find("blind: runs"), std::string::npos);
   ASSERT_TRUE(fs::exists(dir / "replays.svg"));
   EXPECT_TRUE(is_png((dir / "replays.png").string()));
   const std::string svg = slurp((dir / "replays.svg").string());
@@ -474,6 +490,7 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
   const fs::path plain = fresh_dir("not_replayed");
   EXPECT_EQ(write_study_figures(spec, records, plain.string()).size(), 10u);
   EXPECT_FALSE(fs::exists(plain / "replays.svg"));
+  EXPECT_FALSE(fs::exists(plain / "replay_offsets.svg"));
 }
 
 TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {

@@ -5,6 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
+#include "engarde/report/run_output.hpp"
 #include "engarde/simulation/metrics.hpp"
 #include "engarde/simulation/physical_limit.hpp"
 #include "engarde/simulation/simulator.hpp"
@@ -89,6 +92,20 @@ TEST(PerturbedReplay, TheCountIsTheSeedsAndTheSimulatorReportsIt) {
   EXPECT_EQ(a.replays->blocked, b.replays->blocked);
   EXPECT_EQ(a.replays->samples, 12);
   const RunMetrics m = compute_metrics(a);
+  // The offset effect: compared over stretches inside the run (at most kOffsetStretches), or
+  // not at all when too few replays fell on one side; the metrics carry it as it is.
+  const int blocked = a.replays->blocked;
+  if (blocked >= kOffsetGroupMin && 12 - blocked >= kOffsetGroupMin) {
+    EXPECT_GE(a.replays->offsets.faster.size(), 1u);
+    EXPECT_LE(a.replays->offsets.faster.size(), static_cast<size_t>(kOffsetStretches));
+  } else {
+    EXPECT_TRUE(a.replays->offsets.faster.empty());
+  }
+  EXPECT_EQ(m.replays_faster.size(), a.replays->offsets.faster.size());
+  const nlohmann::json summary = nlohmann::json::parse(summary_json(s, m)).at("replays");
+  ASSERT_EQ(summary.at("faster").size(), m.replays_faster.size());
+  for (size_t k = 0; k < m.replays_faster.size(); ++k) EXPECT_EQ(summary.at("faster").at(k).at(2), m.replays_faster[k][2]);
+  EXPECT_DOUBLE_EQ(m.replays_segment_ms, 1e3 * s.sim.replay_segment);
   EXPECT_TRUE(m.replays_computed);
   EXPECT_TRUE(m.replays_reproduced);
   EXPECT_EQ(m.replays_samples, 12);
@@ -115,6 +132,7 @@ TEST(PerturbedReplay, TheCountIsTheSeedsAndTheSimulatorReportsIt) {
   if (!w.contact_time) {
     EXPECT_EQ(w.replays->blocked, 0);
   }
+  EXPECT_TRUE(w.replays->offsets.faster.empty());  // the window begins after the reaction
   // Offsets so large that every joint is sent one of its speed limits in each stretch still
   // give finite, counted replays.
   s.sim.replay_window = ReplayWindow::kWhole;
@@ -123,6 +141,55 @@ TEST(PerturbedReplay, TheCountIsTheSeedsAndTheSimulatorReportsIt) {
   ASSERT_TRUE(big.replays.has_value());
   EXPECT_EQ(big.replays->samples, 12);
   EXPECT_GE(big.replays->blocked, 0);
+}
+
+// A run's offset effect comes from its own replays: compared over the stretches that begin before
+// the first touch (offsets before it only), and at least one of the three attacks has one.
+TEST(PerturbedReplay, ARunsOffsetEffectCoversTheStretchesItsWindowOffsets) {
+  int compared = 0;
+  for (Scenario s : attacks()) {
+    s.sim.replay_samples = 16;
+    s.sim.replay_window = ReplayWindow::kBeforeContact;
+    const RunResult r = simulate(s);
+    ASSERT_TRUE(r.replays.has_value());
+    const std::vector<Vec6>& f = r.replays->offsets.faster;
+    if (f.empty()) continue;
+    ++compared;
+    const double until = r.contact_time ? *r.contact_time : s.sim.end;
+    EXPECT_LE(f.size(), static_cast<size_t>(kOffsetStretches));
+    EXPECT_LT(r.reaction + (f.size() - 1) * s.sim.replay_segment, until);
+    for (const Vec6& d : f) EXPECT_TRUE(d.allFinite());
+  }
+  EXPECT_GE(compared, 1);
+}
+
+// The offset effect itself, on offsets made by hand: the blocking replays' mean minus the
+// others', per stretch and joint, signed by the run's command; nothing with too few on a side.
+TEST(PerturbedReplay, TheOffsetEffectIsTheBlockingReplaysMeanMinusTheOthersTowardTheCommand) {
+  auto replay = [](double j1, double j3) {
+    Vec6 a = Vec6::Zero(), b = Vec6::Zero();
+    a[0] = j1;
+    b[2] = j3;
+    return std::vector<Vec6>{a, b};
+  };
+  // Blocking replays: joint 1 at +0.4 / +0.2 / +0.3 in stretch 0; the others at -0.1 / 0 / -0.2.
+  const std::vector<std::vector<Vec6>> offsets = {replay(0.4, -0.5), replay(0.2, -0.5), replay(0.3, -0.5),
+                                                  replay(-0.1, 0.1), replay(0.0, 0.1), replay(-0.2, 0.1)};
+  const std::vector<bool> blocked = {true, true, true, false, false, false};
+  Vec6 up = Vec6::Ones(), down = Vec6::Ones();
+  down[2] = -2.0;  // the run drove joint 3 the negative way in stretch 1
+  const OffsetEffect e = offset_effect(offsets, blocked, {up, down}, 2);
+  ASSERT_EQ(e.faster.size(), 2u);
+  EXPECT_NEAR(e.faster[0][0], 0.3 - (-0.1), 1e-12);
+  EXPECT_NEAR(e.faster[0][2], 0.0, 1e-12);
+  // -0.5 against +0.1 is 0.6 faster the negative way the run drove joint 3.
+  EXPECT_NEAR(e.faster[1][2], 0.6, 1e-12);
+  EXPECT_NEAR(e.faster[1][0], 0.0, 1e-12);
+  // Only the stretches asked for; none with fewer than kOffsetGroupMin on a side.
+  EXPECT_EQ(offset_effect(offsets, blocked, {up, down}, 1).faster.size(), 1u);
+  std::vector<bool> two = blocked;
+  two[2] = false;
+  EXPECT_TRUE(offset_effect(offsets, two, {up, down}, 2).faster.empty());
 }
 
 }  // namespace

@@ -64,6 +64,9 @@ TEST(Study, ExpandsAttacksTimesVariantsWithPairedSeeds) {
   EXPECT_EQ(runs[0].scenario.attack[0].qdot, runs[1].scenario.attack[0].qdot);
   EXPECT_EQ(runs[0].scenario.camera.seed, runs[1].scenario.camera.seed);
   EXPECT_NE(runs[0].scenario.camera.seed, runs[2].scenario.camera.seed);
+  // The perturbed replays' offsets likewise: paired within an attack, independent across them.
+  EXPECT_EQ(runs[0].scenario.sim.replay_seed, runs[1].scenario.sim.replay_seed);
+  EXPECT_NE(runs[0].scenario.sim.replay_seed, runs[2].scenario.sim.replay_seed);
   EXPECT_EQ(runs[0].scenario.camera.noise_px, 1.0);
 }
 
@@ -117,6 +120,8 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   r.metrics.replays_blocked_met = 31;
   r.metrics.replays_blocked_touch = TouchPoint{120.5, 300.0, 640.0};
   r.metrics.replays_other_met = 4;
+  r.metrics.replays_segment_ms = 35.0;
+  r.metrics.replays_faster = {Vec6(0.1, -0.2, 0.5, 0.0, 0.25, -0.125)};
   RunRecord back;
   std::string err;
   ASSERT_TRUE(record_from_json_line(record_to_json_line(r), &back, &err)) << err;
@@ -144,6 +149,9 @@ TEST(StudyOutput, RecordsRoundTripAndSummaryCountsOutcomes) {
   EXPECT_EQ(back.metrics.replays_blocked_touch->defender_mm, 300.0);
   EXPECT_EQ(back.metrics.replays_other_met, 4);
   EXPECT_FALSE(back.metrics.replays_other_touch.has_value());
+  ASSERT_EQ(back.metrics.replays_faster.size(), 1u);
+  EXPECT_EQ(back.metrics.replays_faster[0], r.metrics.replays_faster[0]);
+  EXPECT_EQ(back.metrics.replays_segment_ms, 35.0);
   EXPECT_FALSE(record_from_json_line("{\"index\": 1", &back, &err));
   const std::string summary = study_summary_json(spec, {r}, 4, true);
   EXPECT_NE(summary.find("\"blocked\": 1"), std::string::npos) << summary;
@@ -357,6 +365,54 @@ TEST(StudyOutput, ThePerturbedReplaysAreSummedUpPerVariant) {
   const std::string csv = runs_csv(spec, records);
   EXPECT_NE(csv.find(",replays_blocked_fraction,error\n"), std::string::npos);
   EXPECT_NE(csv.find(",0.900000,"), std::string::npos) << csv;
+}
+
+// The replays' offset effect over a variant's runs (OffsetEffect): per stretch and joint, the
+// mean over the runs that blocked and over the others, its t, in summary.json and the table.
+TEST(StudyOutput, TheReplaysOffsetEffectIsAveragedOverRunsWithItsT) {
+  StudySpec spec = small_study();
+  // Twelve blocked runs: joint 3 in the first stretch at 0.3, 0.5, 0.4, ... (mean 0.4, standard
+  // error 0.1 * sqrt(8 / 11) / sqrt(12)); joint 1 in the second at 0.1, -0.1, 0 (t 0). Ten of
+  // them have a third stretch, too few to report. Nine missed runs: fewer than
+  // kOffsetEffectMinRuns, so nothing is reported for them.
+  const double j3[] = {0.3, 0.5, 0.4}, j1[] = {0.1, -0.1, 0.0};
+  std::vector<RunRecord> records(21);
+  for (int k = 0; k < 21; ++k) {
+    records[k].index = records[k].attack = k;
+    RunMetrics& m = records[k].metrics;
+    m.outcome = k < 12 ? Outcome::kBlocked : Outcome::kHit;
+    m.replays_computed = m.replays_reproduced = true;
+    m.replays_samples = 40;
+    m.replays_blocked = 20;
+    m.replays_segment_ms = 35.0;
+    Vec6 first = Vec6::Zero(), second = Vec6::Zero();
+    first[2] = j3[k % 3];
+    second[0] = j1[k % 3];
+    m.replays_faster = {first, second};
+    if (k < 9) m.replays_faster.push_back(Vec6::Constant(1.0));
+  }
+  ASSERT_EQ(kOffsetEffectMinRuns, 10);
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 21, false));
+  const nlohmann::json& f = j.at("variants").at(0).at("replays").at("faster");
+  const nlohmann::json& b = f.at("blocked_runs");
+  ASSERT_EQ(b.size(), 2u);  // the third stretch: 9 runs
+  EXPECT_EQ(b.at(0).at("runs"), 12);
+  EXPECT_EQ(b.at(0).at("from_ms"), 0.0);
+  EXPECT_EQ(b.at(1).at("to_ms"), 70.0);
+  EXPECT_NEAR(b.at(0).at("mean").at(2).get<double>(), 0.4, 1e-12);
+  const double se = std::sqrt(4 * 2 * 0.01 / 11.0 / 12.0);
+  EXPECT_NEAR(b.at(0).at("t").at(2).get<double>(), 0.4 / se, 1e-9);
+  EXPECT_NEAR(b.at(1).at("t").at(0).get<double>(), 0.0, 1e-12);
+  EXPECT_TRUE(f.at("other_runs").empty());
+  const std::string table = study_report(spec, records, 21);
+  char words[200];
+  std::snprintf(words, sizeof words, "; in the blocked runs the blocking replays drove faster J3 0-35 ms +0.40 (t %.1f)\n",
+                0.4 / se);
+  EXPECT_NE(table.find(words), std::string::npos) << table;
+  EXPECT_EQ(table.find("in the other runs the blocking"), std::string::npos);
+  // A joint that never differs is not named.
+  for (RunRecord& r : records) r.metrics.replays_faster[0][2] = 0.0;
+  EXPECT_NE(study_report(spec, records, 21).find("drove faster none 3 standard errors from zero"), std::string::npos);
 }
 
 // SPEC 6.2: a variant whose defender does not see (its mode set by the study or the variant,

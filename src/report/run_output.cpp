@@ -69,6 +69,12 @@ std::string summary_json(const Scenario& s, const RunMetrics& m) {
                                                              {"first_touch", touch_point(m.replays_blocked_touch)}}},
                                             {"other_met", {{"replays", m.replays_other_met},
                                                            {"first_touch", touch_point(m.replays_other_touch)}}},
+                                            {"faster", [&] {
+                                               json f = json::array();  // per stretch, per joint
+                                               for (const Vec6& d : m.replays_faster)
+                                                 f.push_back(std::vector<double>(d.data(), d.data() + kJoints));
+                                               return f;
+                                             }()},
                                             {"sd", s.sim.replay_sd},
                                             {"segment_ms", s.sim.replay_segment * 1e3},
                                             {"window", to_string(s.sim.replay_window)}}

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "engarde/report/paired.hpp"
+#include "engarde/simulation/perturbed_replay.hpp"
 
 namespace engarde {
 namespace {
@@ -28,6 +29,38 @@ constexpr int kMeetingsCompared = 3;
 template <class Pred>
 int count_if_share(const std::vector<double>& v, Pred p) {
   return static_cast<int>(std::count_if(v.begin(), v.end(), p));
+}
+
+// summary.json's replays.faster for one group: per stretch reported, the runs, the mean and its
+// t per joint.
+json faster_json(const std::vector<OffsetEffectStat>& g) {
+  json stretches = json::array();
+  for (const OffsetEffectStat& f : g)
+    stretches.push_back({{"from_ms", f.from_ms}, {"to_ms", f.to_ms}, {"runs", f.runs}, {"mean", f.mean}, {"t", f.t}});
+  return stretches;
+}
+
+// The table's words for one group: the (at most three) stretch-and-joint entries furthest from
+// zero, those at least 3 standard errors from it.
+std::string faster_words(const std::vector<OffsetEffectStat>& g) {
+  struct Entry {
+    const OffsetEffectStat* f;
+    int j;
+  };
+  std::vector<Entry> e;
+  for (const OffsetEffectStat& f : g)
+    for (int j = 0; j < kJoints; ++j)
+      if (std::abs(f.t[j]) >= 3.0) e.push_back({&f, j});
+  std::sort(e.begin(), e.end(), [](const Entry& a, const Entry& b) { return std::abs(a.f->t[a.j]) > std::abs(b.f->t[b.j]); });
+  if (e.empty()) return "none 3 standard errors from zero";
+  std::string out;
+  char buf[160];
+  for (size_t i = 0; i < e.size() && i < 3; ++i) {
+    std::snprintf(buf, sizeof buf, "%sJ%d %.0f-%.0f ms %+.2f (t %.1f)", i ? ", " : "", e[i].j + 1, e[i].f->from_ms,
+                  e[i].f->to_ms, e[i].f->mean[e[i].j], e[i].f->t[e[i].j]);
+    out += buf;
+  }
+  return out;
 }
 
 struct VariantTotals {
@@ -278,6 +311,39 @@ std::string paired_lines(const StudySpec& spec, const std::vector<RunRecord>& re
 
 }  // namespace
 
+std::array<std::vector<OffsetEffectStat>, 2> replay_offset_effect(const std::vector<RunRecord>& records, int variant) {
+  // Each compared run's value, per group, stretch and joint; the stretch length of the runs'.
+  std::array<std::array<std::array<std::vector<double>, kJoints>, kOffsetStretches>, 2> value;
+  double segment_ms = 0.0;
+  for (const RunRecord& r : records) {
+    const RunMetrics& m = r.metrics;
+    if (r.variant != variant || !r.error.empty() || !m.replays_computed || m.replays_faster.empty()) continue;
+    auto& g = value[m.outcome == Outcome::kBlocked ? 0 : 1];
+    for (size_t k = 0; k < m.replays_faster.size() && k < g.size(); ++k)
+      for (int j = 0; j < kJoints; ++j) g[k][j].push_back(m.replays_faster[k][j]);
+    segment_ms = m.replays_segment_ms;
+  }
+  std::array<std::vector<OffsetEffectStat>, 2> out;
+  for (int g = 0; g < 2; ++g)
+    for (int k = 0; k < kOffsetStretches && static_cast<int>(value[g][k][0].size()) >= kOffsetEffectMinRuns; ++k) {
+      OffsetEffectStat f;
+      f.from_ms = k * segment_ms;
+      f.to_ms = (k + 1) * segment_ms;
+      f.runs = static_cast<int>(value[g][k][0].size());
+      for (int j = 0; j < kJoints; ++j) {
+        const std::vector<double>& x = value[g][k][j];
+        double sum = 0.0, ss = 0.0;
+        for (double v : x) sum += v;
+        f.mean[j] = sum / f.runs;
+        for (double v : x) ss += (v - f.mean[j]) * (v - f.mean[j]);
+        const double se = f.runs > 1 ? std::sqrt(ss / (f.runs - 1) / f.runs) : 0.0;
+        f.t[j] = se > 0.0 ? f.mean[j] / se : 0.0;
+      }
+      out[g].push_back(f);
+    }
+  return out;
+}
+
 std::pair<double, double> wilson95(int k, int n) {
   if (n <= 0) return {0.0, 1.0};
   const double z = 1.959963984540054, p = double(k) / n, z2 = z * z;
@@ -342,6 +408,7 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
   json variants = json::array();
   for (size_t i = 0; i < t.size(); ++i) {
     const VariantTotals& v = t[i];
+    const auto faster = replay_offset_effect(records, static_cast<int>(i));
     const int valid = v.runs - v.failed_runs;
     const auto ci = wilson95(v.blocked, valid);
     json joints = json::array();
@@ -379,7 +446,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                          {"meetings", {{"runs", v.meeting_runs},
                                                        {"blocked_earlier", v.met_earlier},
                                                        {"blocked_further_up_defender", v.met_further_defender},
-                                                       {"blocked_further_up_attacker", v.met_further_attacker}}}}
+                                                       {"blocked_further_up_attacker", v.met_further_attacker}}},
+                                         {"faster", {{"blocked_runs", faster_json(faster[0])}, {"other_runs", faster_json(faster[1])}}}}
                                   : json(nullptr)},
         {"by_kind", [&] {
            json k = json::object();
@@ -560,6 +628,11 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                       v.meeting_runs, kMeetingsCompared, v.met_earlier, v.met_further_defender, v.met_further_attacker);
         os << line;
       }
+      const auto faster = replay_offset_effect(records, static_cast<int>(i));
+      for (int g = 0; g < 2; ++g)
+        if (!faster[g].empty())
+          os << (g ? "; in the other runs" : "; in the blocked runs") << " the blocking replays drove faster "
+             << faster_words(faster[g]);
       if (v.replay_not_reproduced > 0) {
         std::snprintf(line, sizeof line, "; WARNING: %d runs not reproduced by their plain replay", v.replay_not_reproduced);
         os << line;

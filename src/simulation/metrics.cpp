@@ -106,6 +106,8 @@ RunMetrics compute_metrics(const RunResult& r) {
     m.replays_other_met = r.replays->other_met.replays;
     m.replays_blocked_touch = touch(r.replays->blocked_met);
     m.replays_other_touch = touch(r.replays->other_met);
+    m.replays_faster = r.replays->offsets.faster;
+    m.replays_segment_ms = r.replays->segment * 1e3;
   }
   m.visible_fraction = r.visible_fraction();
   m.tip_visible_fraction = r.frames ? double(r.frames_tip_seen) / r.frames : 0.0;

@@ -26,6 +26,23 @@ ReplayMeetings meetings_of(const std::vector<BladeTouch>& touches) {
 
 }  // namespace
 
+OffsetEffect offset_effect(const std::vector<std::vector<Vec6>>& offsets, const std::vector<bool>& blocked,
+                           const std::vector<Vec6>& direction, int stretches) {
+  OffsetEffect out;
+  const long n_blocked = std::count(blocked.begin(), blocked.end(), true);
+  const long n_other = static_cast<long>(blocked.size()) - n_blocked;
+  if (n_blocked < kOffsetGroupMin || n_other < kOffsetGroupMin || stretches <= 0) return out;
+  for (int m = 0; m < stretches; ++m) {
+    Vec6 sum_blocked = Vec6::Zero(), sum_other = Vec6::Zero();
+    for (size_t i = 0; i < offsets.size(); ++i) (blocked[i] ? sum_blocked : sum_other) += offsets[i][m];
+    Vec6 d = sum_blocked / double(n_blocked) - sum_other / double(n_other);
+    for (int j = 0; j < kJoints; ++j)
+      if (direction[m][j] < 0.0) d[j] = -d[j];
+    out.faster.push_back(d);
+  }
+  return out;
+}
+
 ReplayOutcome replay_commands(const Scenario& s, const std::vector<Vec6>& commands, double reaction,
                               const std::vector<Vec6>& offsets, double from, double until) {
   const std::unique_ptr<RefereeWorld> world = make_referee(s);
@@ -80,16 +97,36 @@ PerturbedReplays perturbed_replays(const Scenario& s, const std::vector<Vec6>& c
   std::normal_distribution<double> normal(0.0, s.sim.replay_sd);
   std::vector<Vec6> offsets(static_cast<size_t>(stretches));
   std::vector<BladeTouch> blocked_touches, other_touches;
+  // The offset effect's stretches: those from the reaction that begin inside the window.
+  int compared = 0;
+  if (from <= reaction)
+    while (compared < kOffsetStretches && compared < stretches &&
+           reaction + compared * s.sim.replay_segment < until - 1e-9)
+      ++compared;
+  std::vector<std::vector<Vec6>> drawn;
+  std::vector<bool> blocked;
   for (int i = 0; i < s.sim.replay_samples; ++i) {
     for (Vec6& o : offsets)
       for (int j = 0; j < kJoints; ++j) o[j] = normal(rng);
     const ReplayOutcome r = replay_commands(s, commands, reaction, offsets, from, until);
+    drawn.emplace_back(offsets.begin(), offsets.begin() + compared);
+    blocked.push_back(r.blocked);
     out.blocked += r.blocked;
     ++out.samples;
     if (r.first_touch) (r.blocked ? blocked_touches : other_touches).push_back(*r.first_touch);
   }
   out.blocked_met = meetings_of(blocked_touches);
   out.other_met = meetings_of(other_touches);
+  // The way the run drove each joint over each compared stretch: its mean command there.
+  const double dt = s.sim.dt;
+  std::vector<Vec6> direction(static_cast<size_t>(compared), Vec6::Zero());
+  for (int m = 0; m < compared; ++m) {
+    const double a = reaction + m * s.sim.replay_segment, b = a + s.sim.replay_segment;
+    for (size_t k = 0; k < commands.size(); ++k)
+      if (k * dt + 1e-9 >= a && k * dt + 1e-9 < b) direction[static_cast<size_t>(m)] += commands[k];
+  }
+  out.offsets = offset_effect(drawn, blocked, direction, compared);
+  out.segment = s.sim.replay_segment;
   return out;
 }
 

@@ -67,6 +67,11 @@ std::string record_to_json_line(const RunRecord& r) {
     j["replays"] = {m.replays_samples, m.replays_blocked, m.replays_reproduced,
                     m.replays_blocked_met, touch(m.replays_blocked_touch),
                     m.replays_other_met, touch(m.replays_other_touch)};
+    if (!m.replays_faster.empty()) {
+      json faster = json::array();
+      for (const Vec6& d : m.replays_faster) faster.push_back(std::vector<double>(d.data(), d.data() + kJoints));
+      j["replays"].push_back({{"segment_ms", m.replays_segment_ms}, {"faster", faster}});
+    }
   }
   return j.dump() + "\n";
 }
@@ -170,6 +175,15 @@ bool record_from_json_line(const std::string& line, RunRecord* r, std::string* e
         m.replays_blocked_touch = touch(r.at(4));
         m.replays_other_met = r.at(5);
         m.replays_other_touch = touch(r.at(6));
+      }
+      if (r.size() >= 8) {
+        m.replays_segment_ms = r.at(7).at("segment_ms");
+        for (const auto& d : r.at(7).at("faster")) {
+          if (d.size() != kJoints) throw std::runtime_error("replays: a stretch of the offset effect needs 6 numbers");
+          Vec6 v;
+          for (int k = 0; k < kJoints; ++k) v[k] = d.at(k);
+          m.replays_faster.push_back(v);
+        }
       }
     }
     update_distributions(&m);

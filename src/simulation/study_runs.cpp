@@ -41,8 +41,10 @@ std::vector<StudyRun> expand_study(const StudySpec& spec, const std::function<bo
         r.attack_kind = to_string(generated[a].kind);
         r.scenario.sim.end = std::max(r.scenario.sim.end, spec.generator.hit_max + 0.02);
       }
-      // Each attack its own noise stream; every variant the same one (paired comparison).
+      // Each attack its own noise stream and its own replay offsets (independent across attacks,
+      // so a study may average over runs); every variant the same ones (paired comparison).
       r.scenario.camera.seed += static_cast<unsigned>(a);
+      r.scenario.sim.replay_seed += static_cast<unsigned>(a);
       r.scenario.name = spec.name + "/" + spec.variants[v].name + "/attack" + std::to_string(a);
       if (hash) hasher.add(r);
       if (keep && !keep(static_cast<int>(runs.size()))) r.scenario = Scenario{};

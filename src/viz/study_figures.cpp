@@ -348,6 +348,61 @@ Figure replays(const StudySpec& spec, const std::vector<VariantSamples>& vs) {
   return fig;
 }
 
+// The perturbed replays' offset effect (OffsetEffect; docs/referee.md, "Which way the blocking
+// replays moved"): one row per variant with a compared run, the runs that blocked on the left and
+// the others on the right; per joint, the mean over the runs of how much faster the blocking
+// replays drove it, with two standard errors, against the stretch after the reaction.
+Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::vector<std::pair<int, std::array<std::vector<OffsetEffectStat>, 2>>> rows;
+  for (int v = 0; v < static_cast<int>(spec.variants.size()); ++v) {
+    auto e = replay_offset_effect(records, v);
+    if (!e[0].empty() || !e[1].empty()) rows.emplace_back(v, std::move(e));
+  }
+  const double title_px = 60, panel_px = 300;
+  Figure fig("replay_offsets", 1200, static_cast<int>(title_px + panel_px * std::max<size_t>(rows.size(), 1)));
+  const double H = fig.height_px;
+  const char* joint_colours[kJoints] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd", "#17becf"};
+  std::ostringstream b;
+  b << "set multiplot title "
+    << quote("Which way the blocking replays moved: " + spec.name +
+             "\nmean over the runs of the blocking replays' offset minus the others', toward the run's command (bars: 2 standard errors)")
+    << " font ',12'\n";
+  for (size_t row = 0; row < rows.size(); ++row)
+    for (int g = 0; g < 2; ++g) {
+      const std::vector<OffsetEffectStat>& e = rows[row].second[g];
+      const std::string who = spec.variants[rows[row].first].name + (g == 0 ? ": runs that blocked" : ": runs that did not");
+      b << "set origin " << number(0.5 * g) << "," << number(1.0 - (title_px + panel_px * (row + 1)) / H) << "\n"
+        << "set size 0.5," << number(panel_px / H) << "\n"
+        << "set grid lc rgb '#eeeeee'; set key outside right top font ',9'; set xzeroaxis lt -1\n"
+        << "set xlabel 'stretch, ms after the reaction' font ',10'; set ylabel 'faster (share of speed limit)' font ',10'\n";
+      if (e.empty()) {
+        b << "set title " << quote(who + " (none compared)") << " font ',11'\n"
+          << "set xrange [0:1]; set yrange [-1:1]\nplot NaN notitle\n";
+        continue;
+      }
+      b << "set title " << quote(who + ", " + std::to_string(e.front().runs) + " compared") << " font ',11'\n"
+        << "set xrange [" << number(e.front().from_ms) << ":" << number(e.back().to_ms) << "]; set yrange [*:*]\n";
+      std::ostringstream plots;
+      for (int j = 0; j < kJoints; ++j) {
+        std::ostringstream d;
+        for (const OffsetEffectStat& f : e) {
+          const double se = f.t[j] != 0.0 ? std::abs(f.mean[j] / f.t[j]) : 0.0;
+          const double x = 0.5 * (f.from_ms + f.to_ms) + (j - 2.5) * 0.06 * (f.to_ms - f.from_ms);
+          d << number(x) << " " << number(f.mean[j]) << " " << number(2 * se) << "\n";
+        }
+        const std::string name = "ro" + std::to_string(row) + "_" + std::to_string(g) + "_" + std::to_string(j);
+        fig.data.push_back({name, d.str()});
+        plots << (j ? ", \\\n     " : "") << "$" << name << " using 1:2:3 with yerrorlines lw 1.5 pt 7 ps 0.6 lc rgb '"
+              << joint_colours[j] << "' title 'J" << j + 1 << "'";
+      }
+      b << "plot " << plots.str() << "\n";
+    }
+  if (rows.empty()) b << "set label 10 'no run compared' at screen 0.5, screen 0.5 center\nplot NaN notitle\n";
+  b << "unset multiplot\n";
+  fig.body = b.str();
+  return fig;
+}
+
 std::vector<std::string> write_study_figures(const StudySpec& spec, const std::vector<RunRecord>& records,
                                              const std::string& dir) {
   std::filesystem::create_directories(dir);
@@ -369,10 +424,11 @@ std::vector<std::string> write_study_figures(const StudySpec& spec, const std::v
     return !v.replays_kept.empty() || !v.replays_turned.empty();
   });
   if (replayed) {
-    const Figure f = replays(spec, vs);
-    plot::render(f, dir);
-    written.push_back(dir + "/" + f.name + ".svg");
-    written.push_back(dir + "/" + f.name + ".png");
+    for (const Figure& f : {replays(spec, vs), replay_offsets(spec, records)}) {
+      plot::render(f, dir);
+      written.push_back(dir + "/" + f.name + ".svg");
+      written.push_back(dir + "/" + f.name + ".png");
+    }
   }
   return written;
 }

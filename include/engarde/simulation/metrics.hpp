@@ -58,6 +58,11 @@ struct RunMetrics {
   /// other_met): how many, and the medians, for those that blocked and for the others.
   int replays_blocked_met = 0, replays_other_met = 0;
   std::optional<TouchPoint> replays_blocked_touch, replays_other_touch;
+  /// Which way the blocking replays moved differently (PerturbedReplays::offsets, OffsetEffect):
+  /// per stretch from the reaction, per joint, in fractions of the speed limit; empty when not
+  /// compared. Each stretch is replays_segment_ms long (sim.replay_segment_ms).
+  std::vector<Vec6> replays_faster;
+  double replays_segment_ms = 0.0;
   /// Physics: the defender servo's scale from the reaction to the first contact
   /// (RunResult::servo_scales): its median, the share of those steps scaled below 1, and the joint
   /// (1-6) that set the scale in most of them with its share of them. Nothing / 0 under touch.

@@ -30,6 +30,30 @@ struct ReplayMeetings {
   double time = 0.0, defender = 0.0, attacker = 0.0;
 };
 
+/// The replays' offsets are compared over the first this many stretches from the reaction...
+inline constexpr int kOffsetStretches = 6;
+/// ...when at least this many replays blocked and this many did not.
+inline constexpr int kOffsetGroupMin = 3;
+
+/// @brief Which way the replays that blocked moved differently from those that did not. For
+/// each stretch of `sim.replay_segment` from the reaction (at most kOffsetStretches, and only
+/// stretches that begin inside the replays' window) and each joint: the mean offset of the
+/// blocking replays minus that of the others, in fractions of the joint's speed limit, signed by
+/// the way the run's own command drove that joint over that stretch. Positive: the replays that
+/// blocked drove the joint faster the way the run drove it (or less hard against it). Empty
+/// when fewer than kOffsetGroupMin replays fell on either side, or when the window begins after
+/// the reaction ("after_contact").
+struct OffsetEffect {
+  std::vector<Vec6> faster;  ///< per stretch
+};
+
+/// @brief The OffsetEffect of replays with `offsets[i]` (per stretch) and outcome `blocked[i]`,
+/// over the first `stretches` stretches (each replay has at least that many), where
+/// `direction[m]` is the run's mean command over stretch m (only its signs are used; a joint
+/// the run left still counts as driven the positive way).
+OffsetEffect offset_effect(const std::vector<std::vector<Vec6>>& offsets, const std::vector<bool>& blocked,
+                           const std::vector<Vec6>& direction, int stretches);
+
 /// @brief The replays of one run.
 struct PerturbedReplays {
   int samples = 0;  ///< replays with offsets
@@ -40,6 +64,8 @@ struct PerturbedReplays {
   /// The first touches of the replays that blocked and of those that met the blade and did not
   /// block: with the run's own, the place to look for what made the difference.
   ReplayMeetings blocked_met, other_met;
+  OffsetEffect offsets;  ///< which way the blocking replays moved differently
+  double segment = 0.0;  ///< s: each offset's stretch (sim.replay_segment)
 };
 
 /// @brief Replay `commands` (rad/s, one per simulation step from t = 0, as the run sent them to
