@@ -472,18 +472,19 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
   const fs::path dir = fresh_dir("replayed");
   const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
   EXPECT_EQ(files.size(), 14u);
+  // Both figures drawn, as PNG and well-formed SVG; the SVG's text.
+  auto drawn = [&](const char* name) {
+    EXPECT_TRUE(is_png((dir / (std::string(name) + ".png")).string())) << name;
+    const std::string svg = slurp((dir / (std::string(name) + ".svg")).string());
+    EXPECT_TRUE(well_formed(svg)) << name;
+    return svg;
+  };
   // Which way the blocking replays moved: a row for rhe alone, its misses' panel empty.
-  ASSERT_TRUE(fs::exists(dir / "replay_offsets.svg"));
-  EXPECT_TRUE(is_png((dir / "replay_offsets.png").string()));
-  const std::string offsets = slurp((dir / "replay_offsets.svg").string());
-  EXPECT_TRUE(well_formed(offsets));
+  const std::string offsets = drawn("replay_offsets");
   EXPECT_NE(offsets.find("rhe: runs that blocked, 10 compared"), std::string::npos);
   EXPECT_NE(offsets.find("rhe: runs that did not (none compared)"), std::string::npos);
   EXPECT_EQ(offsets.find("blind: runs"), std::string::npos);
-  ASSERT_TRUE(fs::exists(dir / "replays.svg"));
-  EXPECT_TRUE(is_png((dir / "replays.png").string()));
-  const std::string svg = slurp((dir / "replays.svg").string());
-  EXPECT_TRUE(well_formed(svg));
+  const std::string svg = drawn("replays");
   EXPECT_NE(svg.find("Perturbed replays: replayed"), std::string::npos);
   EXPECT_NE(svg.find("runs that did not"), std::string::npos);
   for (RunRecord& r : records) r.metrics.replays_computed = false;
