@@ -482,7 +482,7 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
   // Which way the blocking replays moved: a row for rhe alone, its misses' panel empty.
   const std::string offsets = drawn("replay_offsets");
   EXPECT_NE(offsets.find("rhe: runs that blocked, 10 compared"), std::string::npos);
-  EXPECT_NE(offsets.find("rhe: runs that did not (none compared)"), std::string::npos);
+  EXPECT_NE(offsets.find("rhe: runs that did not (fewer than 10 runs compared)"), std::string::npos);
   EXPECT_EQ(offsets.find("blind: runs"), std::string::npos);
   const std::string svg = drawn("replays");
   EXPECT_NE(svg.find("Perturbed replays: replayed"), std::string::npos);

@@ -376,7 +376,8 @@ Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& recor
         << "set grid lc rgb '#eeeeee'; set key outside right top font ',9'; set xzeroaxis lt -1\n"
         << "set xlabel 'stretch, ms after the reaction' font ',10'; set ylabel 'faster (share of speed limit)' font ',10'\n";
       if (e.empty()) {
-        b << "set title " << quote(who + " (none compared)") << " font ',11'\n"
+        b << "set title " << quote(who + " (fewer than " + std::to_string(kOffsetEffectMinRuns) + " runs compared)")
+          << " font ',11'\n"
           << "set xrange [0:1]; set yrange [-1:1]\nplot NaN notitle\n";
         continue;
       }
