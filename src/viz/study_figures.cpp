@@ -361,7 +361,6 @@ Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& recor
   const double title_px = 60, panel_px = 300;
   Figure fig("replay_offsets", 1200, static_cast<int>(title_px + panel_px * std::max<size_t>(rows.size(), 1)));
   const double H = fig.height_px;
-  const char* joint_colours[kJoints] = {"#d62728", "#1f4fd6", "#2ca02c", "#ff7f0e", "#9467bd", "#17becf"};
   std::ostringstream b;
   b << "set multiplot title "
     << quote("Which way the blocking replays moved: " + spec.name +
@@ -394,7 +393,7 @@ Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& recor
         const std::string name = "ro" + std::to_string(row) + "_" + std::to_string(g) + "_" + std::to_string(j);
         fig.data.push_back({name, d.str()});
         plots << (j ? ", \\\n     " : "") << "$" << name << " using 1:2:3 with yerrorlines lw 1.5 pt 7 ps 0.6 lc rgb '"
-              << joint_colours[j] << "' title 'J" << j + 1 << "'";
+              << colour(j) << "' title 'J" << j + 1 << "'";
       }
       b << "plot " << plots.str() << "\n";
     }
