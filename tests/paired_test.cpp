@@ -127,5 +127,69 @@ TEST(Paired, TheStudySaysWhichStepsOfItsRankingTheAttacksResolve) {
   EXPECT_EQ(table.find("rhe 33 vs blind"), std::string::npos) << "only neighbours in the ranking";
 }
 
+TEST(Paired, CoverageIsWhatAnyOfTheVariantsBlocksOnTheAttacksAllOfThemRan) {
+  // attack:                      0  1  2  3  4  5  6   7
+  const std::vector<std::vector<int>> blocked = {{1, 0, 0, 0, 1, -1, 1, 0},
+                                                 {0, 1, 0, 0, 1, 1, -2, 0},
+                                                 {0, 0, 1, 0, 0, 0, 0, 1}};
+  const std::vector<RunRecord> records = records_of(blocked);
+  const Coverage two = coverage({0, 1}, records);
+  EXPECT_EQ(two.variants, (std::vector<int>{0, 1}));
+  EXPECT_EQ(two.attacks, 6);  // attack 5 failed in variant 0, attack 6 has no run of variant 1
+  EXPECT_EQ(two.blocked_by_any, 3);  // attacks 0, 1 and 4
+  EXPECT_EQ(two.blocked_by_none, (std::vector<int>{2, 3, 7}));
+  const Coverage all = coverage({2, 0, 1, 2}, records);  // order and repeats do not matter
+  EXPECT_EQ(all.variants, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(all.attacks, 6);
+  EXPECT_EQ(all.blocked_by_none, (std::vector<int>{3}));
+  const Coverage one = coverage({2}, records);
+  EXPECT_EQ(one.attacks, 8);
+  EXPECT_EQ(one.blocked_by_any, 2);
+}
+
+TEST(Paired, TheStudySaysWhatItsDefendersBlockTogetherWithoutTheBaselines) {
+  StudySpec spec;
+  spec.name = "together";
+  spec.variants.push_back({"blind", {{"defender.mode", "\"blind\""}}});
+  spec.variants.push_back({"rhe", {}});
+  spec.variants.push_back({"oracle", {}});
+  // 30 attacks: the RHE blocks 0-19, the oracle 10-24, the blind defender 25-27 only.
+  std::vector<std::vector<int>> blocked(3, std::vector<int>(30, 0));
+  for (int a = 0; a < 30; ++a) {
+    blocked[1][a] = a < 20;
+    blocked[2][a] = a >= 10 && a < 25;
+    blocked[0][a] = a >= 25 && a < 28;
+  }
+  const std::vector<RunRecord> records = records_of(blocked);
+  const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 90, false));
+  const nlohmann::json& t = j.at("together");
+  EXPECT_EQ(t.at("variants"), (nlohmann::json{"rhe", "oracle"}));
+  EXPECT_EQ(t.at("attacks"), 30);
+  EXPECT_EQ(t.at("blocked_by_any"), 25);
+  EXPECT_EQ(t.at("blocked_by_none"), (nlohmann::json{25, 26, 27, 28, 29}));
+  const std::string table = study_report(spec, records, 90);
+  EXPECT_NE(table.find("  together, the 2 variants that are not a baseline that must lose: 25 of 30 attacks "
+                       "blocked by at least one; by none: attacks 25, 26, 27, 28, 29\n"),
+            std::string::npos)
+      << table;
+
+  // One defender and a baseline: nothing to put together.
+  spec.variants.pop_back();
+  std::vector<RunRecord> two;
+  for (const RunRecord& r : records)
+    if (r.variant < 2) two.push_back(r);
+  EXPECT_TRUE(nlohmann::json::parse(study_summary_json(spec, two, 60, false)).at("together").is_null());
+  EXPECT_EQ(study_report(spec, two, 60).find("together,"), std::string::npos);
+
+  // Many attacks blocked by none: the table lists the first 20 and says where the rest are.
+  spec.variants.push_back({"oracle", {}});
+  std::vector<std::vector<int>> none(3, std::vector<int>(30, 0));
+  const std::string many = study_report(spec, records_of(none), 90);
+  EXPECT_NE(many.find("0 of 30 attacks blocked by at least one; by none: attacks 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, "
+                      "10, 11, 12, 13, 14, 15, 16, 17, 18, 19, ... (30 in all, summary.json \"together\")\n"),
+            std::string::npos)
+      << many;
+}
+
 }  // namespace
 }  // namespace engarde

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <set>
 
 namespace engarde {
 
@@ -46,6 +47,29 @@ std::vector<PairedComparison> paired_comparisons(int variants, const std::vector
       c.p_value = mcnemar_exact_p(c.a_only, c.b_only);
       out.push_back(c);
     }
+  return out;
+}
+
+Coverage coverage(const std::vector<int>& variants, const std::vector<RunRecord>& records) {
+  const std::set<int> chosen(variants.begin(), variants.end());
+  // attack -> (runs of the chosen variants without error, any of them blocked)
+  std::map<int, std::pair<std::set<int>, bool>> by_attack;
+  for (const RunRecord& r : records)
+    if (r.error.empty() && chosen.count(r.variant)) {
+      auto& [ran, blocked] = by_attack[r.attack];
+      ran.insert(r.variant);
+      blocked = blocked || r.metrics.outcome == Outcome::kBlocked;
+    }
+  Coverage out;
+  out.variants.assign(chosen.begin(), chosen.end());
+  for (const auto& [attack, ran_blocked] : by_attack) {
+    if (ran_blocked.first.size() != chosen.size()) continue;
+    ++out.attacks;
+    if (ran_blocked.second)
+      ++out.blocked_by_any;
+    else
+      out.blocked_by_none.push_back(attack);
+  }
   return out;
 }
 

@@ -309,6 +309,44 @@ std::string paired_lines(const StudySpec& spec, const std::vector<RunRecord>& re
   return out;
 }
 
+// The variants that are not a baseline that must lose (SPEC 6.2), together (paired.hpp): the
+// ceiling of a per-attack choice among the defenders the study compares. Empty with fewer than
+// two of them, where it would only repeat a variant's own row.
+Coverage together(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::vector<int> defenders;
+  for (size_t i = 0; i < spec.variants.size(); ++i)
+    if (baseline_mode(spec, spec.variants[i]).empty()) defenders.push_back(static_cast<int>(i));
+  return defenders.size() < 2 ? Coverage{} : coverage(defenders, records);
+}
+
+json together_json(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  const Coverage c = together(spec, records);
+  if (c.variants.empty()) return nullptr;
+  json names = json::array();
+  for (const int v : c.variants) names.push_back(spec.variants[v].name);
+  return {{"variants", names}, {"attacks", c.attacks}, {"blocked_by_any", c.blocked_by_any},
+          {"blocked_by_none", c.blocked_by_none}};
+}
+
+// The table's line for it; the attacks no variant blocks are listed up to kNoneListed.
+std::string together_line(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  constexpr size_t kNoneListed = 20;
+  const Coverage c = together(spec, records);
+  if (c.variants.empty() || c.attacks == 0) return "";
+  std::ostringstream os;
+  os << "  together, the " << c.variants.size() << " variants that are not a baseline that must lose: "
+     << c.blocked_by_any << " of " << c.attacks << " attacks blocked by at least one";
+  if (!c.blocked_by_none.empty()) {
+    os << "; by none: attack" << (c.blocked_by_none.size() == 1 ? " " : "s ");
+    for (size_t i = 0; i < std::min(c.blocked_by_none.size(), kNoneListed); ++i)
+      os << (i ? ", " : "") << c.blocked_by_none[i];
+    if (c.blocked_by_none.size() > kNoneListed)
+      os << ", ... (" << c.blocked_by_none.size() << " in all, summary.json \"together\")";
+  }
+  os << "\n";
+  return os.str();
+}
+
 }  // namespace
 
 std::array<std::vector<OffsetEffectStat>, 2> replay_offset_effect(const std::vector<RunRecord>& records, int variant) {
@@ -503,7 +541,8 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
                                               {"guard_spread_deg", kRadToDeg * spec.generator.guard_spread}}
                                        : json{{"kind", "scenarios"}, {"files", spec.attack_scenarios}}},
             {"variants", variants},
-            {"paired", paired_json(spec, records)}};
+            {"paired", paired_json(spec, records)},
+            {"together", together_json(spec, records)}};
   return j.dump(2) + "\n";
 }
 
@@ -653,6 +692,7 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
     }
   }
   os << paired_lines(spec, records, t);
+  os << together_line(spec, records);
   return os.str();
 }
 

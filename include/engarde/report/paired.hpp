@@ -30,4 +30,19 @@ double mcnemar_exact_p(int a_only, int b_only);
 /// pair when both variants have a record of it without an error.
 std::vector<PairedComparison> paired_comparisons(int variants, const std::vector<RunRecord>& records);
 
+/// @brief Several variants together, attack by attack: how many attacks at least one of them
+/// blocks, and which none does. This is the ceiling of a per-attack choice among the defenders
+/// compared (no single defender of its own), and the attacks that none blocks are the ones to
+/// look at next (docs/studies.md, "Comparing two defenders").
+struct Coverage {
+  std::vector<int> variants;  ///< the variant indices taken together
+  int attacks = 0;            ///< attacks every one of them ran without error
+  int blocked_by_any = 0;     ///< of those, blocked by at least one
+  std::vector<int> blocked_by_none;  ///< attack indices, ascending
+};
+
+/// @brief `variants` together on the attacks each of them ran without error (an attack with a
+/// failed or missing run of one of them is left out, as in `paired_comparisons`).
+Coverage coverage(const std::vector<int>& variants, const std::vector<RunRecord>& records);
+
 }  // namespace engarde
