@@ -505,6 +505,36 @@ TEST(StudyOutput, RunsCsvHasACountPerColumn) {
   EXPECT_EQ(cell("first_touch_defender_mm"), "");  // never met first: no number
 }
 
+// Every study shipped in examples/ loads and expands with every variant's settings valid (a
+// typo in a `set` would only show when that variant ran); the generated ones cut to two attacks.
+TEST(Study, EveryShippedStudyExpandsWithItsVariantsSettings) {
+  int studies = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::string(ENGARDE_SOURCE_DIR) + "/examples")) {
+    if (e.path().extension() != ".toml") continue;
+    const std::string text = test::example_text(e.path().filename().string());
+    if (text.find("[[variant]]") == std::string::npos) continue;  // a scenario, not a study
+    SCOPED_TRACE(e.path().string());
+    std::vector<Override> cut;
+    if (text.find("kind = \"generated\"") != std::string::npos) cut.push_back({"attacks.count", "2"});
+    const StudySpec spec = load_study(e.path().string(), cut);
+    const std::vector<StudyRun> runs = expand_study(spec);
+    ASSERT_FALSE(spec.variants.empty());
+    EXPECT_GT(runs.size(), 0u);
+    EXPECT_EQ(runs.size() % spec.variants.size(), 0u);
+    ++studies;
+    if (e.path().filename() == "knobs_study.toml") {  // the knobs reach their runs
+      int knob_runs = 0;
+      for (const StudyRun& r : runs) {
+        if (spec.variants[r.variant].name != "rhe, gamma_rate 30") continue;
+        EXPECT_EQ(r.scenario.controller.gamma_rate, 30.0);
+        ++knob_runs;
+      }
+      EXPECT_EQ(knob_runs, 2);
+    }
+  }
+  EXPECT_GE(studies, 10);
+}
+
 // `engarde study --export INDEX` writes run INDEX's resolved scenario; `engarde run` on it gives
 // the run the study made.
 TEST(Study, ExportedRunReplaysTheStudysRun) {
