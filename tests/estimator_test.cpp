@@ -126,10 +126,11 @@ struct Errors {
   double q = 0.0, tip = 0.0;
 };
 Errors errors(EstimatorKind kind, unsigned seed, double t_end,
-              RheFormulation formulation = RheFormulation::kPaper) {
+              RheFormulation formulation = RheFormulation::kPaper, int ekf_iterations = EstimatorSettings{}.ekf_iterations) {
   Scenario s = example(1);
   s.estimator.kind = kind;
   s.estimator.formulation = formulation;
+  s.estimator.ekf_iterations = ekf_iterations;
   s.camera.noise_px = 1.0;
   auto est = make_estimator(s);
   const std::vector<Frame> frames = record(s, 0.0, t_end, 1.0, seed);
@@ -158,30 +159,39 @@ double median(std::vector<double> v) {
 }
 
 // Over the attack's course (0-240 ms) on 300 seeds, the RHE's median errors are below the
-// EKF's: 0.148 against 0.169 rad and 44.0 against 51.4 mm when this was written. Over only the first 90 ms, while the arm is still near
-// its guard (the EKF's prior), the EKF is better (0.064 against 0.082 rad over 100 seeds): the
-// paper's RHE cost has no prior term, and with few frames a monocular fit of 5 joints can pick
-// another arm configuration that fits the pixels as well (docs/estimator.md). On 10 seeds the
-// comparison went either way with the order of the noise draws, so the test takes 300.
+// textbook EKF's (one linearisation per frame): 0.148 against 0.169 rad and 44.0 against 51.4 mm
+// when this was written. The iterated EKF (3 relinearisations per frame, the product's default
+// since 2026-12-18) is below both: 0.111 rad and 40.1 mm; it is not asserted against the RHE,
+// whose errors a better RHE would bring below it (docs/estimator.md, "The EKF baseline"). Over
+// only the first 90 ms, while the arm is still near its guard (the EKF's prior), the textbook
+// EKF is better than the RHE (0.064 against 0.082 rad over 100 seeds): the paper's RHE cost has
+// no prior term, and with few frames a monocular fit of 5 joints can pick another arm
+// configuration that fits the pixels as well (docs/estimator.md). On 10 seeds the comparison
+// went either way with the order of the noise draws, so the test takes 300.
 // This is the paper's formulation. The arrival formulation (the default) is WORSE here: 0.285
 // against 0.169 rad and 136 against 51 mm. With the defender still, the tip leaves at 48 ms
 // and the base at 95 ms; its base-only solves let the wrist velocity drift (the arrival cost's
 // 200 rad/s^2) and 145 ms of prediction with nothing seen amplify it (docs/estimator.md).
-TEST(Estimator, RheNoWorseThanEkfOnTheSameNoisyData) {
-  std::vector<double> rq, eq, rt, et;
+TEST(Estimator, OnTheSameNoisyDataTheRheAndTheIteratedEkfBeatTheTextbookEkf) {
+  std::vector<double> rq, eq, iq, rt, et, it;
   for (unsigned seed = 1; seed <= 300; ++seed) {
     const Errors r = errors(EstimatorKind::kRhe, seed, 0.24);
-    const Errors e = errors(EstimatorKind::kEkf, seed, 0.24);
+    const Errors e = errors(EstimatorKind::kEkf, seed, 0.24, RheFormulation::kPaper, 1);
+    const Errors i = errors(EstimatorKind::kEkf, seed, 0.24, RheFormulation::kPaper, 3);
     rq.push_back(r.q);
     rt.push_back(r.tip);
     eq.push_back(e.q);
     et.push_back(e.tip);
+    iq.push_back(i.q);
+    it.push_back(i.tip);
   }
-  std::cout << "median joint error rad: rhe " << median(rq) << " ekf " << median(eq)
-            << "; median tip error mm: rhe " << 1e3 * median(rt) << " ekf " << 1e3 * median(et)
-            << "\n";
+  std::cout << "median joint error rad: rhe " << median(rq) << " ekf " << median(eq) << " iterated ekf "
+            << median(iq) << "; median tip error mm: rhe " << 1e3 * median(rt) << " ekf " << 1e3 * median(et)
+            << " iterated ekf " << 1e3 * median(it) << "\n";
   EXPECT_LE(median(rq), median(eq));
   EXPECT_LE(median(rt), median(et));
+  EXPECT_LT(median(iq), median(eq));
+  EXPECT_LT(median(it), median(et));
 }
 
 }  // namespace

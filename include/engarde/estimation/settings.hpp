@@ -32,7 +32,10 @@ struct EstimatorSettings {
   double ekf_q_noise = 50.0;  ///< EKF process noise on u_a, rad/s^2 (white acceleration)
   /// EKF measurement noise assumed, px; 0 (default): camera.noise_px floored at 0.5 px.
   double ekf_pixel_noise = 0.0;
-  int ekf_iterations = 1;  ///< relinearisations per frame: 1 textbook EKF, more the iterated EKF
+  /// Relinearisations per frame: 1 is the textbook EKF, more the iterated EKF. 3 by default: the
+  /// textbook filter blocks 78 of the baselines' 200 attacks, the iterated one 173
+  /// (docs/estimator.md, "The EKF baseline").
+  int ekf_iterations = 3;
   RheFormulation formulation = RheFormulation::kArrival;  ///< `estimator.formulation`
   RheSolver solver = RheSolver::kLm;  ///< `estimator.solver`
   RheLoss loss = RheLoss::kHuber;  ///< `estimator.loss` (arrival formulation only)
