@@ -171,6 +171,8 @@ TEST(StudyOutput, SummarySaysWhereTheBladesLastMetInTheRunsHitAfterMeeting) {
     records[k].variant = 0;
     records[k].metrics.outcome = outcomes[k];
     if (k < 3) records[k].metrics.last_touch = TouchPoint{100.0 + k, defender_mm[k], 600.0 + 100.0 * k};
+    if (k < 3) records[k].metrics.contact_time_ms = 100.0;
+    if (k != 2) records[k].metrics.hit_time_ms = k == 0 ? 120.0 : k == 1 ? 190.0 : 200.0;
   }
   const nlohmann::json j = nlohmann::json::parse(study_summary_json(spec, records, 4, false));
   const nlohmann::json& h = j.at("variants").at(0).at("hit_after_meeting");
@@ -178,6 +180,17 @@ TEST(StudyOutput, SummarySaysWhereTheBladesLastMetInTheRunsHitAfterMeeting) {
   EXPECT_EQ(h.at("last_touch_defender_mm").at("count"), 2);
   EXPECT_DOUBLE_EQ(h.at("last_touch_defender_mm").at("median").get<double>(), 120.0);
   EXPECT_DOUBLE_EQ(h.at("last_touch_attacker_mm").at("max").get<double>(), 700.0);
+  // How the hits ended: run 0 hit 20 ms after the first touch (too late), run 1 90 ms after it
+  // (slid past), run 3 without a meeting.
+  EXPECT_EQ(h.at("within_ms_of_first_touch"), 30.0);
+  EXPECT_EQ(h.at("hit_within"), 1);
+  EXPECT_EQ(j.at("variants").at(0).at("hit_without_meeting"), 1);
+  const std::string table = study_report(spec, records, 4);
+  EXPECT_NE(table.find("    hit after the blades met: 2 (1 of them within 30 ms of the first touch, 1 later; 1 hit "
+                       "without a meeting); they last met 120 mm up the defender's blade, 650 mm up the "
+                       "attacker's (medians)\n"),
+            std::string::npos)
+      << table;
 }
 
 // The defender servo's scale per variant: summary.json's servo_scale_median spreads the runs'

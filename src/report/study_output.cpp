@@ -14,6 +14,10 @@
 namespace engarde {
 namespace {
 
+// A run hit less than this long after the blades first met was met too late to parry: the blade
+// came as the point arrived (docs/controller.md, "What the knobs reach together").
+constexpr double kLateMeetingMs = 30.0;
+
 using nlohmann::json;
 
 
@@ -73,6 +77,9 @@ struct VariantTotals {
   /// blade's base): how the attacker's blade got past (docs/referee.md).
   int hit_after_meeting = 0;
   std::vector<double> passed_defender_mm, passed_attacker_mm;
+  /// Of those, the runs hit within kLateMeetingMs of the first touch (the blade came too late),
+  /// and the runs hit without the blades ever meeting (the blade never came).
+  int met_late = 0, hit_unmet = 0;
   int limit_runs = 0, blockable = 0, blocked_blockable = 0;  // runs with a physical limit computed
   std::vector<double> contact_after_limit_ms;  // contact time - limit.earliest_block_ms
   // The one-command search (sim.reach_samples; ReachedMeet): runs searched, runs a command met,
@@ -215,8 +222,10 @@ std::vector<VariantTotals> totals(const StudySpec& spec, const std::vector<RunRe
     if (m.servo_scale_median) v.servo_scale.push_back(*m.servo_scale_median);
     if (m.servo_limiting_joint > 0) ++v.servo_joint[m.servo_limiting_joint - 1];
     if (m.contact_time_ms) v.contact_ms.push_back(*m.contact_time_ms);
+    if (m.outcome == Outcome::kHit && !m.contact_time_ms) ++v.hit_unmet;
     if (m.outcome == Outcome::kHit && m.last_touch) {
       ++v.hit_after_meeting;
+      v.met_late += m.contact_time_ms && m.hit_time_ms && *m.hit_time_ms - *m.contact_time_ms < kLateMeetingMs;
       v.passed_defender_mm.push_back(m.last_touch->defender_mm);
       v.passed_attacker_mm.push_back(m.last_touch->attacker_mm);
     }
@@ -498,7 +507,10 @@ std::string study_summary_json(const StudySpec& spec, const std::vector<RunRecor
         {"contact_time_ms", spread(v.contact_ms)},
         {"max_contact_force_n", spread(v.contact_force)},
         {"servo_scale_median", spread(v.servo_scale)},
+        {"hit_without_meeting", v.hit_unmet},
         {"hit_after_meeting", {{"runs", v.hit_after_meeting},
+                               {"within_ms_of_first_touch", kLateMeetingMs},
+                               {"hit_within", v.met_late},
                                {"last_touch_defender_mm", spread(v.passed_defender_mm)},
                                {"last_touch_attacker_mm", spread(v.passed_attacker_mm)}}},
         {"visible_fraction", spread(v.visible)},
@@ -622,9 +634,11 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
     }
     if (v.hit_after_meeting > 0) {  // physics: how the attacker's blade got past (docs/referee.md)
       std::snprintf(line, sizeof line,
-                    "    hit after the blades met: %d; they last met %.0f mm up the defender's blade, "
+                    "    hit after the blades met: %d (%d of them within %.0f ms of the first touch, %d later; "
+                    "%d hit without a meeting); they last met %.0f mm up the defender's blade, "
                     "%.0f mm up the attacker's (medians)\n",
-                    v.hit_after_meeting, percentile(v.passed_defender_mm, 50), percentile(v.passed_attacker_mm, 50));
+                    v.hit_after_meeting, v.met_late, kLateMeetingMs, v.hit_after_meeting - v.met_late, v.hit_unmet,
+                    percentile(v.passed_defender_mm, 50), percentile(v.passed_attacker_mm, 50));
       os << line;
     }
     if (v.reached_runs > 0) {  // sim.reach_samples: what one constant command reaches (docs/limit.md)
