@@ -369,11 +369,16 @@ TEST(StudyOutput, ThePerturbedReplaysAreSummedUpPerVariant) {
   const std::string table = study_report(spec, records, 5);
   EXPECT_NE(table.find("perturbed replays (40 per run): the 2 blocks keep a median 60 % of their replays blocked "
                        "(1 under half); 1 of the 2 other runs have a replay that blocks (a median 10 % of their "
-                       "replays); in the 1 runs in which 3 or more replays met the blade and blocked and as many "
+                       "replays); in the 1 run in which 3 or more replays met the blade and blocked and as many "
                        "met it and did not, the blocking ones met it earlier in 1, further up the defender's blade "
-                       "in 1, further up the attacker's in 0 (medians); WARNING: 1 runs not reproduced"),
+                       "in 1, further up the attacker's in 0 (medians); WARNING: 1 run not reproduced"),
             std::string::npos)
       << table;
+  // One other run: said in the singular, with its own share.
+  const std::vector<RunRecord> one_other(records.begin(), records.begin() + 3);
+  EXPECT_NE(study_report(spec, one_other, 3).find("; the 1 other run has no replay that blocks (0 % of its replays)"),
+            std::string::npos)
+      << study_report(spec, one_other, 3);
   EXPECT_EQ(table.find("perturbed replays", table.find("perturbed replays") + 1), std::string::npos);
   const std::string csv = runs_csv(spec, records);
   EXPECT_NE(csv.find(",replays_blocked_fraction,error\n"), std::string::npos);

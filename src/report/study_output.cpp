@@ -667,7 +667,11 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
                       one ? "its" : "their", count_if_share(v.replay_kept, [](double x) { return x < 0.5; }));
         os << line << (v.replay_turned.empty() ? "" : ";");
       }
-      if (!v.replay_turned.empty()) {
+      if (v.replay_turned.size() == 1) {
+        std::snprintf(line, sizeof line, " the 1 other run has %s replay that blocks (%.0f %% of its replays)",
+                      v.replay_turned[0] > 0.0 ? "a" : "no", 100 * v.replay_turned[0]);
+        os << line;
+      } else if (!v.replay_turned.empty()) {
         std::snprintf(line, sizeof line, " %d of the %zu other runs have a replay that blocks (a median %.0f %% of their replays)",
                       count_if_share(v.replay_turned, [](double x) { return x > 0.0; }), v.replay_turned.size(),
                       100 * percentile(v.replay_turned, 50));
@@ -675,10 +679,10 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
       }
       if (v.meeting_runs > 0) {
         std::snprintf(line, sizeof line,
-                      "; in the %d runs in which %d or more replays met the blade and blocked and as many met it and did "
+                      "; in the %d run%s in which %d or more replays met the blade and blocked and as many met it and did "
                       "not, the blocking ones met it earlier in %d, further up the defender's blade in %d, further up the "
                       "attacker's in %d (medians)",
-                      v.meeting_runs, kMeetingsCompared, v.met_earlier, v.met_further_defender, v.met_further_attacker);
+                      v.meeting_runs, v.meeting_runs == 1 ? "" : "s", kMeetingsCompared, v.met_earlier, v.met_further_defender, v.met_further_attacker);
         os << line;
       }
       const auto faster = replay_offset_effect(records, static_cast<int>(i));
@@ -687,7 +691,8 @@ std::string study_report(const StudySpec& spec, const std::vector<RunRecord>& re
           os << (g ? "; in the other runs" : "; in the blocked runs") << " the blocking replays drove faster "
              << faster_words(faster[g]);
       if (v.replay_not_reproduced > 0) {
-        std::snprintf(line, sizeof line, "; WARNING: %d runs not reproduced by their plain replay", v.replay_not_reproduced);
+        std::snprintf(line, sizeof line, "; WARNING: %d run%s not reproduced by %s plain replay", v.replay_not_reproduced,
+                      v.replay_not_reproduced == 1 ? "" : "s", v.replay_not_reproduced == 1 ? "its" : "their");
         os << line;
       }
       os << "\n";
