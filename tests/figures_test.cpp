@@ -471,7 +471,7 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
   }
   const fs::path dir = fresh_dir("replayed");
   const std::vector<std::string> files = write_study_figures(spec, records, dir.string());
-  EXPECT_EQ(files.size(), 14u);
+  EXPECT_EQ(files.size(), 16u);  // with the outcomes grid of its two variants
   // Both figures drawn, as PNG and well-formed SVG; the SVG's text.
   auto drawn = [&](const char* name) {
     EXPECT_TRUE(is_png((dir / (std::string(name) + ".png")).string())) << name;
@@ -489,9 +489,49 @@ TEST(StudyFigures, ThePerturbedReplaysAreDrawnOnlyWhenRunsWereReplayed) {
   EXPECT_NE(svg.find("runs that did not"), std::string::npos);
   for (RunRecord& r : records) r.metrics.replays_computed = false;
   const fs::path plain = fresh_dir("not_replayed");
-  EXPECT_EQ(write_study_figures(spec, records, plain.string()).size(), 10u);
+  EXPECT_EQ(write_study_figures(spec, records, plain.string()).size(), 12u);
   EXPECT_FALSE(fs::exists(plain / "replays.svg"));
   EXPECT_FALSE(fs::exists(plain / "replay_offsets.svg"));
+}
+
+// figures/outcomes: a cell per attack and variant, the attacks ordered by how many variants block
+// them (fewest first), each cell's code the run's outcome; not drawn for one variant.
+TEST(StudyFigures, TheOutcomesGridHasACellPerAttackAndVariantHardestAttacksFirst) {
+  if (!plot::gnuplot_available()) GTEST_SKIP() << "gnuplot not installed";
+  const StudySpec spec = figure_study("grid", {"rhe", "oracle"});
+  // attack 0: both block; attack 1: neither, rhe met the blade; attack 2: oracle only, rhe failed.
+  std::vector<RunRecord> records;
+  const int outcome[3][2] = {{4, 4}, {3, 2}, {1, 4}};
+  for (int a = 0; a < 3; ++a)
+    for (int v = 0; v < 2; ++v) {
+      RunRecord r;
+      r.index = static_cast<int>(records.size());
+      r.attack = a;
+      r.variant = v;
+      r.metrics.outcome = outcome[a][v] == 4 ? Outcome::kBlocked : Outcome::kHit;
+      if (outcome[a][v] == 3) r.metrics.contact_time_ms = 120.0;
+      if (outcome[a][v] == 1) r.error = "the run failed";
+      records.push_back(r);
+    }
+  const fs::path dir = fresh_dir("study_outcomes");
+  EXPECT_EQ(write_study_figures(spec, records, dir.string()).size(), 12u);
+  EXPECT_TRUE(is_png((dir / "outcomes.png").string()));
+  const std::string svg = slurp((dir / "outcomes.svg").string());
+  EXPECT_TRUE(well_formed(svg));
+  EXPECT_NE(svg.find("Outcome per attack and variant: grid (3 attacks, 1 blocked by no variant)"), std::string::npos);
+  EXPECT_NE(svg.find("hit after the blades met"), std::string::npos);
+  // The data: column 1 attack 1 (blocked by none), column 2 attack 2 (by one), column 3 attack 0;
+  // rhe's row at y 2, the oracle's at y 1.
+  const std::string gp = slurp((dir / "src" / "outcomes.gp").string());
+  for (const char* cell : {"\n1 2 3\n", "\n1 1 2\n", "\n2 2 1\n", "\n2 1 4\n", "\n3 2 4\n", "\n3 1 4\n"})
+    EXPECT_NE(gp.find(cell), std::string::npos) << cell << gp.substr(0, 400);
+  const StudySpec one = figure_study("one", {"rhe"});
+  std::vector<RunRecord> rhe_only;
+  for (const RunRecord& r : records)
+    if (r.variant == 0) rhe_only.push_back(r);
+  const fs::path single = fresh_dir("study_outcomes_one");
+  EXPECT_EQ(write_study_figures(one, rhe_only, single.string()).size(), 10u);
+  EXPECT_FALSE(fs::exists(single / "outcomes.svg"));
 }
 
 TEST(StudyFigures, BoxPlotMediansSitAtTheDataMedians) {
@@ -569,7 +609,7 @@ TEST(StudyFigures, AStudyWithoutEstimatesDrawsEveryFigureAndSaysWhy) {
   const fs::path dir = fresh_dir("study_empty");
   std::vector<std::string> files;
   ASSERT_NO_THROW(files = write_study_figures(spec, records, dir.string()));
-  EXPECT_EQ(files.size(), 10u);
+  EXPECT_EQ(files.size(), 12u);  // the five figures and the outcomes grid of its two variants
   for (const auto& f : files) {
     ASSERT_TRUE(fs::exists(f)) << f;
     if (f.ends_with(".svg")) {

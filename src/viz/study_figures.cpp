@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <sstream>
 #include <utility>
 
@@ -403,6 +404,53 @@ Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& recor
   return fig;
 }
 
+// Every run's outcome, one cell per attack (column) and variant (row): blocked, hit after the
+// blades met, not blocked without a meeting, failed, or no run. The attacks are ordered by how
+// many variants block them, the fewest first, so the attacks no defender blocks stand at the left
+// and each variant's row shows which of the hard ones it gets (docs/studies.md, "Comparing two
+// defenders").
+Figure outcomes(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  const int V = static_cast<int>(spec.variants.size());
+  std::map<int, std::vector<int>> cell;  // attack -> per variant: 0 no run, 1 failed, 2-4 below
+  for (const RunRecord& r : records) {
+    if (r.variant < 0 || r.variant >= V) continue;
+    auto& row = cell.try_emplace(r.attack, V, 0).first->second;
+    const RunMetrics& m = r.metrics;
+    row[r.variant] = !r.error.empty()                 ? 1
+                     : m.outcome == Outcome::kBlocked ? 4
+                     : m.contact_time_ms              ? 3
+                                                      : 2;
+  }
+  std::vector<std::pair<int, int>> order;  // (variants blocking, attack)
+  for (const auto& [attack, row] : cell)
+    order.emplace_back(static_cast<int>(std::count(row.begin(), row.end(), 4)), attack);
+  std::sort(order.begin(), order.end());
+  const int A = static_cast<int>(order.size());
+  Figure fig("outcomes", 1400, 150 + 24 * std::max(V, 1));
+  std::ostringstream data, tics;
+  for (int i = 0; i < A; ++i)
+    for (int v = 0; v < V; ++v) data << i + 1 << " " << V - v << " " << cell[order[i].second][v] << "\n";
+  for (int v = 0; v < V; ++v) tics << (v ? ", " : "") << quote(spec.variants[v].name) << " " << V - v;
+  fig.data.push_back({"outcome", data.str()});
+  const int none = static_cast<int>(std::count_if(order.begin(), order.end(), [](const auto& o) { return o.first == 0; }));
+  std::ostringstream b;
+  b << "set title " << quote("Outcome per attack and variant: " + spec.name + " (" + std::to_string(A) + " attacks, " +
+                             std::to_string(none) + " blocked by no variant)")
+    << " font ',13'\n"
+    << "set xrange [0.5:" << A + 0.5 << "]; set yrange [0.5:" << V + 0.5 << "]\n"
+    << "set ytics (" << tics.str() << ") font ',9'; set xtics out font ',9'\n"
+    << "set xlabel 'attacks, ordered by how many variants block them (fewest first)'\n"
+    << "set palette defined (0 'white', 1 '#d62728', 2 '#d9d9d9', 3 '#ff9f40', 4 '#1f4fd6'); set cbrange [0:4]\n"
+    << "unset colorbox; set bmargin 6; set key at screen 0.5, screen 0.015 center bottom horizontal font ',10'\n"
+    << "plot $outcome using 1:2:3 with image notitle, \\\n"
+    << "     NaN with boxes fs solid lc rgb '#1f4fd6' title 'blocked', \\\n"
+    << "     NaN with boxes fs solid lc rgb '#ff9f40' title 'hit after the blades met', \\\n"
+    << "     NaN with boxes fs solid lc rgb '#d9d9d9' title 'not blocked, no meeting', \\\n"
+    << "     NaN with boxes fs solid lc rgb '#d62728' title 'run failed'\n";
+  fig.body = b.str();
+  return fig;
+}
+
 std::vector<std::string> write_study_figures(const StudySpec& spec, const std::vector<RunRecord>& records,
                                              const std::string& dir) {
   std::filesystem::create_directories(dir);
@@ -416,6 +464,12 @@ std::vector<std::string> write_study_figures(const StudySpec& spec, const std::v
   std::vector<std::string> written;
   for (const Figure& f : {error_boxes(spec, vs), block_rate(spec, vs), contact_time(spec, vs), meetings(spec, vs),
                           solve_time(spec, vs, budget_ms)}) {
+    plot::render(f, dir);
+    written.push_back(dir + "/" + f.name + ".svg");
+    written.push_back(dir + "/" + f.name + ".png");
+  }
+  if (spec.variants.size() >= 2) {  // one variant's outcomes are its block rate
+    const Figure f = outcomes(spec, records);
     plot::render(f, dir);
     written.push_back(dir + "/" + f.name + ".svg");
     written.push_back(dir + "/" + f.name + ".png");
