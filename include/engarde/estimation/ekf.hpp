@@ -38,9 +38,9 @@ struct EkfOptions {
   double prior_qdot_std = 5.0;   ///< initial std. dev. of u_a, rad/s
   double t_obs = 50e-3;          ///< no frame seen in [t - T_obs, t]: status kPredicted, s
   int capacity = 64;             ///< frames waiting to be fused (oldest dropped)
-  /// @brief Gauss-Newton relinearisations per frame update: 1 is the textbook EKF (default),
-  /// more is the iterated EKF.
-  int iterations = 1;
+  /// @brief Gauss-Newton relinearisations per frame update: 1 is the textbook EKF, more is the
+  /// iterated EKF; 3, the scenario's default too (EstimatorSettings::ekf_iterations).
+  int iterations = 3;
   Vec6 prior_q = Vec6::Zero();     ///< initial Theta_a, rad
   Vec6 prior_qdot = Vec6::Zero();  ///< initial u_a, rad/s
   /// @brief A point marked seen farther than this off the sensor's edge makes add_frame refuse
