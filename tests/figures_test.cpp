@@ -525,6 +525,14 @@ TEST(StudyFigures, TheOutcomesGridHasACellPerAttackAndVariantHardestAttacksFirst
   const std::string gp = slurp((dir / "src" / "outcomes.gp").string());
   for (const char* cell : {"\n1 2 3\n", "\n1 1 2\n", "\n2 2 1\n", "\n2 1 4\n", "\n3 2 4\n", "\n3 1 4\n"})
     EXPECT_NE(gp.find(cell), std::string::npos) << cell << gp.substr(0, 400);
+  // One attack: its column drawn (gnuplot's image needs two; the second lies outside the range).
+  const std::vector<RunRecord> first(records.begin(), records.begin() + 2);
+  const fs::path one_attack = fresh_dir("study_outcomes_one_attack");
+  write_study_figures(spec, first, one_attack.string());
+  const std::string gp1 = slurp((one_attack / "src" / "outcomes.gp").string());
+  EXPECT_NE(gp1.find("1 2 4\n1 1 4\n2 2 4\n2 1 4\n"), std::string::npos) << gp1.substr(0, 300);
+  EXPECT_NE(gp1.find("set xrange [0.5:1.5]"), std::string::npos);
+  EXPECT_TRUE(is_png((one_attack / "outcomes.png").string()));
   const StudySpec one = figure_study("one", {"rhe"});
   std::vector<RunRecord> rhe_only;
   for (const RunRecord& r : records)

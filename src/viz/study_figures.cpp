@@ -428,17 +428,21 @@ Figure outcomes(const StudySpec& spec, const std::vector<RunRecord>& records) {
   const int A = static_cast<int>(order.size());
   Figure fig("outcomes", 1400, 150 + 24 * std::max(V, 1));
   std::ostringstream data, tics;
-  for (int i = 0; i < A; ++i)
-    for (int v = 0; v < V; ++v) data << i + 1 << " " << V - v << " " << cell[order[i].second][v] << "\n";
+  // gnuplot draws an image of at least 2 x 2 cells: a study of one attack repeats its column
+  // just outside the x range, so the one column is still drawn.
+  for (int i = 0; i < std::max(A, 2) && A > 0; ++i)
+    for (int v = 0; v < V; ++v)
+      data << i + 1 << " " << V - v << " " << cell[order[std::min(i, A - 1)].second][v] << "\n";
   for (int v = 0; v < V; ++v) tics << (v ? ", " : "") << quote(spec.variants[v].name) << " " << V - v;
   fig.data.push_back({"outcome", data.str()});
   const int none = static_cast<int>(std::count_if(order.begin(), order.end(), [](const auto& o) { return o.first == 0; }));
   std::ostringstream b;
-  b << "set title " << quote("Outcome per attack and variant: " + spec.name + " (" + std::to_string(A) + " attacks, " +
-                             std::to_string(none) + " blocked by no variant)")
+  const int step = A <= 10 ? 1 : A <= 40 ? 5 : A <= 100 ? 10 : A <= 400 ? 50 : 100 * ((A + 799) / 800);
+  b << "set title " << quote("Outcome per attack and variant: " + spec.name + " (" + std::to_string(A) +
+                             (A == 1 ? " attack, " : " attacks, ") + std::to_string(none) + " blocked by no variant)")
     << " font ',13'\n"
     << "set xrange [0.5:" << A + 0.5 << "]; set yrange [0.5:" << V + 0.5 << "]\n"
-    << "set ytics (" << tics.str() << ") font ',9'; set xtics out font ',9'\n"
+    << "set ytics (" << tics.str() << ") font ',9'; set xtics " << step << " out font ',9'\n"
     << "set xlabel 'attacks, ordered by how many variants block them (fewest first)'\n"
     << "set palette defined (0 'white', 1 '#d62728', 2 '#d9d9d9', 3 '#ff9f40', 4 '#1f4fd6'); set cbrange [0:4]\n"
     << "unset colorbox; set bmargin 6; set key at screen 0.5, screen 0.015 center bottom horizontal font ',10'\n"
