@@ -409,6 +409,17 @@ Figure replay_offsets(const StudySpec& spec, const std::vector<RunRecord>& recor
 // many variants block them, the fewest first, so the attacks no defender blocks stand at the left
 // and each variant's row shows which of the hard ones it gets (docs/studies.md, "Comparing two
 // defenders").
+struct OutcomeCode {
+  const char* colour;
+  const char* name;
+};
+// The cells' codes, 0 to 4, with their colour and their name in the key.
+constexpr OutcomeCode kOutcome[5] = {{"white", "no run"},
+                                     {"#d62728", "run failed"},
+                                     {"#d9d9d9", "not blocked, no meeting"},
+                                     {"#ff9f40", "hit after the blades met"},
+                                     {"#1f4fd6", "blocked"}};
+
 Figure outcomes(const StudySpec& spec, const std::vector<RunRecord>& records) {
   const int V = static_cast<int>(spec.variants.size());
   std::map<int, std::vector<int>> cell;  // attack -> per variant: 0 no run, 1 failed, 2-4 below
@@ -444,13 +455,14 @@ Figure outcomes(const StudySpec& spec, const std::vector<RunRecord>& records) {
     << "set xrange [0.5:" << A + 0.5 << "]; set yrange [0.5:" << V + 0.5 << "]\n"
     << "set ytics (" << tics.str() << ") font ',9'; set xtics " << step << " out font ',9'\n"
     << "set xlabel 'attacks, ordered by how many variants block them (fewest first)'\n"
-    << "set palette defined (0 'white', 1 '#d62728', 2 '#d9d9d9', 3 '#ff9f40', 4 '#1f4fd6'); set cbrange [0:4]\n"
+    << "set palette defined (";
+  for (int c = 0; c < 5; ++c) b << (c ? ", " : "") << c << " '" << kOutcome[c].colour << "'";
+  b << "); set cbrange [0:4]\n"
     << "unset colorbox; set bmargin 6; set key at screen 0.5, screen 0.015 center bottom horizontal font ',10'\n"
-    << "plot $outcome using 1:2:3 with image notitle, \\\n"
-    << "     NaN with boxes fs solid lc rgb '#1f4fd6' title 'blocked', \\\n"
-    << "     NaN with boxes fs solid lc rgb '#ff9f40' title 'hit after the blades met', \\\n"
-    << "     NaN with boxes fs solid lc rgb '#d9d9d9' title 'not blocked, no meeting', \\\n"
-    << "     NaN with boxes fs solid lc rgb '#d62728' title 'run failed'\n";
+    << "plot $outcome using 1:2:3 with image notitle";
+  for (int c = 4; c >= 1; --c)  // the key, blocked first
+    b << ", \\\n     NaN with boxes fs solid lc rgb '" << kOutcome[c].colour << "' title '" << kOutcome[c].name << "'";
+  b << "\n";
   fig.body = b.str();
   return fig;
 }
