@@ -23,12 +23,21 @@ double mcnemar_exact_p(int a_only, int b_only) {
   return std::min(1.0, 2.0 * tail);
 }
 
-std::vector<PairedComparison> paired_comparisons(int variants, const std::vector<RunRecord>& records) {
-  // attack -> (variant -> blocked) over the runs that did not fail
+namespace {
+
+// attack -> (variant -> blocked), over the runs of variants [0, variants) that did not fail.
+std::map<int, std::map<int, bool>> blocked_by_attack(int variants, const std::vector<RunRecord>& records) {
   std::map<int, std::map<int, bool>> outcome;
   for (const RunRecord& r : records)
     if (r.error.empty() && r.variant >= 0 && r.variant < variants)
       outcome[r.attack][r.variant] = r.metrics.outcome == Outcome::kBlocked;
+  return outcome;
+}
+
+}  // namespace
+
+std::vector<PairedComparison> paired_comparisons(int variants, const std::vector<RunRecord>& records) {
+  const auto outcome = blocked_by_attack(variants, records);
   std::vector<PairedComparison> out;
   for (int a = 0; a < variants; ++a)
     for (int b = a + 1; b < variants; ++b) {
@@ -52,20 +61,19 @@ std::vector<PairedComparison> paired_comparisons(int variants, const std::vector
 
 Coverage coverage(const std::vector<int>& variants, const std::vector<RunRecord>& records) {
   const std::set<int> chosen(variants.begin(), variants.end());
-  // attack -> (runs of the chosen variants without error, any of them blocked)
-  std::map<int, std::pair<std::set<int>, bool>> by_attack;
-  for (const RunRecord& r : records)
-    if (r.error.empty() && chosen.count(r.variant)) {
-      auto& [ran, blocked] = by_attack[r.attack];
-      ran.insert(r.variant);
-      blocked = blocked || r.metrics.outcome == Outcome::kBlocked;
-    }
   Coverage out;
   out.variants.assign(chosen.begin(), chosen.end());
-  for (const auto& [attack, ran_blocked] : by_attack) {
-    if (ran_blocked.first.size() != chosen.size()) continue;
+  if (chosen.empty()) return out;
+  for (const auto& [attack, by_variant] : blocked_by_attack(*chosen.rbegin() + 1, records)) {
+    bool ran_all = true, blocked = false;
+    for (const int v : chosen) {
+      const auto it = by_variant.find(v);
+      ran_all = ran_all && it != by_variant.end();
+      blocked = blocked || (it != by_variant.end() && it->second);
+    }
+    if (!ran_all) continue;
     ++out.attacks;
-    if (ran_blocked.second)
+    if (blocked)
       ++out.blocked_by_any;
     else
       out.blocked_by_none.push_back(attack);
