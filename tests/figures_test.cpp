@@ -518,7 +518,9 @@ TEST(StudyFigures, TheOutcomesGridHasACellPerAttackAndVariantHardestAttacksFirst
   EXPECT_TRUE(is_png((dir / "outcomes.png").string()));
   const std::string svg = slurp((dir / "outcomes.svg").string());
   EXPECT_TRUE(well_formed(svg));
-  EXPECT_NE(svg.find("Outcome per attack and variant: grid (3 attacks, 1 blocked by no variant)"), std::string::npos);
+  EXPECT_NE(svg.find("Outcome per attack and variant: grid (3 attacks, 1 blocked by none of the 2 that are not a "
+                     "baseline)"),
+            std::string::npos);
   EXPECT_NE(svg.find("hit after the blades met"), std::string::npos);
   // The data: column 1 attack 1 (blocked by none), column 2 attack 2 (by one), column 3 attack 0;
   // rhe's row at y 2, the oracle's at y 1.

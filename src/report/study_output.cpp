@@ -318,18 +318,8 @@ std::string paired_lines(const StudySpec& spec, const std::vector<RunRecord>& re
   return out;
 }
 
-// The variants that are not a baseline that must lose (SPEC 6.2), together (paired.hpp): the
-// ceiling of a per-attack choice among the defenders the study compares. Empty with fewer than
-// two of them, where it would only repeat a variant's own row.
-Coverage together(const StudySpec& spec, const std::vector<RunRecord>& records) {
-  std::vector<int> defenders;
-  for (size_t i = 0; i < spec.variants.size(); ++i)
-    if (baseline_mode(spec, spec.variants[i]).empty()) defenders.push_back(static_cast<int>(i));
-  return defenders.size() < 2 ? Coverage{} : coverage(defenders, records);
-}
-
 json together_json(const StudySpec& spec, const std::vector<RunRecord>& records) {
-  const Coverage c = together(spec, records);
+  const Coverage c = defenders_together(spec, records);
   if (c.variants.empty()) return nullptr;
   json names = json::array();
   for (const int v : c.variants) names.push_back(spec.variants[v].name);
@@ -340,7 +330,7 @@ json together_json(const StudySpec& spec, const std::vector<RunRecord>& records)
 // The table's line for it; the attacks no variant blocks are listed up to kNoneListed.
 std::string together_line(const StudySpec& spec, const std::vector<RunRecord>& records) {
   constexpr size_t kNoneListed = 20;
-  const Coverage c = together(spec, records);
+  const Coverage c = defenders_together(spec, records);
   if (c.variants.empty() || c.attacks == 0) return "";
   std::ostringstream os;
   os << "  together, the " << c.variants.size() << " variants that are not a baseline that must lose: "
@@ -357,6 +347,15 @@ std::string together_line(const StudySpec& spec, const std::vector<RunRecord>& r
 }
 
 }  // namespace
+
+// The ceiling of a per-attack choice among the defenders the study compares; empty with fewer
+// than two of them, where it would only repeat a variant's own row.
+Coverage defenders_together(const StudySpec& spec, const std::vector<RunRecord>& records) {
+  std::vector<int> defenders;
+  for (size_t i = 0; i < spec.variants.size(); ++i)
+    if (baseline_mode(spec, spec.variants[i]).empty()) defenders.push_back(static_cast<int>(i));
+  return defenders.size() < 2 ? Coverage{} : coverage(defenders, records);
+}
 
 std::array<std::vector<OffsetEffectStat>, 2> replay_offset_effect(const std::vector<RunRecord>& records, int variant) {
   // Each compared run's value, per group, stretch and joint; the stretch length of the runs'.

@@ -446,11 +446,19 @@ Figure outcomes(const StudySpec& spec, const std::vector<RunRecord>& records) {
       data << i + 1 << " " << V - v << " " << cell[order[std::min(i, A - 1)].second][v] << "\n";
   for (int v = 0; v < V; ++v) tics << (v ? ", " : "") << quote(spec.variants[v].name) << " " << V - v;
   fig.data.push_back({"outcome", data.str()});
-  const int none = static_cast<int>(std::count_if(order.begin(), order.end(), [](const auto& o) { return o.first == 0; }));
+  // The title counts what the table's `together` line does: the attacks none of the variants that
+  // are not a baseline blocks (all variants when fewer than two are not).
+  const Coverage together = defenders_together(spec, records);
+  const std::string none =
+      together.variants.empty()
+          ? std::to_string(std::count_if(order.begin(), order.end(), [](const auto& o) { return o.first == 0; })) +
+                " blocked by no variant"
+          : std::to_string(together.blocked_by_none.size()) + " blocked by none of the " +
+                std::to_string(together.variants.size()) + " that are not a baseline";
   std::ostringstream b;
   const int step = A <= 10 ? 1 : A <= 40 ? 5 : A <= 100 ? 10 : A <= 400 ? 50 : 100 * ((A + 799) / 800);
   b << "set title " << quote("Outcome per attack and variant: " + spec.name + " (" + std::to_string(A) +
-                             (A == 1 ? " attack, " : " attacks, ") + std::to_string(none) + " blocked by no variant)")
+                             (A == 1 ? " attack, " : " attacks, ") + none + ")")
     << " font ',13'\n"
     << "set xrange [0.5:" << A + 0.5 << "]; set yrange [0.5:" << V + 0.5 << "]\n"
     << "set ytics (" << tics.str() << ") font ',9'; set xtics " << step << " out font ',9'\n"

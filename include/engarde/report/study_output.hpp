@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "engarde/report/paired.hpp"
 #include "engarde/simulation/study.hpp"
 
 namespace engarde {
@@ -33,6 +34,11 @@ inline constexpr int kOffsetEffectMinRuns = 10;
 /// @brief Per stretch compared by at least kOffsetEffectMinRuns runs, the OffsetEffectStat of
 /// `variant`'s runs that blocked ([0]) and of its others ([1]).
 std::array<std::vector<OffsetEffectStat>, 2> replay_offset_effect(const std::vector<RunRecord>& records, int variant);
+
+/// @brief The variants that are not a baseline that must lose (static, blind, random: SPEC 6.2)
+/// taken together, attack by attack (paired.hpp): summary.json's `together` and the table's last
+/// line. Empty (no variants) with fewer than two of them.
+Coverage defenders_together(const StudySpec& spec, const std::vector<RunRecord>& records);
 
 /// @brief Wilson score interval for k successes in n trials at 95 %.
 std::pair<double, double> wilson95(int k, int n);
