@@ -88,8 +88,11 @@ void BM_RheCold(benchmark::State& state) {
 }
 BENCHMARK(BM_RheCold)->Unit(benchmark::kMicrosecond);
 
+// Arg: relinearisations per frame, 1 the textbook EKF, 3 the iterated one (the default), timed
+// in the same run so that their ratio is this machine's.
 void BM_EkfUpdate(benchmark::State& state) {
-  const Scenario s = example1();
+  Scenario s = example1();
+  s.estimator.ekf_iterations = static_cast<int>(state.range(0));
   EkfEstimator est(s.scene, EkfOptions::FromSettings(s.estimator, s.camera));
   const std::vector<Frame> frames = frames_of(s, 1.0);
   EstimatorSummary sum;
@@ -110,6 +113,6 @@ void BM_EkfUpdate(benchmark::State& state) {
   cpu.report(state, "cpu");
   wall.report(state, "wall");
 }
-BENCHMARK(BM_EkfUpdate)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EkfUpdate)->Arg(1)->Arg(3)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
